@@ -1,0 +1,223 @@
+"""The one in-memory form of a log that every reader returns and every stage consumes.
+
+Two levels:
+
+* :class:`RawChannel` -- one channel as it was recorded: its own timestamps and
+  values, already converted to internal units (seconds, degrees, degrees per
+  second). Readers produce these; the simulator produces these.
+* :class:`Log` -- all channels put on one uniform time grid (the base rate,
+  normally the gyro's own rate) by :func:`tiltlog.io.align.align_channels`:
+  tilt by zero-order hold of its latest sample, gyro and encoder by linear
+  interpolation. Everything downstream (sysid, filters, metrics, report) takes a
+  :class:`Log`.
+
+Internal units everywhere: ``*_s`` seconds, ``*_deg`` degrees, ``*_dps``
+degrees per second, ``*_hz`` hertz. Conversions happen at the edges only (io).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Mapping
+
+import numpy as np
+
+__all__ = ["CHANNELS", "RawChannel", "ChannelInfo", "Gap", "Log"]
+
+#: Channels a log can hold. ``truth`` is written only by the simulator (tests).
+CHANNELS = ("tilt", "gyro", "encoder", "truth")
+
+#: Internal unit of each channel.
+INTERNAL_UNITS = {"tilt": "deg", "gyro": "deg/s", "encoder": "deg", "truth": "deg", "time": "s"}
+
+
+@dataclass(frozen=True, eq=False)
+class RawChannel:
+    """One channel as recorded, in internal units, on its own clock.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CHANNELS`.
+    t_s : numpy.ndarray
+        Timestamps in seconds, shape (n,), any origin (absolute epoch seconds are fine).
+    values : numpy.ndarray
+        Values in internal units (deg or deg/s), shape (n,).
+    source : str
+        Where the channel came from, for people: ``"column 'gyro_dps'"`` or
+        ``"/imu/data.angular_velocity.y"``.
+    unit : str
+        The unit as found in the file (before conversion), e.g. ``"rad/s"`` or
+        ``"-deg/s"`` (leading ``-``: sign flipped).
+    """
+
+    name: str
+    t_s: np.ndarray
+    values: np.ndarray
+    source: str = ""
+    unit: str = ""
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """What is known about one channel of a :class:`Log`, from its own samples.
+
+    Attributes
+    ----------
+    name, source, unit : str
+        As in :class:`RawChannel`.
+    rate_hz : float
+        The channel's own sample rate (1 / median step of its own timestamps).
+    n_samples : int
+        Number of samples the channel had in the file (after cleaning).
+    held_fraction : float
+        Fraction of the channel's own samples that repeat the previous value
+        exactly (a sensor holding its output).
+    update_rate_hz : float
+        Rate at which the value actually changes (= ``rate_hz`` when nothing is held).
+    jitter_s : float
+        Robust spread (1.4826 * MAD) of the channel's own time steps.
+    min, max : float
+        Value range in internal units.
+    """
+
+    name: str
+    source: str
+    unit: str
+    rate_hz: float
+    n_samples: int
+    held_fraction: float = 0.0
+    update_rate_hz: float = float("nan")
+    jitter_s: float = 0.0
+    min: float = float("nan")
+    max: float = float("nan")
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A stretch of time in which a channel had no samples (step > gap threshold)."""
+
+    channel: str
+    start_s: float
+    end_s: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+@dataclass(frozen=True, eq=False)
+class Log:
+    """A log on one uniform time grid, in internal units.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray
+        Time in seconds from the first grid sample, shape (n,), uniform step ``1/sample_rate_hz``.
+    tilt_deg : numpy.ndarray
+        Tilt sensor output, zero-order held onto the grid, shape (n,).
+    gyro_dps : numpy.ndarray
+        Gyro rate in deg/s, shape (n,).
+    encoder_deg : numpy.ndarray or None
+        Encoder (reference) angle in degrees, shape (n,), or None when the log has none.
+    truth_deg : numpy.ndarray or None
+        True angle (simulated logs only), shape (n,), or None.
+    tilt_new : numpy.ndarray
+        Boolean, shape (n,): True at the grid samples where a *new* tilt value
+        arrived (not a held repeat). Filters fuse a tilt value once, when it is new.
+    sample_rate_hz : float
+        The base rate of the grid.
+    source : str
+        The file the log was read from ("" for in-memory logs).
+    time_source : str
+        Which timestamps were used: ``"column 'time_ms'"``, ``"header"``, ``"log"``, ``"publish"``, ...
+    channels : Mapping[str, ChannelInfo]
+        Per-channel facts from each channel's own samples.
+    gaps : tuple of Gap
+        Gaps found in any channel.
+    gyro_saturation_fraction : float
+        Fraction of gyro samples at the clipping level.
+    gyro_saturation_dps : float or None
+        The clipping level (deg/s) when saturation was found.
+    warnings : tuple of str
+        Everything that was dropped, assumed or looks wrong, one sentence each.
+    """
+
+    t_s: np.ndarray
+    tilt_deg: np.ndarray
+    gyro_dps: np.ndarray
+    encoder_deg: np.ndarray | None
+    tilt_new: np.ndarray
+    sample_rate_hz: float
+    truth_deg: np.ndarray | None = None
+    source: str = ""
+    time_source: str = ""
+    channels: Mapping[str, ChannelInfo] = field(default_factory=dict)
+    gaps: tuple[Gap, ...] = ()
+    gyro_saturation_fraction: float = 0.0
+    gyro_saturation_dps: float | None = None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t_s.shape[0])
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_samples / self.sample_rate_hz
+
+    @property
+    def has_encoder(self) -> bool:
+        return self.encoder_deg is not None
+
+    def slice(self, start: int, stop: int | None = None) -> "Log":
+        """Return the samples ``start:stop`` as a new Log (time re-based to start at 0)."""
+        sl = slice(start, stop)
+
+        def cut(a):
+            return None if a is None else a[sl]
+
+        t = self.t_s[sl]
+        return replace(
+            self,
+            t_s=t - (t[0] if t.size else 0.0),
+            tilt_deg=self.tilt_deg[sl],
+            gyro_dps=self.gyro_dps[sl],
+            encoder_deg=cut(self.encoder_deg),
+            truth_deg=cut(self.truth_deg),
+            tilt_new=self.tilt_new[sl],
+        )
+
+    @classmethod
+    def from_arrays(
+        cls,
+        tilt_deg: np.ndarray,
+        gyro_dps: np.ndarray,
+        sample_rate_hz: float,
+        encoder_deg: np.ndarray | None = None,
+        truth_deg: np.ndarray | None = None,
+        tilt_new: np.ndarray | None = None,
+    ) -> "Log":
+        """Build a Log from arrays already on one uniform grid (tests, simulations).
+
+        ``tilt_new`` defaults to "every sample whose value differs from the previous one"
+        (the first sample is always new).
+        """
+        tilt = np.asarray(tilt_deg, dtype=float)
+        n = tilt.shape[0]
+        if tilt_new is None:
+            tilt_new = np.ones(n, dtype=bool)
+            tilt_new[1:] = tilt[1:] != tilt[:-1]
+        return cls(
+            t_s=np.arange(n) / float(sample_rate_hz),
+            tilt_deg=tilt,
+            gyro_dps=np.asarray(gyro_dps, dtype=float),
+            encoder_deg=None if encoder_deg is None else np.asarray(encoder_deg, dtype=float),
+            truth_deg=None if truth_deg is None else np.asarray(truth_deg, dtype=float),
+            tilt_new=np.asarray(tilt_new, dtype=bool),
+            sample_rate_hz=float(sample_rate_hz),
+        )

@@ -1,0 +1,1 @@
+"""What can be learnt from a log: delay, frequency response and model fit, gyro bias and sanity."""

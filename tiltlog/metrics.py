@@ -1,0 +1,173 @@
+"""Errors of an estimate against the reference, and the bandwidth of an estimate.
+
+The paper's Tables II-IV report the RMS and the maximal tilt error against the encoder,
+"before" (the raw tilt sensor) and "after" (the fused estimate). The bandwidth claim
+(0.16 Hz -> 6 Hz) is the -3 dB point of the estimate's frequency response against the
+encoder; it is measured here with Welch's H1 estimate and is only trusted where the
+motion excites it (coherence above a threshold).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+__all__ = ["Window", "ErrorMetrics", "BandwidthEstimate", "evaluation_window", "error_metrics", "estimate_bandwidth"]
+
+#: Default warm-up skipped before errors are computed, seconds.
+DEFAULT_SKIP_S = 2.0
+
+
+@dataclass(frozen=True)
+class Window:
+    """The evaluation window shared by all methods: samples ``start:stop`` (times in seconds)."""
+
+    start: int
+    stop: int
+    start_s: float
+    end_s: float
+
+    @property
+    def slice(self) -> slice:
+        return slice(self.start, self.stop)
+
+
+@dataclass(frozen=True)
+class ErrorMetrics:
+    """RMS and maximal absolute error of an estimate against the reference over a window, in degrees."""
+
+    rms_deg: float
+    max_deg: float
+    mean_deg: float
+    n_samples: int
+
+
+@dataclass(frozen=True)
+class BandwidthEstimate:
+    """-3 dB bandwidth of an estimate against the reference.
+
+    Attributes
+    ----------
+    bandwidth_hz : float
+        The first frequency where ``|H|`` falls below ``1/sqrt(2)``; when it never does inside the
+        trusted band, the top of that band (and ``lower_bound`` is True).
+    lower_bound : bool
+        True when the estimate still tracks at the top of the band the motion excites.
+    band_top_hz : float
+        Highest frequency with coherence above the threshold.
+    """
+
+    bandwidth_hz: float
+    lower_bound: bool
+    band_top_hz: float
+
+
+def evaluation_window(n_samples: int, sample_rate_hz: float, skip_s: float = DEFAULT_SKIP_S) -> Window:
+    """The window ``[skip_s, end)`` of a log of ``n_samples`` at ``sample_rate_hz``.
+
+    Raises
+    ------
+    ValueError
+        If ``skip_s`` is negative or leaves fewer than 2 samples.
+    """
+    if skip_s < 0 or not math.isfinite(skip_s):
+        raise ValueError(f"--skip must be a finite number of seconds >= 0, got {skip_s}")
+    start = int(round(skip_s * sample_rate_hz))
+    if n_samples - start < 2:
+        raise ValueError(
+            f"--skip {skip_s:g} s leaves no samples to evaluate (the log lasts {n_samples / sample_rate_hz:.3f} s)"
+        )
+    return Window(start, n_samples, start / sample_rate_hz, n_samples / sample_rate_hz)
+
+
+def error_metrics(theta_deg: np.ndarray, reference_deg: np.ndarray, window: Window | None = None) -> ErrorMetrics:
+    """RMS / max / mean error of ``theta_deg`` against ``reference_deg`` over ``window``.
+
+    Parameters
+    ----------
+    theta_deg, reference_deg : numpy.ndarray
+        Estimate and reference on the same grid, degrees, shape (n,).
+    window : Window, optional
+        Samples to evaluate (default: all).
+    """
+    sl = window.slice if window is not None else slice(None)
+    err = np.asarray(theta_deg, dtype=float)[sl] - np.asarray(reference_deg, dtype=float)[sl]
+    err = err[np.isfinite(err)]
+    if err.size == 0:
+        return ErrorMetrics(math.nan, math.nan, math.nan, 0)
+    return ErrorMetrics(
+        rms_deg=float(np.sqrt(np.mean(err * err))),
+        max_deg=float(np.max(np.abs(err))),
+        mean_deg=float(np.mean(err)),
+        n_samples=int(err.size),
+    )
+
+
+def estimate_bandwidth(
+    theta_deg: np.ndarray,
+    reference_deg: np.ndarray,
+    sample_rate_hz: float,
+    *,
+    window: Window | None = None,
+    coherence_min: float = 0.5,
+    segment_s: float = 20.0,
+) -> BandwidthEstimate:
+    """-3 dB point of the frequency response of ``theta_deg`` against ``reference_deg`` (Welch H1).
+
+    Parameters
+    ----------
+    theta_deg, reference_deg : numpy.ndarray
+        Estimate and reference on one grid, degrees.
+    sample_rate_hz : float
+        Grid rate.
+    window : Window, optional
+        Samples to use.
+    coherence_min : float
+        Frequencies whose magnitude-squared coherence is below this are not trusted.
+    segment_s : float
+        Welch segment length in seconds (shortened for short logs).
+    """
+    sl = window.slice if window is not None else slice(None)
+    y = np.asarray(theta_deg, dtype=float)[sl]
+    x = np.asarray(reference_deg, dtype=float)[sl]
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    # Decimate for speed: the band of interest is far below 50 Hz.
+    q = max(1, int(sample_rate_hz // 100))
+    if q > 1:
+        x = x[: x.size - x.size % q].reshape(-1, q).mean(axis=1)
+        y = y[: y.size - y.size % q].reshape(-1, q).mean(axis=1)
+    fs = sample_rate_hz / q
+    nperseg = int(min(segment_s * fs, max(16, x.size // 4)))
+    if x.size < 32 or nperseg < 16:
+        return BandwidthEstimate(math.nan, False, math.nan)
+    x = signal.detrend(x)
+    y = signal.detrend(y)
+    f, pxy = signal.csd(x, y, fs=fs, nperseg=nperseg)
+    _, pxx = signal.welch(x, fs=fs, nperseg=nperseg)
+    _, coh = signal.coherence(x, y, fs=fs, nperseg=nperseg)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mag = np.abs(pxy / pxx)
+    trusted = (coh >= coherence_min) & (f > 0) & np.isfinite(mag)
+    if not np.any(trusted):
+        return BandwidthEstimate(math.nan, False, math.nan)
+    idx = np.flatnonzero(trusted)
+    band_top = float(f[idx[-1]])
+    below = idx[mag[idx] < 1.0 / math.sqrt(2.0)]
+    if below.size == 0:
+        return BandwidthEstimate(band_top, True, band_top)
+    k = int(below[0])
+    # Interpolate the crossing between the previous trusted bin and this one (in log-magnitude).
+    prev = idx[idx < k]
+    if prev.size:
+        j = int(prev[-1])
+        m0, m1 = math.log(mag[j]), math.log(mag[k])
+        target = math.log(1.0 / math.sqrt(2.0))
+        frac = 0.0 if m0 == m1 else (m0 - target) / (m0 - m1)
+        fc = float(f[j] + frac * (f[k] - f[j]))
+    else:
+        fc = float(f[k])
+    return BandwidthEstimate(fc, False, band_top)

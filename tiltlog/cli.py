@@ -137,6 +137,259 @@ def info(log_path: str, as_json: bool, load) -> None:
         click.echo(format_summary(summary))
 
 
+def _progress(message: str) -> None:
+    click.echo(f"tiltlog: {message}", err=True)
+
+
+def _read_paramset(path: str | None):
+    if path is None:
+        return None
+    from tiltlog.io.params import read_params
+    from tiltlog.paramset import ParamSet
+
+    return ParamSet.from_tables(read_params(path), source=path)
+
+
+# ---------------------------------------------------------------------------------------------- identify
+@cli.command()
+@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@log_options
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+@click.option("-o", "--output", "params_out", type=click.Path(dir_okay=False), default=None,
+              help="Write the [identified] table of a params.toml that fuse / tune / report read.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
+              help="Write a Bode figure (measured response, coherence, fitted model, -3 dB point) as PNG.")
+def identify(log_path: str, as_json: bool, params_out: str | None, plot_path: str | None, load) -> None:
+    """The tilt sensor's delay N and bandwidth (Bode fit of lag + pure delay), and gyro sanity.
+
+    The pure delay is the model's delay term; the group delay at low frequency adds the lag's own
+    group delay (what a plain cross-correlation sees). Without an encoder the delay is found
+    against the gyro-integrated angle.
+    """
+    from tiltlog.report.identify_text import format_identification
+    from tiltlog.sysid.identify import identify as run_identify
+
+    log = load(log_path)
+    ident = run_identify(log)
+    d = ident.to_dict()
+    if params_out:
+        from tiltlog.io.params import write_params
+        from tiltlog.paramset import Identified, ParamSet
+
+        write_params(params_out, ParamSet(identified=Identified.from_identification(ident)).to_tables())
+    if plot_path:
+        from tiltlog.report.bode_plot import plot_bode
+        from tiltlog.report.write import write_figure
+
+        write_figure(plot_bode(ident), plot_path)
+    for w in ident.warnings:
+        warn(f"{log_path}: {w}")
+    if as_json:
+        _print_json(d)
+    else:
+        click.echo(format_identification(d, log_path))
+        if params_out:
+            click.echo(f"wrote {params_out}")
+        if plot_path:
+            click.echo(f"wrote {plot_path}")
+
+
+# ---------------------------------------------------------------------------------------------- fuse
+def _delay_option(value: str | None):
+    if value is None or value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        raise click.BadParameter("must be a whole number of samples >= 0 or 'auto'") from None
+    if n < 0:
+        raise click.BadParameter("must be >= 0")
+    return n
+
+
+@cli.command()
+@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@log_options
+@click.option("--method", "method", default=None,
+              help="tilt, gyro, cf, kf, mkf, paper, horizon or model. Default: the params file's "
+                   "'recommended', else paper.")
+@click.option("--beta", "beta_rad_s", type=float, default=None,
+              help="Complementary-filter crossover in rad/s (default 1, the paper's).")
+@click.option("--A1", "A1_deg2", type=float, default=None,
+              help="Tilt measurement variance at update instants, deg^2 (default 0.5).")
+@click.option("--A2", "A2_deg2", type=float, default=None,
+              help="mkf measurement variance between updates, deg^2 (default inf: M = F^(N-1), eq. 33).")
+@click.option("--q-angle", "q_angle_deg2", type=float, default=None,
+              help="Process-noise variance of the angle per sample, deg^2 (default: 0.1 deg/s/sqrt(Hz) at the log's rate).")
+@click.option("--q-bias", "q_bias_dps2", type=float, default=None,
+              help="Process-noise variance of the bias per sample, (deg/s)^2 (default: 0.003 deg/s/sqrt(s) at the log's rate).")
+@click.option("--delay", "delay", default="auto", show_default=True,
+              help="Delay N in samples, or 'auto' = the identified group delay (pure delay + lag) of the tilt sensor.")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
+              help="params.toml from identify / tune; flags override it.")
+@click.option("-o", "--output", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the estimate: .csv (t, theta_deg, bias_dps) or .mcap (topic /estimate).")
+@click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
+              help="Seconds of warm-up left out of the error figures.")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
+def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, delay, params_path,
+         out_path, skip_s, as_json, load) -> None:
+    """Replay one fusion filter on LOG, causally, as it would have run live.
+
+    \b
+    tilt     the raw tilt sensor (the paper's "before")
+    gyro     integrated gyro, started from the tilt sensor (drifts)
+    cf       complementary filter, eq. 34-35 (gyro delayed by N; output still delayed)
+    kf       standard Kalman filter ignoring the delay
+    mkf      the paper's modified Kalman filter (eq. 30-33) on the raw tilt
+    paper    the paper's scheme (Fig. 9): cf pre-filter + mkf post-filter
+    horizon  delayed-horizon Kalman filter fusing every tilt sample + output predictor
+    model    Kalman filter with the identified sensor lag and delay in its state
+    """
+    from tiltlog.analysis import fuse_log
+
+    delay = _delay_option(delay)
+    paramset = _read_paramset(params_path)
+    log = load(log_path)
+    overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
+                 "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2,
+                 "delay_samples": None if delay == "auto" else delay}
+    result = fuse_log(log, method=method, paramset=paramset, overrides=overrides, skip_s=skip_s)
+    if out_path:
+        from tiltlog.io.writers import write_estimate
+
+        est = result.result.estimate
+        write_estimate(out_path, est.t_s, est.theta_deg, est.bias_dps)
+    summary = result.to_dict(log_path)
+    if as_json:
+        _print_json(summary)
+    else:
+        click.echo(result.format(log_path))
+        if out_path:
+            click.echo(f"wrote {out_path}")
+
+
+# ---------------------------------------------------------------------------------------------- report
+def _methods_option(text: str | None):
+    from tiltlog.filters import METHODS
+
+    if text is None:
+        return METHODS
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in names if m not in METHODS]
+    if bad or not names:
+        raise click.BadParameter(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}")
+    # tilt and gyro are the "before" references every table and figure needs.
+    return tuple(dict.fromkeys(["tilt", "gyro", *names]))
+
+
+@cli.command()
+@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@log_options
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Directory for report.md, metrics.json and the PNG figures.")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
+              help="params.toml from identify / tune (default: identify each log, default parameters).")
+@click.option("--methods", "methods", default=None, help="Comma-separated methods (default: all).")
+@click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
+              help="Seconds of filter warm-up left out of every error figure.")
+def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
+    """Identify each LOG, run every method, write report.md + metrics.json + figures into DIR.
+
+    The error tables have the form of the paper's Tables II-IV (RMS and max error against the
+    encoder, before = raw tilt, after = each method), with the bandwidth before and after.
+    """
+    from tiltlog.analysis import analyse
+    from tiltlog.report.write import write_report
+
+    methods = _methods_option(methods)
+    paramset = _read_paramset(params_path)
+    analyses = []
+    for i, path in enumerate(log_paths, 1):
+        _progress(f"[{i}/{len(log_paths)}] loading {path}")
+        log = load(path)
+        _progress(f"[{i}/{len(log_paths)}] identifying and running {len(methods)} methods on {log.n_samples} samples")
+        analyses.append(analyse(log, paramset=paramset, methods=methods, skip_s=skip_s))
+    metrics = write_report(analyses, list(log_paths), out_dir, progress=_progress)
+    for entry in metrics["logs"]:
+        rec = entry["recommended"]
+        m = entry["methods"].get(rec, {})
+        before = entry["methods"].get("tilt", {})
+        if m.get("rms_deg") is not None and before.get("rms_deg") is not None:
+            click.echo(f"{entry['log']}: recommended {rec}: RMS {before['rms_deg']:.2f} -> {m['rms_deg']:.2f} deg, "
+                       f"max {before['max_deg']:.2f} -> {m['max_deg']:.2f} deg")
+        else:
+            click.echo(f"{entry['log']}: recommended {rec} (no encoder: errors unavailable)")
+    click.echo(f"wrote {os.path.join(out_dir, 'report.md')}")
+
+
+# ---------------------------------------------------------------------------------------------- check
+@cli.command()
+@click.argument("log_paths", metavar="[LOG...]", nargs=-1, type=click.Path(dir_okay=False))
+@click.option("--expected", "expected_path", required=True, type=click.Path(dir_okay=False),
+              help="Golden metrics (e.g. sample_logs/expected.json).")
+@click.option("--update", is_flag=True, help="Rewrite the expected file with the fresh metrics (deliberately).")
+def check(log_paths, expected_path, update) -> None:
+    """Re-run the analysis of the logs in --expected (or LOG...) and fail (exit 1) on any regression."""
+    from tiltlog.regression import run_check
+
+    outcome = run_check(expected_path, log_paths, update=update, progress=_progress)
+    for line in outcome.lines:
+        click.echo(line)
+    if not outcome.ok:
+        raise SystemExit(1)
+
+
+# ---------------------------------------------------------------------------------------------- simulate
+def _simulate_options(func):
+    import dataclasses
+
+    from tiltlog.simulate import RigConfig
+
+    for f in reversed([f for f in dataclasses.fields(RigConfig) if f.name != "profile"]):
+        default = f.default
+        typ = {"int": int, "float": float, "str": str}.get(type(default).__name__, float)
+        if f.name == "tilt_filter":
+            from tiltlog.simulate import TILT_FILTERS
+
+            typ = click.Choice(TILT_FILTERS)
+        func = click.option(
+            "--" + f.name.replace("_", "-"), f.name, type=typ, default=None,
+            help=f"RigConfig.{f.name} (default {default!r}; see tiltlog.simulate.RigConfig).",
+        )(func)
+    return func
+
+
+@cli.command()
+@click.argument("profile", type=click.Choice(["one-direction", "swing", "fast"]))
+@click.option("-o", "--output", "out_path", required=True, type=click.Path(dir_okay=False),
+              help="Output log: .csv or .mcap (JSON messages; with --ros2, ROS 2 CDR topics).")
+@click.option("--ros2", is_flag=True, help="Write ROS 2 CDR (sensor_msgs/Imu, JointState, std_msgs/Float64).")
+@_simulate_options
+def simulate(profile, out_path, ros2, **options) -> None:
+    """Simulate the paper's bench (CMPS10-like tilt sensor, MLX90609-like gyro, encoder) into a log.
+
+    PROFILE is one of the paper's experiments: one-direction (Table II), swing (Table III),
+    fast (Table IV). The true angle is written too (channel truth). Every RigConfig field is an
+    option (e.g. --tilt-delay-s 0.2 --tilt-filter first_order --tilt-bandwidth-hz 0.3).
+    """
+    from tiltlog.simulate import RigConfig, simulate as run_simulate
+
+    if out_path.lower().endswith(".csv"):
+        fmt = "csv"
+        if ros2:
+            raise click.BadParameter("--ros2 needs an .mcap output", param_hint="--ros2")
+    elif out_path.lower().endswith(".mcap"):
+        fmt = "ros2" if ros2 else "mcap"
+    else:
+        raise click.BadParameter("the output must end in .csv or .mcap", param_hint="-o")
+    config = RigConfig(profile=profile, **{k: v for k, v in options.items() if v is not None})
+    rec = run_simulate(config)
+    rec.write(out_path, fmt)
+    n = {k: len(c.t_s) for k, c in rec.channels.items()}
+    click.echo(f"wrote {out_path} ({fmt}): {config.duration_s:g} s, " + ", ".join(f"{k} {v}" for k, v in n.items()))
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
     cli.main(args=argv, prog_name="tiltlog")

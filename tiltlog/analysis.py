@@ -1,0 +1,262 @@
+"""One log, every method: identify (or take a params file), run the filters, measure them.
+
+This is what ``report`` and ``check`` run per log and what ``fuse --json`` summarises; it only
+takes in-memory objects (a :class:`~tiltlog.log.Log`, a :class:`~tiltlog.paramset.ParamSet`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+from tiltlog.errors import ParamsError
+from tiltlog.filters import METHODS, Estimate, FilterParams, run_method
+from tiltlog.log import Log
+from tiltlog.metrics import (
+    DEFAULT_SKIP_S,
+    BandwidthEstimate,
+    ErrorMetrics,
+    Window,
+    error_metrics,
+    estimate_bandwidth,
+    evaluation_window,
+)
+from tiltlog.paramset import Identified, ParamSet, resolve_params
+
+__all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "FUSED_METHODS"]
+
+#: Methods that fuse both sensors (candidates for the recommendation).
+FUSED_METHODS = tuple(m for m in METHODS if m not in ("tilt", "gyro"))
+
+
+@dataclass(frozen=True, eq=False)
+class MethodResult:
+    """One method on one log: parameters used, estimate, errors and bandwidth against the encoder."""
+
+    method: str
+    params: FilterParams
+    estimate: Estimate
+    errors: ErrorMetrics | None
+    bandwidth: BandwidthEstimate | None
+
+    def to_dict(self) -> dict:
+        """``{"rms_deg", "max_deg", "bandwidth_hz", "bandwidth_lower_bound", "params"}`` (None without a reference)."""
+        e, b = self.errors, self.bandwidth
+        return {
+            "rms_deg": None if e is None else _num(e.rms_deg),
+            "max_deg": None if e is None else _num(e.max_deg),
+            "mean_deg": None if e is None else _num(e.mean_deg),
+            "bandwidth_hz": None if b is None else _num(b.bandwidth_hz),
+            "bandwidth_lower_bound": None if b is None else bool(b.lower_bound),
+            "params": {k: _num(v) if isinstance(v, float) else v for k, v in self.estimate.params.items()},
+        }
+
+
+def _num(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+@dataclass(frozen=True, eq=False)
+class LogAnalysis:
+    """Everything ``report`` shows for one log."""
+
+    log: Log
+    identification: object | None  # tiltlog.sysid.identify.Identification, when identified here
+    identified: Identified | None
+    window: Window
+    results: Mapping[str, MethodResult]
+    recommended: str
+    reason: str
+    identify_error: str | None = None
+    paramset: ParamSet | None = None
+    defaults: Mapping[str, FilterParams] = field(default_factory=dict)
+
+
+def run_one(
+    method: str,
+    log: Log,
+    identified: Identified | None,
+    paramset: ParamSet | None = None,
+    overrides: Mapping[str, float] | None = None,
+    window: Window | None = None,
+    with_bandwidth: bool = True,
+) -> MethodResult:
+    """Resolve the parameters of ``method`` for ``log``, run it and measure it against the encoder."""
+    params = resolve_params(method, log, identified, paramset, overrides)
+    sensor = identified.sensor if identified is not None else None
+    if method == "model" and sensor is None:
+        raise ParamsError("method 'model' needs an identified sensor model: the log could not be identified")
+    est = run_method(method, log, params, sensor)
+    errors = bandwidth = None
+    if log.encoder_deg is not None:
+        errors = error_metrics(est.theta_deg, log.encoder_deg, window)
+        if with_bandwidth:
+            bandwidth = estimate_bandwidth(est.theta_deg, log.encoder_deg, log.sample_rate_hz, window=window)
+    return MethodResult(method, params, est, errors, bandwidth)
+
+
+def analyse(
+    log: Log,
+    *,
+    paramset: ParamSet | None = None,
+    methods: Sequence[str] = METHODS,
+    skip_s: float = DEFAULT_SKIP_S,
+) -> LogAnalysis:
+    """Identify ``log`` (unless ``paramset`` has ``[identified]``), run ``methods`` and measure them.
+
+    Without an encoder the error metrics are None and the recommendation is by design (``model``
+    when a sensor model is known, else ``horizon``).
+    """
+    from tiltlog.errors import NotIdentifiable
+    from tiltlog.sysid.identify import identify
+
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ParamsError(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
+    try:
+        window = evaluation_window(log.n_samples, log.sample_rate_hz, skip_s)
+    except ValueError as exc:
+        raise ParamsError(str(exc)) from None
+
+    ident = None
+    ident_error = None
+    if paramset is not None and paramset.identified is not None:
+        identified = paramset.identified
+    else:
+        try:
+            ident = identify(log)
+            identified = Identified.from_identification(ident)
+        except NotIdentifiable as exc:
+            identified = None
+            ident_error = str(exc)
+
+    results: dict[str, MethodResult] = {}
+    defaults: dict[str, FilterParams] = {}
+    for m in methods:
+        if m == "model" and identified is None:
+            continue  # reported as unavailable, with the identification error
+        results[m] = run_one(m, log, identified, paramset, window=window)
+        if paramset is not None and m in paramset.methods:
+            defaults[m] = resolve_params(m, log, identified, None)
+
+    recommended, reason = _recommend(log, results, paramset)
+    return LogAnalysis(
+        log=log,
+        identification=ident,
+        identified=identified,
+        window=window,
+        results=results,
+        recommended=recommended,
+        reason=reason,
+        identify_error=ident_error,
+        paramset=paramset,
+        defaults=defaults,
+    )
+
+
+def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet | None) -> tuple[str, str]:
+    fused = [m for m in FUSED_METHODS if m in results]
+    if paramset is not None and paramset.recommended in results:
+        return paramset.recommended, f"recommended by the params file {paramset.source or ''} (lowest held-out RMS when tuned)".replace("  ", " ")
+    if log.encoder_deg is not None and fused:
+        best = min(fused, key=lambda m: results[m].errors.rms_deg if results[m].errors else math.inf)
+        e = results[best].errors
+        before = results["tilt"].errors if "tilt" in results else None
+        text = f"lowest RMS error against the encoder ({e.rms_deg:.3g} deg"
+        if before is not None and e.rms_deg > 0:
+            text += f", {before.rms_deg / e.rms_deg:.1f}x better than the raw tilt sensor"
+        return best, text + ")"
+    if not fused:
+        return (next(iter(results)) if results else "tilt"), "only one method was run"
+    pick = "model" if "model" in results else ("horizon" if "horizon" in results else fused[-1])
+    return pick, "no encoder to measure against: chosen by design (uses every tilt sample and the identified sensor model)"
+
+
+@dataclass(frozen=True, eq=False)
+class FuseResult:
+    """One method run by ``tiltlog fuse``: the result, the window and where the delay came from."""
+
+    result: MethodResult
+    window: Window
+    identified: Identified | None
+    delay_source: str
+
+    def to_dict(self, label: str = "") -> dict:
+        """The ``fuse --json`` summary."""
+        r = self.result.to_dict()
+        return {
+            "log": label,
+            "method": self.result.method,
+            "params": r["params"],
+            "delay_source": self.delay_source,
+            "window_s": [self.window.start_s, self.window.end_s],
+            "rms_deg": r["rms_deg"],
+            "max_deg": r["max_deg"],
+            "bandwidth_hz": r["bandwidth_hz"],
+            "bandwidth_lower_bound": r["bandwidth_lower_bound"],
+        }
+
+    def format(self, label: str = "") -> str:
+        """Human-readable summary lines."""
+        r = self.result
+        p = r.params
+        lines = [f"{label}: method {r.method}  (delay N = {p.delay_samples} samples, {self.delay_source})"]
+        used = {k: v for k, v in r.estimate.params.items() if k != "method"}
+        lines.append("  parameters: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in used.items()))
+        if r.errors is not None:
+            bw = r.bandwidth
+            bw_text = "n/a" if bw is None or not math.isfinite(bw.bandwidth_hz) else (">= " if bw.lower_bound else "") + f"{bw.bandwidth_hz:.3g} Hz"
+            lines.append(
+                f"  against the encoder from {self.window.start_s:.1f} s: RMS {r.errors.rms_deg:.3f} deg, "
+                f"max {r.errors.max_deg:.3f} deg, bandwidth {bw_text}"
+            )
+        else:
+            lines.append("  no encoder in the log: errors unavailable")
+        return "\n".join(lines)
+
+
+def fuse_log(
+    log: Log,
+    *,
+    method: str | None = None,
+    paramset: ParamSet | None = None,
+    overrides: Mapping[str, float | None] | None = None,
+    skip_s: float = DEFAULT_SKIP_S,
+) -> FuseResult:
+    """Run one method on ``log`` as ``tiltlog fuse`` does.
+
+    The log is identified only when needed: for ``model``, or when the delay is 'auto' (no
+    ``delay_samples`` override) for a method that uses it, and the params file has no
+    ``[identified]`` table.
+    """
+    from tiltlog.sysid.identify import identify
+
+    if method is None:
+        method = paramset.recommended if paramset is not None and paramset.recommended else "paper"
+    if method not in METHODS:
+        raise ParamsError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    try:
+        window = evaluation_window(log.n_samples, log.sample_rate_hz, skip_s)
+    except ValueError as exc:
+        raise ParamsError(str(exc)) from None
+    overrides = dict(overrides or {})
+    explicit_delay = overrides.get("delay_samples") is not None
+    in_table = paramset is not None and "delay_samples" in paramset.methods.get(method, {})
+    needs_ident = method == "model" or (method in ("cf", "mkf", "paper", "horizon") and not explicit_delay and not in_table)
+    identified = paramset.identified if paramset is not None else None
+    if identified is not None:
+        source = f"from {paramset.source} [identified]"
+    elif needs_ident:
+        identified = Identified.from_identification(identify(log))
+        source = "identified on this log"
+    else:
+        source = "given"
+    if explicit_delay:
+        source = "given (--delay)"
+    elif in_table:
+        source = f"from {paramset.source} [{method}]"
+    elif method == "model":
+        source += "; model uses the pure delay plus the identified lag"
+    result = run_one(method, log, identified, paramset, overrides, window=window)
+    return FuseResult(result, window, identified, source)

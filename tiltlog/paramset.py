@@ -1,0 +1,171 @@
+"""The parameter file (``params.toml``) as typed objects, and how parameters are resolved for a log.
+
+One file format for the whole tool. ``identify -o`` writes the ``[identified]`` table, ``tune -o``
+adds one table per method and ``recommended``; ``fuse --params``, ``report --params`` and ``check``
+read it::
+
+    recommended = "model"            # tune: lowest held-out RMS
+
+    [identified]                     # identify --json, flattened
+    sample_rate_hz = 100.0
+    delay_s = 0.31                   # pure delay (the model's delay term)
+    delay_samples = 31
+    group_delay_s = 0.61             # pure delay + the lag's own group delay
+    group_delay_samples = 61
+    bandwidth_hz = 0.74
+    gyro_bias_dps = 0.52
+
+    [identified.model]               # the fitted lag-plus-delay model
+    kind = "moving_average"
+    delay_s = 0.31
+    window_s = 0.6
+
+    [paper]                          # per-method filter parameters (FilterParams fields)
+    beta_rad_s = 1.0
+    A1_deg2 = 0.5
+
+Resolution for a log, lowest to highest precedence: data-driven defaults
+(:func:`tiltlog.filters.default_params`, delay from the identification), the method's table,
+explicit overrides (command-line flags). Delays are kept in seconds in ``[identified]`` and
+turned into samples of each log's own base rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from tiltlog.errors import ParamsError
+from tiltlog.filters import METHODS, FilterParams, default_params
+from tiltlog.log import Log
+from tiltlog.sysid.model import SensorModel
+
+__all__ = ["ParamSet", "Identified", "resolve_params"]
+
+_FILTER_FIELDS = {f.name for f in dataclasses.fields(FilterParams)}
+
+
+@dataclass(frozen=True)
+class Identified:
+    """What the filters need from an identification: the sensor model and the two delays (seconds)."""
+
+    sensor: SensorModel
+    delay_s: float
+    group_delay_s: float
+    figures: Mapping[str, object] = field(default_factory=dict)
+
+    def delay_samples(self, sample_rate_hz: float) -> int:
+        """Pure delay N in samples of ``sample_rate_hz``."""
+        return int(round(self.delay_s * sample_rate_hz))
+
+    def group_delay_samples(self, sample_rate_hz: float) -> int:
+        """Group delay in samples of ``sample_rate_hz`` (what the delay-only filters compensate)."""
+        return int(round(self.group_delay_s * sample_rate_hz))
+
+    @classmethod
+    def from_identification(cls, ident) -> "Identified":
+        """From a :class:`tiltlog.sysid.identify.Identification`."""
+        return cls(
+            sensor=ident.model,
+            delay_s=float(ident.delay_s),
+            group_delay_s=float(ident.group_delay_s),
+            figures=ident.to_dict(),
+        )
+
+    @classmethod
+    def from_table(cls, table: Mapping) -> "Identified":
+        """From the ``[identified]`` table of a params file."""
+        try:
+            model = table["model"]
+            sensor = SensorModel.from_dict(dict(model))
+            delay_s = float(table.get("delay_s", sensor.delay_s))
+            group = float(table.get("group_delay_s", sensor.group_delay_s))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ParamsError(f"[identified] table is incomplete or invalid ({exc}); re-run `tiltlog identify -o`") from None
+        if not (math.isfinite(delay_s) and math.isfinite(group)) or delay_s < 0 or group < 0:
+            raise ParamsError("[identified] delays must be finite and >= 0")
+        return cls(sensor=sensor, delay_s=delay_s, group_delay_s=group, figures=dict(table))
+
+
+@dataclass(frozen=True)
+class ParamSet:
+    """The contents of a params file.
+
+    Attributes
+    ----------
+    identified : Identified or None
+        The ``[identified]`` table.
+    methods : Mapping[str, Mapping[str, float]]
+        Per-method tables of :class:`~tiltlog.filters.FilterParams` fields (partial).
+    recommended : str or None
+        The method ``tune`` recommends.
+    source : str
+        The file it was read from.
+    """
+
+    identified: Identified | None = None
+    methods: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    recommended: str | None = None
+    source: str = ""
+
+    @classmethod
+    def from_tables(cls, tables: Mapping, source: str = "") -> "ParamSet":
+        """Build from the dict :func:`tiltlog.io.params.read_params` returns."""
+        known = {"identified", "recommended", *METHODS}
+        unknown = sorted(set(tables) - known)
+        if unknown:
+            raise ParamsError(f"{source or 'params'}: unknown table(s) {unknown}; expected [identified] or a method of {list(METHODS)}")
+        identified = Identified.from_table(tables["identified"]) if "identified" in tables else None
+        methods = {}
+        for name in METHODS:
+            if name in tables:
+                t = dict(tables[name])
+                bad = sorted(set(t) - _FILTER_FIELDS)
+                if bad:
+                    raise ParamsError(f"{source or 'params'}: [{name}] has unknown key(s) {bad}; expected some of {sorted(_FILTER_FIELDS)}")
+                FilterParams.from_dict(t)  # validate values now, with a clear message
+                methods[name] = t
+        rec = tables.get("recommended")
+        if rec is not None and rec not in METHODS:
+            raise ParamsError(f"{source or 'params'}: recommended = {rec!r} is not a method of {list(METHODS)}")
+        return cls(identified=identified, methods=methods, recommended=rec, source=source)
+
+    def to_tables(self) -> dict:
+        """The dict :func:`tiltlog.io.params.write_params` writes."""
+        out: dict = {}
+        if self.recommended is not None:
+            out["recommended"] = self.recommended
+        if self.identified is not None:
+            fig = {k: v for k, v in self.identified.figures.items() if isinstance(v, (int, float, str, bool))}
+            fig["delay_s"] = float(self.identified.delay_s)
+            fig["group_delay_s"] = float(self.identified.group_delay_s)
+            fig["model"] = self.identified.sensor.to_dict()
+            out["identified"] = fig
+        for name, table in self.methods.items():
+            out[name] = dict(table)
+        return out
+
+
+def resolve_params(
+    method: str,
+    log: Log,
+    identified: Identified | None,
+    paramset: ParamSet | None = None,
+    overrides: Mapping[str, float] | None = None,
+) -> FilterParams:
+    """The parameters ``method`` runs with on ``log``: defaults < params-file table < overrides.
+
+    The delay-only methods get the identified *group* delay in samples of the log's rate as their
+    ``delay_samples`` default; ``model`` uses the sensor model's pure delay itself.
+    """
+    delay = identified.group_delay_samples(log.sample_rate_hz) if identified is not None else None
+    sensor = identified.sensor if identified is not None else None
+    base = default_params(log, sensor, delay_samples=delay)
+    merged = base.to_dict()
+    if paramset is not None and method in paramset.methods:
+        merged.update(paramset.methods[method])
+    if overrides:
+        merged.update({k: v for k, v in overrides.items() if v is not None})
+    return FilterParams.from_dict(merged)

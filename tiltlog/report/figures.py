@@ -1,0 +1,190 @@
+"""The report's figures, in the spirit of the paper's Figs. 3, 4, 11-13, plus error over time.
+
+Each function takes a :class:`~tiltlog.analysis.LogAnalysis` (and an optional ``ax``), draws,
+and returns the figure; nothing here computes an estimate. Long logs are drawn as min/max
+envelopes (so peaks survive decimation) or zoomed where the interesting part is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["plot_delay", "plot_gyro_drift", "plot_comparison", "plot_errors", "envelope", "zoom_window"]
+
+#: Points per drawn line at most (min/max envelope beyond).
+MAX_POINTS = 4000
+
+_COLORS = {
+    "encoder": "black",
+    "tilt": "tab:red",
+    "gyro": "tab:orange",
+    "cf": "tab:olive",
+    "kf": "tab:pink",
+    "mkf": "tab:purple",
+    "paper": "tab:blue",
+    "horizon": "tab:cyan",
+    "model": "tab:green",
+}
+
+
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Decimate ``(t, y)`` to at most ``max_points`` keeping each bucket's min and max (in time order)."""
+    n = y.size
+    if n <= max_points:
+        return t, y
+    b = max(1, int(np.ceil(2 * n / max_points)))
+    m = n - n % b
+    yb = y[:m].reshape(-1, b)
+    tb = t[:m].reshape(-1, b)
+    imin = yb.argmin(axis=1)
+    imax = yb.argmax(axis=1)
+    rows = np.arange(yb.shape[0])
+    first = np.minimum(imin, imax)
+    second = np.maximum(imin, imax)
+    tt = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
+    yy = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return tt, yy
+
+
+def zoom_window(analysis, span_s: float | None = None) -> slice:
+    """A window of the log where the lag shows: centred on the fastest reference motion after warm-up."""
+    log = analysis.log
+    ref = log.encoder_deg if log.encoder_deg is not None else analysis.results["gyro"].estimate.theta_deg
+    fs = log.sample_rate_hz
+    gd = analysis.identified.group_delay_s if analysis.identified is not None else 0.5
+    if span_s is None:
+        span_s = float(np.clip(10 * gd, 4.0, 12.0))
+    span = int(span_s * fs)
+    n = log.n_samples
+    if n <= span:
+        return slice(0, n)
+    w = analysis.window
+    rate = np.abs(np.gradient(ref[w.start : w.stop])) if w.stop - w.start > 2 else np.abs(np.gradient(ref))
+    # Smooth the rate over ~1 s so one noisy sample does not decide.
+    k = max(1, int(fs))
+    smooth = np.convolve(rate, np.ones(k) / k, mode="same")
+    centre = w.start + int(np.argmax(smooth))
+    start = int(np.clip(centre - span // 2, 0, n - span))
+    return slice(start, start + span)
+
+
+def _line(ax, t, y, name, **kw):
+    tt, yy = envelope(t, y)
+    return ax.plot(tt, yy, label=name, color=_COLORS.get(name), lw=kw.pop("lw", 1.0), **kw)[0]
+
+
+def _new_fig(nrows: int = 1, height: float = 4.0, sharex: bool = True) -> tuple[Figure, list]:
+    fig = Figure(figsize=(10, height * nrows), constrained_layout=True)
+    axes = fig.subplots(nrows, 1, sharex=sharex, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def plot_delay(analysis, ax=None) -> Figure:
+    """Paper Fig. 3: encoder and raw tilt sensor, zoomed where the lag shows, the group delay annotated."""
+    log = analysis.log
+    fig, (ax,) = _new_fig() if ax is None else (ax.figure, [ax])
+    sl = zoom_window(analysis)
+    t = log.t_s[sl]
+    if log.encoder_deg is not None:
+        _line(ax, t, log.encoder_deg[sl], "encoder", lw=1.5)
+    else:
+        _line(ax, t, analysis.results["gyro"].estimate.theta_deg[sl], "gyro", lw=1.2)
+    _line(ax, t, log.tilt_deg[sl], "tilt", lw=1.2)
+    ident = analysis.identified
+    if ident is not None:
+        ax.set_title(
+            f"Tilt sensor vs reference: pure delay {1e3 * ident.delay_s:.0f} ms, "
+            f"group delay {1e3 * ident.group_delay_s:.0f} ms "
+            f"({ident.group_delay_samples(log.sample_rate_hz)} samples at {log.sample_rate_hz:g} Hz)"
+        )
+    else:
+        ax.set_title("Tilt sensor vs reference (delay not identified)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("angle [deg]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best")
+    return fig
+
+
+def plot_gyro_drift(analysis, ax=None) -> Figure:
+    """Paper Fig. 4: the integrated gyro drifts away from the reference over the whole log."""
+    log = analysis.log
+    fig, (ax,) = _new_fig() if ax is None else (ax.figure, [ax])
+    gyro = analysis.results["gyro"].estimate.theta_deg
+    if log.encoder_deg is not None:
+        _line(ax, log.t_s, log.encoder_deg, "encoder", lw=1.2)
+        _line(ax, log.t_s, gyro - log.encoder_deg, "gyro", lw=1.0, ls="--", alpha=0.8)
+        ax.lines[-1].set_label("integrated gyro - encoder (drift)")
+    _line(ax, log.t_s, gyro, "gyro", lw=1.0)
+    ax.lines[-1].set_label("integrated gyro")
+    ax.set_title("Integrated gyro (started from the tilt sensor): bias makes it drift")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("angle [deg]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best")
+    return fig
+
+
+def plot_comparison(analysis, methods=None, ax=None) -> Figure:
+    """Paper Figs. 11-13: encoder, tilt, integrated gyro and the estimates; whole log and a zoom."""
+    log = analysis.log
+    methods = list(methods) if methods is not None else _shown_methods(analysis)
+    if ax is None:
+        fig, axes = _new_fig(2, height=3.6, sharex=False)
+    else:
+        fig, axes = ax.figure, [ax]
+    views = [slice(0, log.n_samples), zoom_window(analysis)][: len(axes)]
+    titles = ["whole log", "zoom where the motion is fastest"]
+    for a, sl, title in zip(axes, views, titles):
+        t = log.t_s[sl]
+        if log.encoder_deg is not None:
+            _line(a, t, log.encoder_deg[sl], "encoder", lw=1.8)
+        _line(a, t, log.tilt_deg[sl], "tilt", lw=1.0)
+        gyro = analysis.results["gyro"].estimate.theta_deg[sl]
+        _line(a, t, gyro, "gyro", lw=0.8, alpha=0.7)
+        for m in methods:
+            _line(a, t, analysis.results[m].estimate.theta_deg[sl], m, lw=1.1)
+        a.set_title(title)
+        a.set_ylabel("angle [deg]")
+        a.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="best", ncol=3, fontsize="small")
+    return fig
+
+
+def plot_errors(analysis, methods=None, ax=None) -> Figure:
+    """Error against the encoder over time, one panel per method (own y scale), warm-up shaded."""
+    log = analysis.log
+    if log.encoder_deg is None:
+        raise ValueError("no encoder: error over time is unavailable")
+    if methods is None:
+        methods = [m for m in analysis.results if m != "gyro"]
+    methods = [m for m in methods if m in analysis.results]
+    fig, axes = _new_fig(len(methods), height=1.5)
+    for a, m in zip(axes, methods):
+        err = analysis.results[m].estimate.theta_deg - log.encoder_deg
+        _line(a, log.t_s, err, m, lw=0.8)
+        e = analysis.results[m].errors
+        a.text(
+            0.01, 0.95, f"{m}: RMS {e.rms_deg:.2f} deg, max {e.max_deg:.2f} deg", transform=a.transAxes,
+            va="top", fontsize="small", bbox={"facecolor": "white", "alpha": 0.7, "lw": 0},
+        )
+        a.axvspan(0, analysis.window.start_s, color="0.85", lw=0)
+        a.axhline(0, color="0.5", lw=0.5)
+        a.grid(True, alpha=0.3)
+        a.set_ylabel("deg")
+        lim = float(np.nanmax(np.abs(err[analysis.window.slice])))
+        if np.isfinite(lim) and lim > 0:
+            a.set_ylim(-1.15 * lim, 1.15 * lim)
+    axes[0].set_title("Error against the encoder, each panel its own scale (grey: warm-up, not evaluated)")
+    axes[-1].set_xlabel("time [s]")
+    return fig
+
+
+def _shown_methods(analysis) -> list[str]:
+    order = ["paper", "horizon", "model"]
+    shown = [m for m in order if m in analysis.results]
+    if analysis.recommended not in shown and analysis.recommended in analysis.results and analysis.recommended not in ("tilt", "gyro"):
+        shown.append(analysis.recommended)
+    return shown

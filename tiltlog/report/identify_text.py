@@ -1,0 +1,36 @@
+"""The human-readable table ``tiltlog identify`` prints, from ``Identification.to_dict()``."""
+
+from __future__ import annotations
+
+__all__ = ["format_identification"]
+
+
+def _g(d: dict, key: str, spec: str = ".4g", scale: float = 1.0, unit: str = "") -> str:
+    v = d.get(key)
+    if v is None:
+        return "-"
+    return f"{format(v * scale, spec)}{unit}"
+
+
+def format_identification(d: dict, label: str = "") -> str:
+    """Render the identification summary (pure vs group delay kept distinct)."""
+    model = d.get("model") or {}
+    params = ", ".join(f"{k} = {v:.4g}" for k, v in model.items() if k not in ("kind", "delay_s") and isinstance(v, (int, float)))
+    rows = [
+        ("log", label or "-"),
+        ("base rate", _g(d, "sample_rate_hz", ".6g", unit=" Hz")),
+        ("sensor model", f"{model.get('kind', '-').replace('_', ' ')}" + (f" ({params})" if params else "") + " + pure delay"),
+        ("pure delay", f"{_g(d, 'delay_s', '.1f', 1e3, ' ms')}  = N {d.get('delay_samples', '-')} samples"),
+        ("group delay (low freq.)", f"{_g(d, 'group_delay_s', '.1f', 1e3, ' ms')}  = {d.get('group_delay_samples', '-')} samples"),
+        ("tilt bandwidth (-3 dB)", _g(d, "bandwidth_hz", ".3g", unit=" Hz")),
+        ("gyro bias", _g(d, "gyro_bias_dps", "+.3f", unit=" deg/s")),
+        ("gyro saturation", _g(d, "gyro_saturation_fraction", ".2f", 100.0, " % of samples")),
+        ("quality", _g(d, "quality", ".3f")),
+    ]
+    if d.get("delay_reference"):
+        rows.insert(3, ("delay measured against", str(d["delay_reference"])))
+    width = max(len(k) for k, _ in rows)
+    lines = [f"{k:<{width}}  {v}" for k, v in rows]
+    for w in d.get("warnings", []) or []:
+        lines.append(f"warning: {w}")
+    return "\n".join(lines)

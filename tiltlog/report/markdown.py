@@ -1,0 +1,228 @@
+"""``report.md`` and ``metrics.json`` content from :class:`~tiltlog.analysis.LogAnalysis` objects.
+
+The error table follows the paper's Tables II-IV: RMS and maximal tilt error against the
+encoder, "before" (the raw tilt sensor) and "after" (each method), with the improvement ratio,
+plus the -3 dB bandwidth of each estimate (the paper's 0.16 Hz -> 6 Hz claim).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+from tiltlog.filters import METHODS
+
+__all__ = ["metrics_dict", "log_metrics", "render_markdown", "METHOD_TITLES"]
+
+METHOD_TITLES = {
+    "tilt": "raw tilt sensor (before)",
+    "gyro": "integrated gyro",
+    "cf": "complementary filter (eq. 34-35), still delayed",
+    "kf": "standard Kalman filter, delay ignored",
+    "mkf": "modified Kalman filter (eq. 30-33) on the raw tilt",
+    "paper": "paper's scheme: CF pre-filter + modified KF (Fig. 9)",
+    "horizon": "delayed-horizon Kalman filter + output predictor",
+    "model": "Kalman filter with the identified sensor lag + delay",
+}
+
+_PARAM_COLUMNS = [
+    ("delay_samples", "N", "d"),
+    ("beta_rad_s", "beta [rad/s]", ".3g"),
+    ("A1_deg2", "A1 [deg^2]", ".3g"),
+    ("A2_deg2", "A2 [deg^2]", ".3g"),
+    ("q_angle_deg2", "q_angle [deg^2]", ".3g"),
+    ("q_bias_dps2", "q_bias [(deg/s)^2]", ".3g"),
+]
+
+# Which parameters each method actually uses (the rest are shown as "-").
+_USES = {
+    "tilt": set(),
+    "gyro": set(),
+    "cf": {"delay_samples", "beta_rad_s"},
+    "kf": {"A1_deg2", "q_angle_deg2", "q_bias_dps2"},
+    "mkf": {"delay_samples", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2"},
+    "paper": {"delay_samples", "beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2"},
+    "horizon": {"delay_samples", "A1_deg2", "q_angle_deg2", "q_bias_dps2"},
+    "model": {"A1_deg2", "q_angle_deg2", "q_bias_dps2"},
+}
+
+
+def _f(x, spec=".3g", none="-") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "inf" if isinstance(x, float) and math.isinf(x) else none
+    return format(x, spec)
+
+
+def identify_dict(analysis) -> dict:
+    """The identification as ``identify --json`` prints it (or the params file's ``[identified]``)."""
+    if analysis.identification is not None:
+        return analysis.identification.to_dict()
+    if analysis.identified is not None:
+        d = {k: v for k, v in analysis.identified.figures.items() if k != "model"}
+        d["model"] = analysis.identified.sensor.to_dict()
+        d["from_params"] = analysis.paramset.source if analysis.paramset is not None else ""
+        return d
+    return {"error": analysis.identify_error}
+
+
+def log_metrics(analysis, label: str) -> dict:
+    """One entry of ``metrics.json``'s ``logs`` list."""
+    return {
+        "log": label,
+        "identify": identify_dict(analysis),
+        "window_s": [analysis.window.start_s, analysis.window.end_s],
+        "has_encoder": analysis.log.has_encoder,
+        "methods": {m: r.to_dict() for m, r in analysis.results.items()},
+        "recommended": analysis.recommended,
+        "recommended_reason": analysis.reason,
+    }
+
+
+def metrics_dict(analyses: Sequence, labels: Sequence[str]) -> dict:
+    """The whole ``metrics.json`` object."""
+    return {"logs": [log_metrics(a, lab) for a, lab in zip(analyses, labels)]}
+
+
+def _error_table(analysis) -> list[str]:
+    res = analysis.results
+    before = res["tilt"].errors if "tilt" in res else None
+    bw_before = res["tilt"].bandwidth if "tilt" in res else None
+    lines = [
+        "| method | RMS error [deg] | max error [deg] | RMS improvement | -3 dB bandwidth [Hz] |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for m in METHODS:
+        if m not in res:
+            continue
+        e, b = res[m].errors, res[m].bandwidth
+        ratio = "-" if before is None or m == "tilt" or e.rms_deg == 0 else f"{before.rms_deg / e.rms_deg:.1f}x"
+        bw = "-" if b is None or not math.isfinite(b.bandwidth_hz) else ((">= " if b.lower_bound else "") + f"{b.bandwidth_hz:.2g}")
+        name = f"**{m}**" if m == analysis.recommended else m
+        lines.append(f"| {name} — {METHOD_TITLES[m]} | {e.rms_deg:.3f} | {e.max_deg:.3f} | {ratio} | {bw} |")
+    if before is not None and analysis.recommended in res:
+        after = res[analysis.recommended]
+        lines += [
+            "",
+            f"Before → after (paper's framing, raw tilt → `{analysis.recommended}`): "
+            f"RMS {before.rms_deg:.2f}° → {after.errors.rms_deg:.2f}°, "
+            f"max {before.max_deg:.2f}° → {after.errors.max_deg:.2f}°; "
+            f"bandwidth {_bw(bw_before)} Hz → {_bw(after.bandwidth)} Hz.",
+        ]
+    return lines
+
+
+def _bw(b) -> str:
+    if b is None or not math.isfinite(b.bandwidth_hz):
+        return "n/a"
+    return (">= " if b.lower_bound else "") + f"{b.bandwidth_hz:.2g}"
+
+
+def _param_table(analysis) -> list[str]:
+    head = "| method | " + " | ".join(c[1] for c in _PARAM_COLUMNS) + " |"
+    lines = [head, "|---|" + "---:|" * len(_PARAM_COLUMNS)]
+    for m, r in analysis.results.items():
+        p = r.params.to_dict()
+        cells = [(_f(p[k], spec) if k in _USES[m] else "-") for k, _, spec in _PARAM_COLUMNS]
+        if m == "model" and analysis.identified is not None:
+            cells[0] = f"model ({analysis.identified.delay_samples(analysis.log.sample_rate_hz)} pure)"
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+        if m in analysis.defaults:
+            d = analysis.defaults[m].to_dict()
+            cells = [(_f(d[k], spec) if k in _USES[m] else "-") for k, _, spec in _PARAM_COLUMNS]
+            lines.append(f"| {m} (defaults, for comparison) | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _loaded(analysis) -> list[str]:
+    log = analysis.log
+    lines = [
+        f"- base rate {log.sample_rate_hz:g} Hz, {log.n_samples} samples, {log.duration_s:.1f} s; "
+        f"time source: {log.time_source or '-'}",
+    ]
+    for name, c in log.channels.items():
+        upd = f", updates at {c.update_rate_hz:.3g} Hz" if math.isfinite(c.update_rate_hz) and c.held_fraction > 0.01 else ""
+        lines.append(f"- `{name}` from {c.source or '-'} [{c.unit or '-'}]: {c.rate_hz:.4g} Hz{upd}, range {c.min:.1f} .. {c.max:.1f}")
+    if log.gyro_saturation_fraction > 0:
+        lines.append(f"- gyro saturated on {100 * log.gyro_saturation_fraction:.2f}% of samples (±{log.gyro_saturation_dps:.1f} °/s)")
+    if log.warnings:
+        lines.append("- warnings:")
+        lines += [f"  - {w}" for w in log.warnings]
+    if not log.has_encoder:
+        lines.append("- **no encoder in this log: the error tables are unavailable**; identification used the gyro")
+    lines.append(
+        f"- evaluation window: {analysis.window.start_s:.2f} s to {analysis.window.end_s:.2f} s "
+        f"(the first {analysis.window.start_s:.2f} s are filter warm-up), the same for every method"
+    )
+    return lines
+
+
+def _identification(analysis) -> list[str]:
+    if analysis.identified is None:
+        return [f"Not identified: {analysis.identify_error}. The `model` method is unavailable."]
+    ident = analysis.identified
+    fs = analysis.log.sample_rate_hz
+    sm = ident.sensor
+    params = ", ".join(f"{k} = {v:.4g}" for k, v in sm.params().items())
+    src = f" (from {analysis.paramset.source})" if analysis.identification is None and analysis.paramset else ""
+    lines = [
+        f"| quantity | value |",
+        "|---|---|",
+        f"| sensor model{src} | {sm.kind.replace('_', ' ')}{' (' + params + ')' if params else ''} + pure delay |",
+        f"| pure delay | {1e3 * ident.delay_s:.1f} ms = {ident.delay_samples(fs)} samples |",
+        f"| group delay at low frequency | {1e3 * ident.group_delay_s:.1f} ms = {ident.group_delay_samples(fs)} samples (what the delay-only filters compensate) |",
+        f"| -3 dB bandwidth of the tilt sensor | {sm.bandwidth_hz:.3g} Hz |",
+    ]
+    d = identify_dict(analysis)
+    if "gyro_bias_dps" in d and d["gyro_bias_dps"] is not None:
+        lines.append(f"| gyro bias | {d['gyro_bias_dps']:+.3f} °/s |")
+    if "quality" in d and d["quality"] is not None:
+        lines.append(f"| fit quality | {d['quality']:.3f} |")
+    for w in d.get("warnings", []) or []:
+        lines.append(f"\n> warning: {w}")
+    return lines
+
+
+def _figure_links(figs: Mapping[str, str]) -> list[str]:
+    titles = {
+        "delay": "Delay: tilt sensor vs encoder (paper Fig. 3)",
+        "gyro_drift": "Gyro drift (paper Fig. 4)",
+        "bode": "Frequency characteristic of the tilt sensor, Bode fit (paper Fig. 8)",
+        "comparison": "Encoder, tilt, integrated gyro and estimates (paper Figs. 11-13)",
+        "errors": "Error over time per method",
+    }
+    out = []
+    for key, rel in figs.items():
+        out += [f"**{titles.get(key, key)}**", "", f"![{titles.get(key, key)}]({rel})", ""]
+    return out
+
+
+def render_markdown(analyses: Sequence, labels: Sequence[str], figures: Sequence[Mapping[str, str]]) -> str:
+    """The whole ``report.md``."""
+    out = ["# tiltlog report", ""]
+    if len(analyses) > 1:
+        out += ["## Summary across logs", "",
+                "| log | recommended | RMS before → after [deg] | max before → after [deg] | bandwidth before → after [Hz] |",
+                "|---|---|---:|---:|---:|"]
+        for a, lab in zip(analyses, labels):
+            r = a.results
+            if a.log.has_encoder and "tilt" in r and a.recommended in r:
+                b, f = r["tilt"], r[a.recommended]
+                out.append(
+                    f"| {lab} | {a.recommended} | {b.errors.rms_deg:.2f} → {f.errors.rms_deg:.2f} | "
+                    f"{b.errors.max_deg:.2f} → {f.errors.max_deg:.2f} | {_bw(b.bandwidth)} → {_bw(f.bandwidth)} |"
+                )
+            else:
+                out.append(f"| {lab} | {a.recommended} | n/a (no encoder) | n/a | n/a |")
+        out.append("")
+    for a, lab, figs in zip(analyses, labels, figures):
+        out += [f"## {lab}", "", "### What was loaded", "", *_loaded(a), "",
+                "### Identification", "", *_identification(a), ""]
+        out += ["### Parameters used", "", *_param_table(a), ""]
+        out += ["### Errors against the encoder (the paper's Tables II-IV)", ""]
+        if a.log.has_encoder:
+            out += _error_table(a)
+        else:
+            out.append("Unavailable: the log has no encoder to measure against.")
+        out += ["", f"### Recommendation: `{a.recommended}`", "", f"Because: {a.reason}.", ""]
+        out += ["### Figures", "", *_figure_links(figs)]
+    return "\n".join(out).rstrip() + "\n"

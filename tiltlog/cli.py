@@ -340,6 +340,49 @@ def check(log_paths, expected_path, update) -> None:
         raise SystemExit(1)
 
 
+# ---------------------------------------------------------------------------------------------- tune
+@cli.command()
+@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@log_options
+@click.option("--methods", "methods", default=None,
+              help="Comma-separated methods to tune (default: cf, kf, mkf, paper, horizon, model).")
+@click.option("--validate", "validate_paths", multiple=True, type=click.Path(dir_okay=False),
+              help="Another log of the same rig to measure the tuned parameters on (held out). Repeatable.")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
+              help="Take [identified] from this params.toml instead of identifying LOG.")
+@click.option("-o", "--output", "out_path", required=True, type=click.Path(dir_okay=False),
+              help="params.toml to write ([identified], one table per method, recommended).")
+@click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
+              help="Seconds of warm-up left out of the errors.")
+@click.option("--json", "as_json", is_flag=True, help="Print the tuning table as JSON.")
+def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_json, load) -> None:
+    """Tune each method's parameters on LOG against its encoder; recommend the best held-out one."""
+    from tiltlog.io.params import write_params
+    from tiltlog.paramset import Identified
+    from tiltlog.report.tune_text import format_tuning, tuning_dict
+    from tiltlog.sysid.identify import identify as run_identify
+    from tiltlog.tune import SEARCH_SPACE, tune as run_tune
+
+    names = tuple(SEARCH_SPACE) if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
+    paramset = _read_paramset(params_path)
+    log = load(log_path)
+    if log.encoder_deg is None:
+        raise TiltlogError(f"{log_path}: tuning needs an encoder in the log to measure errors against")
+    validate = [load(p) for p in validate_paths]
+    if paramset is not None and paramset.identified is not None:
+        identified = paramset.identified
+    else:
+        _progress(f"identifying {log_path}")
+        identified = Identified.from_identification(run_identify(log))
+    result = run_tune(log, identified, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
+    write_params(out_path, result.paramset().to_tables())
+    if as_json:
+        _print_json(tuning_dict(result, log_path, list(validate_paths)))
+    else:
+        click.echo(format_tuning(result, log_path, list(validate_paths)))
+        click.echo(f"wrote {out_path}")
+
+
 # ---------------------------------------------------------------------------------------------- simulate
 def _simulate_options(func):
     import dataclasses

@@ -1,0 +1,329 @@
+"""Put raw channels, each on its own clock, onto one uniform time grid (a :class:`Log`).
+
+Rules
+-----
+* **Own rate** of a channel: 1 / the mean of its typical steps (those within 25 % of
+  the median step: gaps and bursts excluded). For regular sampling this is
+  1 / median step; it stays exact when timestamps are quantised (epoch seconds
+  as float64 have a 0.24 us resolution) or jittered.
+* **Grid**: the gyro's own rate unless ``rate_hz`` is given, over
+  the time span where tilt, gyro and (if present) encoder all have data; ``t_s`` from 0.
+  A rate within 1 ppm of an integer is snapped to it (500.0, not 499.99999999999994).
+* **Tilt**: zero-order hold of its latest sample (a sensor holds its output).
+  **Gyro, encoder, truth**: linear interpolation (``numpy.interp``).
+* **tilt_new**: True at the grid samples where a new tilt value arrived. On the
+  tilt channel's own samples a value that differs from the previous one is new. A
+  value equal to the previous one is a held repeat, *unless* the value has stayed
+  the same for longer than the channel's typical update period -- then it is a
+  genuine new reading that happens to be equal (a pendulum at rest, a quantised
+  sensor). The update period ``T_u`` comes from the densest ~1 s window of value
+  changes (a held value cannot change without an update, so no window has more
+  changes than updates, and while the rig moves every update changes the value);
+  ``T_max`` is ``T_u`` rounded up to whole own steps. A
+  channel with ``T_u`` <= 1.1 own steps updates at its own rate and every sample
+  is new; otherwise, within a run of equal values, samples at ``T_max``,
+  ``T_max + T_u``, ``T_max + 2 T_u``... after the last change are new (so a rest
+  keeps the sensor's rhythm, never flagging a sample before its real update could
+  have come). A grid sample is new when any new tilt sample arrived since the
+  previous grid sample.
+* **Cleaning** (each with a warning): non-finite samples dropped; duplicate
+  timestamps (later sample dropped) and a few isolated backward samples dropped
+  (see :mod:`tiltlog.io.clean`); gaps (> ``gap_steps`` x the channel's median
+  step) reported; gyro saturation (see :func:`gyro_saturation`) reported.
+* **Too short**: fewer than :data:`MIN_SAMPLES` grid samples or less than
+  :data:`MIN_DURATION_S` -> :class:`~tiltlog.errors.LogTooShort`.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from tiltlog.errors import ChannelNotFound, LogTooShort
+from tiltlog.io.clean import monotonic_keep
+from tiltlog.log import ChannelInfo, Gap, Log, RawChannel
+
+__all__ = ["align_channels", "gyro_saturation", "new_samples", "MIN_SAMPLES", "MIN_DURATION_S"]
+
+MIN_SAMPLES = 50
+MIN_DURATION_S = 2.0
+REQUIRED = ("tilt", "gyro")
+#: Minimum level (deg/s) a plateau must reach to count as gyro saturation.
+MIN_SATURATION_DPS = 10.0
+
+
+def _rate_from_step(step_s: float) -> float:
+    rate = 1.0 / step_s
+    near = round(rate)
+    return float(near) if near > 0 and abs(rate - near) <= 1e-6 * rate else rate
+
+
+def new_samples(t_s: np.ndarray, values: np.ndarray, own_step_s: float | None = None) -> tuple[np.ndarray, float]:
+    """Which of a channel's own samples are new readings (not held repeats).
+
+    Parameters
+    ----------
+    t_s : numpy.ndarray
+        Strictly increasing timestamps in seconds, shape (n,).
+    values : numpy.ndarray
+        Shape (n,).
+    own_step_s : float, optional
+        The channel's median step, if already known.
+
+    Returns
+    -------
+    new : numpy.ndarray of bool
+        Shape (n,); the first sample is always new.
+    update_period_s : float
+        The typical update period ``T_u`` (see the module docstring).
+    """
+    n = t_s.shape[0]
+    changed = np.ones(n, dtype=bool)
+    np.not_equal(values[1:], values[:-1], out=changed[1:])
+    if own_step_s is None:
+        own_step_s = float(np.median(np.diff(t_s))) if n > 1 else 1.0
+    if changed.all():
+        return changed, own_step_s
+    period, longest = _update_period(t_s, changed, own_step_s)
+    if period <= 1.1 * own_step_s:  # the channel updates at its own rate: every sample is a reading
+        return np.ones(n, dtype=bool), own_step_s
+    change_t = t_s[changed]
+    run = np.cumsum(changed) - 1
+    since = t_s - change_t[run]
+    k = np.where(since >= longest - 1e-9 * longest, np.floor((since - longest) / period + 1e-9) + 1, 0)
+    new = changed.copy()
+    new[1:] |= k[1:] != k[:-1]
+    return new, period
+
+
+def _update_period(t_s: np.ndarray, changed: np.ndarray, own_step_s: float) -> tuple[float, float]:
+    """The sensor's update period ``T_u`` and the longest gap ``T_max`` one update can leave.
+
+    A held value cannot change without an update, so the number of value changes in any
+    stretch of time is at most the number of updates: the densest ~1 s window of changes
+    (while the rig moves, every update changes the value) gives the update rate. ``T_max``
+    is ``T_u`` rounded up to whole own steps (75 Hz updates read at 100 Hz leave gaps of
+    one or two polls). Both are at least one own step.
+    """
+    n = t_s.size
+    w = int(max(20, round(1.0 / own_step_s)))
+    if n < w:
+        span = float(t_s[-1] - t_s[0]) + own_step_s if n > 1 else own_step_s
+        rate = max(int(changed.sum()), 1) / span
+    else:
+        m = n // w
+        counts = changed[: m * w].reshape(m, w).sum(axis=1)
+        if m > 1:  # the same windows shifted by half, so a burst of motion is not split
+            h = w // 2
+            m2 = (n - h) // w
+            counts = np.concatenate([counts, changed[h : h + m2 * w].reshape(m2, w).sum(axis=1)])
+        rate = max(int(counts.max()), 1) / (w * own_step_s)
+    period = max(1.0 / rate, own_step_s)
+    longest = max(np.ceil(period / own_step_s - 1e-6) * own_step_s, own_step_s)
+    return float(period), float(longest)
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start indices and lengths of the runs of True in ``mask``."""
+    padded = np.concatenate(([False], mask, [False])).astype(np.int8)
+    d = np.diff(padded)
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return starts, stops - starts
+
+
+def gyro_saturation(values_dps: np.ndarray, min_run: int = 3) -> tuple[float, float | None]:
+    """Detect clipping of a gyro: plateaus at its extreme values.
+
+    For each sign, the samples equal (to 1e-9 relative) to the extreme value are
+    found; they count as saturated when they come in runs of at least ``min_run``
+    consecutive samples, the extreme is at least :data:`MIN_SATURATION_DPS`, and
+    there are at least two such runs or one of at least 10 samples (a smooth
+    unclipped peak reaches its exact maximum once, briefly; a rail is hit again
+    and again, or held).
+
+    Returns
+    -------
+    fraction : float
+        Fraction of samples on a plateau (both signs).
+    level_dps : float or None
+        The larger plateau level in magnitude, or None when none was found.
+    """
+    v = np.asarray(values_dps, dtype=float)
+    if v.size == 0:
+        return 0.0, None
+    total, level = 0, None
+    for sign in (1.0, -1.0):
+        x = sign * v
+        top = float(x.max())
+        if top < MIN_SATURATION_DPS:
+            continue
+        starts, lengths = _runs(x >= top - 1e-9 * max(1.0, top))
+        lengths = lengths[lengths >= min_run]
+        if lengths.size >= 2 or (lengths.size == 1 and lengths[0] >= 10):
+            total += int(lengths.sum())
+            level = top if level is None else max(level, top)
+    return total / v.size, level
+
+
+def _clean(ch: RawChannel, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(ch.t_s, dtype=np.float64)
+    v = np.asarray(ch.values, dtype=np.float64)
+    if t.shape != v.shape or t.ndim != 1:
+        raise ValueError(f"channel {ch.name}: t_s and values must be 1-D of the same length")
+    ok = np.isfinite(t) & np.isfinite(v)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        warnings.append(f"{ch.name}: {bad.size} non-finite (NaN) sample(s) dropped, first at t = {t[bad[0]]:.6g} s")
+        t, v = t[ok], v[ok]
+    keep, msgs = monotonic_keep(t, lambda i: f"sample {i} (t = {t[i]:.9g} s)", f"channel {ch.name}")
+    warnings += msgs
+    if keep is not None:
+        t, v = t[keep], v[keep]
+    if t.size < 2:
+        raise LogTooShort(f"channel {ch.name} has {t.size} usable sample(s); at least {MIN_SAMPLES} are needed")
+    return t, v
+
+
+def _info(ch: RawChannel, t: np.ndarray, v: np.ndarray) -> tuple[ChannelInfo, np.ndarray, float]:
+    """The channel's facts, its new-sample flags and its median step."""
+    d = np.diff(t)
+    step = float(np.median(d))
+    typical = d[np.abs(d - step) <= 0.25 * step]
+    rate = _rate_from_step(float(typical.mean()) if typical.size else step)
+    if ch.name == "tilt":
+        new, period = new_samples(t, v, step)
+        held = float(np.count_nonzero(v[1:] == v[:-1])) / v.size
+    else:
+        new = None
+        changed = np.concatenate(([True], v[1:] != v[:-1]))
+        held = float(v.size - np.count_nonzero(changed)) / v.size
+        period = _update_period(t, changed, step)[0] if held else step
+    info = ChannelInfo(
+        name=ch.name, source=ch.source, unit=ch.unit, rate_hz=rate, n_samples=int(v.size),
+        held_fraction=held, update_rate_hz=rate if held == 0.0 else 1.0 / period,
+        jitter_s=float(1.4826 * np.median(np.abs(d - step))), min=float(v.min()), max=float(v.max()),
+    )
+    return info, new, step
+
+
+def _gaps(name: str, t_rel: np.ndarray, step: float, gap_steps: float, warnings: list[str]) -> list[Gap]:
+    limit = gap_steps * step
+    idx = np.flatnonzero(np.diff(t_rel) > limit)
+    gaps = [Gap(name, float(t_rel[i]), float(t_rel[i + 1])) for i in idx]
+    if gaps:
+        longest = max(gaps, key=lambda g: g.duration_s)
+        how = "held" if name == "tilt" else "interpolated"
+        warnings.append(
+            f"{name}: {len(gaps)} gap(s) longer than {gap_steps:g} steps ({limit:.3g} s), longest "
+            f"{longest.duration_s:.3g} s at t = {longest.start_s:.3f} s; values {how} across them"
+        )
+    return gaps
+
+
+def _on_grid(t_rel: np.ndarray, k: np.ndarray, rate: float) -> bool:
+    """True when the channel's samples are the grid's points ``k / rate`` (to a millionth of a step)."""
+    n = k.shape[0]
+    if t_rel.shape[0] < n or abs(t_rel[0]) > 1e-6 / rate:
+        return False
+    x = t_rel[:n] * rate
+    x -= k
+    return bool(np.abs(x, out=x).max() < 1e-6)
+
+
+def align_channels(
+    raw: Mapping[str, RawChannel],
+    *,
+    rate_hz: float | None = None,
+    source: str = "",
+    time_source: str = "",
+    gap_steps: float = 5.0,
+    warnings: Sequence[str] = (),
+) -> Log:
+    """Align raw channels onto one uniform grid (see the module docstring for the rules).
+
+    Parameters
+    ----------
+    raw : Mapping of str to RawChannel
+        Must hold ``tilt`` and ``gyro``; ``encoder`` and ``truth`` are optional.
+    rate_hz : float, optional
+        Base rate of the grid; default the gyro's own rate.
+    source, time_source : str
+        Copied into the Log.
+    gap_steps : float
+        A step longer than this many median steps of a channel is a gap.
+    warnings : sequence of str
+        Warnings from the reader, kept first in ``Log.warnings``.
+
+    Returns
+    -------
+    Log
+
+    Raises
+    ------
+    ChannelNotFound
+        tilt or gyro missing (the message lists the channels there are).
+    LogTooShort
+        Fewer than 50 grid samples, less than 2 s, or channels not overlapping.
+    LogFormatError
+        Time going backwards in a channel beyond a few isolated samples.
+    """
+    missing = [c for c in REQUIRED if c not in raw]
+    if missing:
+        have = ", ".join(sorted(raw)) or "none"
+        raise ChannelNotFound(f"{source + ': ' if source else ''}required channel(s) {', '.join(missing)} "
+                              f"missing; channels found: {have}")
+    if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz must be a positive number, not {rate_hz!r}")
+    out_warnings = list(warnings)
+    data = {name: _clean(ch, out_warnings) for name, ch in raw.items() if ch is not None}
+    facts = {name: _info(raw[name], t, v) for name, (t, v) in data.items()}
+    infos = {name: f[0] for name, f in facts.items()}
+    spanning = [c for c in ("tilt", "gyro", "encoder") if c in data]
+    start = max(float(data[c][0][0]) for c in spanning)
+    end = min(float(data[c][0][-1]) for c in spanning)
+    rate = float(rate_hz) if rate_hz is not None else infos["gyro"].rate_hz
+    if end <= start:
+        raise LogTooShort(f"{source + ': ' if source else ''}the channels {', '.join(spanning)} do not overlap in time")
+    n = int(np.floor((end - start) * rate + 0.01)) + 1  # 1 % of a step: timestamp quantisation
+    if n < MIN_SAMPLES or n / rate < MIN_DURATION_S:
+        raise LogTooShort(f"{source + ': ' if source else ''}log too short: {n} samples, {n / rate:.3g} s where "
+                          f"tilt, gyro{' and encoder' if 'encoder' in data else ''} overlap; at least "
+                          f"{MIN_SAMPLES} samples and {MIN_DURATION_S:g} s are needed")
+    k = np.arange(n, dtype=np.float64)
+    grid = k / rate
+    rel = {c: (t - start, v) for c, (t, v) in data.items()}
+    gaps: list[Gap] = []
+    for c, (t, _) in rel.items():
+        gaps += _gaps(c, t, facts[c][2], gap_steps, out_warnings)
+
+    t_tilt, v_tilt = rel["tilt"]
+    first = int(np.searchsorted(t_tilt, 1e-6 / rate, side="right")) - 1
+    if _on_grid(t_tilt[max(first, 0):], k, rate):
+        idx = np.arange(max(first, 0), max(first, 0) + n)
+    else:
+        idx = np.maximum(np.searchsorted(t_tilt, grid + 1e-6 / rate, side="right") - 1, 0)
+    cnew = np.cumsum(facts["tilt"][1])
+    tilt_new = np.empty(n, dtype=bool)
+    tilt_new[0] = True
+    tilt_new[1:] = cnew[idx[1:]] > cnew[idx[:-1]]
+
+    def interp(c: str) -> np.ndarray | None:
+        if c not in rel:
+            return None
+        t, v = rel[c]
+        i0 = int(np.searchsorted(t, -1e-6 / rate))
+        if _on_grid(t[i0:], k, rate):
+            return v[i0 : i0 + n].copy()
+        return np.interp(grid, t, v)
+
+    frac, level = gyro_saturation(data["gyro"][1])
+    if level is not None:
+        out_warnings.append(f"gyro: saturates at about {level:.4g} deg/s; {100 * frac:.2g} % of its samples are "
+                            "on the plateau (rates beyond it are lost)")
+    return Log(
+        t_s=grid, tilt_deg=v_tilt[idx], gyro_dps=interp("gyro"), encoder_deg=interp("encoder"),
+        truth_deg=interp("truth"), tilt_new=tilt_new, sample_rate_hz=rate, source=source,
+        time_source=time_source, channels=infos, gaps=tuple(gaps), gyro_saturation_fraction=frac,
+        gyro_saturation_dps=level, warnings=tuple(out_warnings),
+    )

@@ -1,0 +1,347 @@
+"""CSV reader: one column per channel, each channel on its own timestamps.
+
+Format accepted
+---------------
+* Optional ``#`` comment lines (anywhere), blank lines ignored.
+* One header line, then data rows. Delimiter sniffed from the header: ``,``, ``;`` or tab.
+* A time column (``t``, ``time``, ``timestamp``, optionally with a unit suffix:
+  ``time_s``, ``time_ms``, ``t_us``, ``timestamp_ns``) and channel columns
+  (see :mod:`tiltlog.io.spec`).
+* Sparse multi-rate files: a channel's samples are the rows where its cell is
+  non-empty, so a 1 kHz encoder, a 500 Hz gyro and a 75 Hz tilt sensor can share
+  one file with empty cells.
+* Time unit: from ``--unit time=``, else the name suffix, else inferred from the
+  median time step (:func:`infer_time_unit`, with a warning).
+* A 32-bit microsecond counter that wraps (2**32 us, ~71.6 min) is unwrapped, with a warning.
+* Empty cells mean "no sample at this time"; cells saying ``nan`` / ``inf`` are
+  dropped with a warning (a NaN block).
+* A truncated last line (fewer fields than the header, as left by a crash) is
+  dropped with a warning naming the line; pandas' C engine would silently fill it with NaN.
+"""
+
+from __future__ import annotations
+
+import csv as _csv
+import math
+import mmap
+import os
+import re
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from tiltlog.errors import ChannelNotFound, LogFormatError
+from tiltlog.io.clean import monotonic_keep
+from tiltlog.io.spec import ChannelSpec, discover_columns, to_internal
+from tiltlog.log import RawChannel
+
+__all__ = ["read_csv_channels", "infer_time_unit", "sniff_csv", "US_WRAP"]
+
+#: Period of a wrapping 32-bit microsecond counter, in microseconds.
+US_WRAP = 2**32
+_HEAD_BYTES = 1 << 16
+_TIME_DIVISOR = {"s": 1, "ms": 1_000, "us": 1_000_000, "ns": 1_000_000_000}
+
+
+def _is_data(line: str) -> bool:
+    s = line.strip()
+    return bool(s) and not s.startswith("#")
+
+
+def sniff_csv(path: str | os.PathLike) -> tuple[str, list[str], int, int, bool]:
+    """Find the delimiter, the column names, the header's line number (1-based), the
+    byte offset where the header line ends, and whether cells start with spaces.
+
+    Raises
+    ------
+    LogFormatError
+        Empty file, binary data, or no header line.
+    """
+    with open(path, "rb") as f:
+        head = f.read(_HEAD_BYTES)
+    if not head.strip():
+        raise LogFormatError(f"{path}: empty file")
+    if b"\x00" in head:
+        raise LogFormatError(f"{path}: binary data, not a CSV / text log (and not an MCAP: no MCAP magic)")
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 4:  # not just a multi-byte character cut at the end of the block
+            raise LogFormatError(f"{path}: not a text log (invalid UTF-8 at byte {exc.start})") from None
+        text = head[: exc.start].decode("utf-8")
+    lines = text.splitlines()
+    header_idx = next((i for i, line in enumerate(lines) if _is_data(line)), None)
+    if header_idx is None:
+        raise LogFormatError(f"{path}: no header line (only comments or blank lines)")
+    header = lines[header_idx]
+    nxt = next((line for line in lines[header_idx + 1 :] if _is_data(line)), "")
+    best, best_count = ",", 0
+    for delim in (",", ";", "\t"):
+        c = header.count(delim)
+        if c > best_count and (not nxt or nxt.count(delim) == c):
+            best, best_count = delim, c
+    if best_count == 0:
+        for delim in (",", ";", "\t"):
+            if header.count(delim) > best_count:
+                best, best_count = delim, header.count(delim)
+    names = next(_csv.reader([header], delimiter=best, skipinitialspace=True))
+    header_end = len("".join(lines[: header_idx + 1]).encode()) + header_idx + 1
+    spaced = (best + " ") in header or (best + " ") in nxt
+    return best, [n.strip() for n in names], header_idx + 1, header_end, spaced
+
+
+def infer_time_unit(t: np.ndarray) -> tuple[str, float]:
+    """Guess the unit of a time column from its median step.
+
+    The unit chosen is the one of s, ms, us, ns that makes the sample rate
+    closest (in decades) to 200 Hz -- rigs like ours log between ~10 Hz and ~10 kHz.
+    E.g. a median step of 0.002 -> s (500 Hz), 1 -> ms (1 kHz), 2000 -> us,
+    2e6 -> ns.
+
+    Returns
+    -------
+    unit : str
+    median_step : float
+        In the column's own unit.
+    """
+    d = np.diff(t[: 200_001].astype(np.float64))
+    d = d[d > 0]
+    if d.size == 0:
+        return "s", float("nan")
+    step = float(np.median(d))
+    best = min(_TIME_DIVISOR, key=lambda u: abs(math.log10(_TIME_DIVISOR[u] / step) - math.log10(200.0)))
+    return best, step
+
+
+class _Lines:
+    """Maps a data-row index to its 1-based line number in the file (built lazily, on error paths)."""
+
+    def __init__(self, path, header_line: int):
+        self.path, self.header_line, self._map = path, header_line, None
+
+    def __call__(self, row: int) -> str:
+        if self._map is None:
+            nums = []
+            with open(self.path, encoding="utf-8", errors="replace") as f:
+                for num, line in enumerate(f, start=1):
+                    if num > self.header_line and _is_data(line):
+                        nums.append(num)
+            self._map = np.asarray(nums, dtype=np.int64)
+        return f"line {int(self._map[row])}" if 0 <= row < self._map.shape[0] else f"data row {row + 1}"
+
+
+def _last_line(path) -> tuple[str, bool]:
+    """The last data line of the file and whether the file ends with a newline."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        f.seek(max(0, size - _HEAD_BYTES))
+        tail = f.read()
+    lines = tail.decode("utf-8", errors="replace").splitlines()
+    last = next((line for line in reversed(lines) if _is_data(line)), "")
+    return last, tail.endswith((b"\n", b"\r"))
+
+
+def _scan(path, needle: bytes, start: int = 0) -> bool:
+    """True when ``needle`` occurs in the file at or after byte ``start`` (memchr-fast, via mmap)."""
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        return mm.find(needle, start) != -1
+
+
+def _has_nan_tokens(path, start: int) -> bool:
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        return _NAN_RE.search(mm, start) is not None
+
+
+def _read_frame(path, delim: str, header_line: int, header_end: int, spaced: bool, **extra) -> pd.DataFrame:
+    """Parse with the C engine, adding only the options this file needs (each costs parse time)."""
+    opts = dict(sep=delim, header=0, engine="c", skiprows=header_line - 1)
+    if _scan(path, b"#", header_end):
+        opts["comment"] = "#"
+    if spaced:
+        opts["skipinitialspace"] = True
+    opts.update(extra)
+    try:
+        return pd.read_csv(path, **opts)
+    except pd.errors.EmptyDataError:
+        raise LogFormatError(f"{path}: empty file (no header line)") from None
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start} of a block)") from None
+    except (pd.errors.ParserError, ValueError) as exc:
+        raise LogFormatError(f"{path}: malformed CSV: {exc}".replace("\n", " ").strip()) from None
+
+
+_NAN_TOKENS = ("nan", "-nan", "+nan", "na", "n/a", "null", "none", "inf", "-inf", "+inf")
+_NAN_RE = re.compile(rb"[nN][aA]|[iI][nN][fF]|null|NULL|None")
+
+
+def _numeric(path, frame: pd.DataFrame, col: int, where: Callable[[int], str],
+             last_soft: bool) -> tuple[np.ndarray, np.ndarray | None, bool]:
+    """Column as float64; raise on text, naming the line and column.
+
+    Empty cells become NaN silently (no sample at this time, as in a sparse
+    multi-rate file); cells that *say* NaN / inf are a sensor or logger failure and
+    are reported. Returns ``(values, explicit_nan_mask or None, drop_last_row)``.
+    """
+    s = frame.iloc[:, col]
+    name = str(frame.columns[col])
+    if s.dtype == np.float64:
+        v = s.to_numpy()
+        inf = np.isinf(v)
+        return v, (inf if inf.any() else None), False
+    if pd.api.types.is_numeric_dtype(s.dtype) and not pd.api.types.is_bool_dtype(s.dtype):
+        v = s.to_numpy(dtype=np.float64, na_value=np.nan)
+        inf = np.isinf(v)
+        return v, (inf if inf.any() else None), False
+    tok = s.astype("str").str.strip().str.lower().isin(_NAN_TOKENS).to_numpy() & s.notna().to_numpy()
+    num = pd.to_numeric(s.where(~tok), errors="coerce")
+    v = num.to_numpy(dtype=np.float64, na_value=np.nan)
+    bad = np.flatnonzero(np.isnan(v) & s.notna().to_numpy() & ~tok)
+    explicit = tok | np.isinf(v)
+    if bad.size == 0:
+        return v, explicit, False
+    if last_soft and bad.size == 1 and int(bad[0]) == len(s) - 1:
+        return v, explicit, True
+    i = int(bad[0])
+    raise LogFormatError(
+        f"{path}: {where(i)}, column {name!r}: {str(s.iloc[i])!r} is not a number"
+        + (f" ({bad.size} such cells in this column)" if bad.size > 1 else "")
+    )
+
+
+def _time_seconds(raw: np.ndarray, unit: str) -> np.ndarray:
+    div = _TIME_DIVISOR[unit]
+    if raw.dtype.kind in "iu":
+        if raw.size and int(np.abs(raw).max()) > 2**53:
+            raw = raw - raw[0]  # keep integer precision; absolute origin is not needed downstream
+        return raw.astype(np.float64) / div if div != 1 else raw.astype(np.float64)
+    return raw / div if div != 1 else raw.astype(np.float64, copy=False)
+
+
+def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) -> tuple[dict[str, RawChannel], str, list[str]]:
+    """Read a CSV log into one :class:`RawChannel` per channel found.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file (never modified).
+    spec : ChannelSpec, optional
+        ``--map`` / ``--unit`` choices; defaults find the columns by name.
+
+    Returns
+    -------
+    channels : dict of str to RawChannel
+        Values in internal units (deg, deg/s), times in seconds.
+    time_source : str
+        E.g. ``"column 'time_ms' (ms)"``.
+    warnings : list of str
+
+    Raises
+    ------
+    LogFormatError
+        Empty file, header only, binary data, text in a numeric column (line and
+        column named), time going backwards.
+    ChannelNotFound
+        No time column, or a mapped column missing (the message lists the columns).
+    """
+    spec = spec or ChannelSpec()
+    delim, names, header_line, header_end, spaced = sniff_csv(path)
+    found = discover_columns(names, spec)
+    listing = ", ".join(repr(n) for n in names)
+    if "time" not in found:
+        raise ChannelNotFound(f"{path}: no time column (t, time, time_s, time_ms, t_us, ...); columns are {listing}; "
+                              "name it with --map time=COLUMN")
+    missing = [c for c in ("tilt", "gyro") if c not in found]
+    if missing:
+        raise ChannelNotFound(f"{path}: no {' or '.join(missing)} column; columns are {listing}; "
+                              f"name it with --map {missing[0]}=COLUMN")
+    pos = {col: names.index(col) for col, _ in found.values()}
+    frame = _read_frame(path, delim, header_line, header_end, spaced)
+    warnings: list[str] = []
+    where = _Lines(path, header_line)
+    if len(frame) == 0:
+        raise LogFormatError(f"{path}: header only, no data rows (line {header_line} is the header)")
+    if frame.shape[1] != len(names):
+        raise LogFormatError(f"{path}: the header (line {header_line}) has {len(names)} fields but the rows "
+                             f"have {frame.shape[1]}")
+    last, ends_nl = _last_line(path)
+    nfields = len(next(_csv.reader([last], delimiter=delim))) if last else len(names)
+    drop_last = nfields < len(names)
+    if drop_last:
+        warnings.append(f"{path}: truncated last line dropped ({where(len(frame) - 1)} has {nfields} of "
+                        f"{len(names)} fields)")
+        frame = frame.iloc[:-1]
+    arrays: dict[str, np.ndarray] = {}
+    explicit_nan: dict[str, np.ndarray] = {}
+    soft_dropped = False
+    for col, i in pos.items():
+        values, nan_mask, soft = _numeric(path, frame, i, where, last_soft=not ends_nl and not drop_last)
+        if soft and not soft_dropped:
+            soft_dropped = True
+            warnings.append(f"{path}: truncated last line dropped ({where(len(frame) - 1)}: {col!r} is cut off)")
+        arrays[col] = values
+        if nan_mask is not None:
+            explicit_nan[col] = nan_mask
+    has_nan = [c for c, v in arrays.items() if c not in explicit_nan and np.isnan(v).any()]
+    if has_nan and _has_nan_tokens(path, header_end):
+        # slow path, only for files that spell NaN out: empty cells (no sample) vs "nan" (a failed sample)
+        text = _read_frame(path, delim, header_line, header_end, spaced, usecols=[pos[c] for c in has_nan],
+                           dtype=str, keep_default_na=False, na_values=[""])
+        for c in has_nan:
+            tok = text[names[pos[c]]].str.strip().str.lower().isin(_NAN_TOKENS).to_numpy()
+            explicit_nan[c] = tok[: len(frame)]
+    n = len(frame) - (1 if soft_dropped else 0)
+    if n == 0:
+        raise LogFormatError(f"{path}: no complete data rows")
+    tcol, tunit = found["time"]
+    traw = frame.iloc[:, pos[tcol]].to_numpy()[:n]
+    if traw.dtype.kind not in "iu":
+        traw = arrays[tcol][:n]
+    rows: np.ndarray | None = None  # data-row indices kept; None = all (no copies in the common case)
+    if traw.dtype.kind == "f" and np.isnan(traw).any():
+        ok_t = ~np.isnan(traw)
+        warnings.append(f"{path}: {int((~ok_t).sum())} row(s) without a time value dropped "
+                        f"(first at {where(int(np.flatnonzero(~ok_t)[0]))})")
+        rows = np.flatnonzero(ok_t)
+        traw = traw[rows]
+
+    def row(i: int) -> int:
+        return int(i if rows is None else rows[i])
+
+    inferred = ""
+    if not tunit:
+        tunit, step = infer_time_unit(traw)
+        inferred = f", inferred from its median step {step:g}"
+        if tunit != "s":
+            warnings.append(f"{path}: time column {tcol!r} taken to be in {tunit} (median step {step:g}); "
+                            "override with --unit time=UNIT")
+    if tunit == "us" and traw.size > 1:
+        wraps = np.diff(traw) < -(US_WRAP // 2)
+        if wraps.any():
+            traw = traw.astype(np.int64) + US_WRAP * np.concatenate(([0], np.cumsum(wraps)))
+            warnings.append(f"{path}: 32-bit microsecond counter in {tcol!r} wrapped {int(wraps.sum())} time(s) "
+                            f"(first at {where(row(np.flatnonzero(wraps)[0] + 1))}); unwrapped")
+    keep, msgs = monotonic_keep(traw, lambda i: where(row(i)), f"column {tcol!r}")
+    warnings += [f"{path}: {m}" for m in msgs]
+    if keep is not None:
+        rows = np.flatnonzero(keep) if rows is None else rows[keep]
+        traw = traw[keep]
+    t_s = _time_seconds(traw, tunit)
+    channels: dict[str, RawChannel] = {}
+    for channel, (col, unit) in found.items():
+        if channel == "time":
+            continue
+        v = arrays[col][:n] if rows is None else arrays[col][rows]
+        if col in explicit_nan:
+            flagged = explicit_nan[col][:n] if rows is None else explicit_nan[col][rows]
+            if flagged.any():
+                bad = np.flatnonzero(flagged)
+                warnings.append(f"{path}: column {col!r}: {bad.size} NaN / inf value(s) dropped, first at "
+                                f"{where(row(bad[0]))}")
+        ok = np.isfinite(v)
+        t_c = t_s
+        if not ok.all():
+            t_c, v = t_s[ok], v[ok]
+        channels[channel] = RawChannel(channel, t_c, to_internal(v, unit, copy=False), f"column {col!r}", unit)
+    time_source = f"column {tcol!r} ({tunit}{inferred})"
+    return channels, time_source, warnings

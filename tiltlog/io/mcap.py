@@ -1,0 +1,348 @@
+"""MCAP reader: JSON-encoded and ROS 2 (CDR) messages, one channel per ``TOPIC.FIELD.PATH``.
+
+* The file is read as a stream (:class:`mcap.stream_reader.StreamReader`), never via
+  its index, so a file truncated by a crash (no summary, no footer, a chunk cut in
+  half) is read up to the first broken record, with a warning saying how many
+  messages were recovered.
+* SOURCE syntax: ``TOPIC.FIELD.PATH`` with ``[i]`` indexing, e.g.
+  ``/imu/data.angular_velocity.y``, ``/joint_states.position[0]``,
+  ``/tilt/pitch_deg.data``. A bare topic uses the schema's default field
+  (``value`` for our JSON, ``data`` for std_msgs, ``angular_velocity.y`` for
+  Imu, ``position[0]`` for JointState).
+* Units (REP 103): ``sensor_msgs/msg/Imu`` angular velocity is rad/s, ``JointState``
+  position rad (velocity rad/s); otherwise a unit suffix in the field or topic
+  name (``/tilt/pitch_deg``), otherwise internal units (deg, deg/s).
+  ``--unit`` overrides.
+* Timestamps (``time_source``): ``None`` = auto (``header.stamp`` -- or a top-level
+  ``stamp`` in JSON -- when the message has one, else log time), ``"header"``,
+  ``"log"``, ``"publish"``. Messages are taken in log-time order.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+from mcap.records import Channel, Footer, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+
+from tiltlog.errors import ChannelNotFound, LogFormatError, UnitError
+from tiltlog.io.clean import monotonic_keep
+from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
+from tiltlog.log import RawChannel
+
+__all__ = ["MCAP_MAGIC", "TIME_SOURCES", "is_mcap", "read_mcap_channels", "parse_source"]
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+TIME_SOURCES = (None, "header", "log", "publish")
+_DEFAULT_UNIT = {"tilt": "deg", "gyro": "deg/s", "encoder": "deg", "truth": "deg"}
+_KEYWORDS = {"tilt": ("tilt", "pitch", "inclinometer"), "gyro": ("gyro",),
+             "encoder": ("encoder", "enc", "joint_states"), "truth": ("truth", "ground_truth")}
+_IMU = ("sensor_msgs/msg/Imu", "sensor_msgs/Imu")
+_JOINT = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
+_TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+
+
+def is_mcap(path: str | os.PathLike) -> bool:
+    """True when the file starts with the MCAP magic bytes."""
+    with open(path, "rb") as f:
+        return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+
+
+def parse_source(text: str) -> list[str | int]:
+    """Split a field path like ``position[0]`` or ``angular_velocity.y`` into tokens."""
+    tokens: list[str | int] = []
+    pos = 0
+    for m in _TOKEN.finditer(text):
+        if m.start() != pos and text[pos:m.start()] != ".":
+            raise UnitError(f"cannot parse field path {text!r} near {text[pos:]!r}")
+        tokens.append(m.group(1) if m.group(1) is not None else int(m.group(2)))
+        pos = m.end()
+    if pos != len(text) or not tokens:
+        raise UnitError(f"cannot parse field path {text!r}")
+    return tokens
+
+
+@dataclass
+class _Topic:
+    channel: Channel
+    schema: Schema | None
+    messages: list[Message] = field(default_factory=list)
+    _decoder: object = None
+
+    @property
+    def schema_name(self) -> str:
+        return self.schema.name if self.schema is not None else ""
+
+    def decoder(self, factory: DecoderFactory):
+        if self._decoder is None:
+            enc = self.channel.message_encoding
+            if enc == "json":
+                self._decoder = json.loads
+            elif enc == "cdr" and self.schema is not None:
+                self._decoder = factory.decoder_for(enc, self.schema)
+            if self._decoder is None:
+                raise LogFormatError(f"topic {self.channel.topic}: unsupported message encoding {enc!r} "
+                                     f"(schema {self.schema_name or 'none'}); tiltlog reads json and ros2 cdr")
+        return self._decoder
+
+
+def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
+    """Read every record as a stream. Returns topics, the reason the file is truncated (or None), #messages."""
+    schemas: dict[int, Schema] = {}
+    by_id: dict[int, _Topic] = {}
+    count, reason = 0, "the file ends before its footer"
+    with open(path, "rb") as f:
+        reader = StreamReader(f, record_size_limit=1 << 30)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Message):
+                    topic = by_id.get(rec.channel_id)
+                    if topic is not None:
+                        topic.messages.append(rec)
+                        count += 1
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel) and rec.id not in by_id:
+                    by_id[rec.id] = _Topic(rec, schemas.get(rec.schema_id))
+                elif isinstance(rec, Footer):
+                    reason = None
+        except Exception as exc:  # any broken record ends the readable part
+            if count == 0 and not by_id and f.tell() <= len(MCAP_MAGIC) + 64 and "magic" in str(exc).lower():
+                raise LogFormatError(f"{path}: not an MCAP file (bad magic)") from None
+            reason = f"{type(exc).__name__} {exc}".strip()
+            reason = f"a broken record near byte {f.tell()} ({reason})"
+    return {t.channel.topic: t for t in by_id.values()}, reason, count
+
+
+def _fields(obj) -> list[str]:
+    if isinstance(obj, dict):
+        return list(obj)
+    return list(getattr(obj, "__slots__", ()))
+
+
+def _get(obj, tokens: list[str | int], where: str):
+    for i, tok in enumerate(tokens):
+        try:
+            obj = obj[tok] if isinstance(tok, int) or isinstance(obj, dict) else getattr(obj, tok)
+        except (KeyError, AttributeError, IndexError, TypeError):
+            done = "".join(f"[{t}]" if isinstance(t, int) else f".{t}" for t in tokens[:i])
+            if isinstance(tok, int):
+                size = len(obj) if hasattr(obj, "__len__") else 0
+                raise ChannelNotFound(f"{where}{done}[{tok}]: index out of range (length {size})") from None
+            raise ChannelNotFound(f"{where}{done}: no field {tok!r}; fields are {', '.join(_fields(obj)) or 'none'}") from None
+    return obj
+
+
+def _has_stamp(msg) -> bool:
+    try:
+        if isinstance(msg, dict):
+            s = msg.get("header", {}).get("stamp") if "header" in msg else msg.get("stamp")
+            return isinstance(s, dict) and "sec" in s
+        return hasattr(msg.header.stamp, "sec")
+    except AttributeError:
+        return False
+
+
+def _stamp_ns(msg) -> int:
+    if isinstance(msg, dict):
+        s = msg["header"]["stamp"] if "header" in msg else msg["stamp"]
+        return int(s["sec"]) * 1_000_000_000 + int(s["nanosec"])
+    s = msg.header.stamp
+    return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+
+
+def _default_field(topic: _Topic, channel: str, first) -> str | None:
+    name = topic.schema_name
+    if name in _IMU:
+        return "angular_velocity.y" if channel == "gyro" else None
+    if name in _JOINT:
+        return "position[0]" if channel == "encoder" else None
+    keys = _fields(first)
+    for key in ("value", "data"):
+        if key in keys:
+            return key
+    return None
+
+
+def _tokens(topic: str) -> set[str]:
+    parts = [p for p in topic.lower().split("/") if p]
+    return set(parts) | {w for p in parts for w in re.split(r"[_\-.]+", p) if w}
+
+
+def _discover(topics: dict[str, _Topic], channel: str, factory) -> tuple[str, str] | None:
+    cands = []
+    for name, topic in topics.items():
+        if not topic.messages:
+            continue
+        schema_hit = (channel == "gyro" and topic.schema_name in _IMU) or (channel == "encoder" and topic.schema_name in _JOINT)
+        words = _tokens(name)
+        if not (schema_hit or any(k in words for k in _KEYWORDS[channel])):
+            continue
+        try:
+            first = topic.decoder(factory)(topic.messages[0].data)
+        except Exception:
+            continue
+        fld = _default_field(topic, channel, first)
+        if fld is not None:
+            score = 3 if name.lower() == f"/{channel}" else 2 if any(k in words for k in _KEYWORDS[channel]) else 1
+            cands.append((score, name, fld))
+    if not cands:
+        return None
+    best = max(c[0] for c in cands)
+    top = [c for c in cands if c[0] == best]
+    if len(top) > 1:
+        listing = ", ".join(f"{c[1]}.{c[2]}" for c in top)
+        raise ChannelNotFound(f"ambiguous {channel} channel: {listing} all look like it; choose with --map {channel}=TOPIC.FIELD")
+    return top[0][1], top[0][2]
+
+
+def _unit(topic: _Topic, tokens: list, channel: str, spec: ChannelSpec) -> str:
+    if channel in spec.units:
+        return parse_unit(spec.units[channel], channel)[0]
+    head = tokens[0] if tokens else ""
+    if topic.schema_name in _IMU and head == "angular_velocity":
+        unit = "rad/s"
+    elif topic.schema_name in _JOINT and head in ("position", "velocity"):
+        unit = "rad" if head == "position" else "rad/s"
+    else:
+        last = next((t for t in reversed(tokens) if isinstance(t, str)), "")
+        unit = unit_from_name(last, channel) or unit_from_name(topic.channel.topic, channel) or _DEFAULT_UNIT[channel]
+    parse_unit(unit, channel)  # a JointState position mapped to the gyro is an error, not a silent wrong unit
+    return unit
+
+
+def _resolve(source: str, topics: dict[str, _Topic], channel: str, factory) -> tuple[str, str]:
+    names = sorted(topics, key=len, reverse=True)
+    topic = next((n for n in names if source == n or source.startswith(n + ".") or source.startswith(n + "[")), None)
+    if topic is None:
+        listing = ", ".join(f"{n} ({t.schema_name or t.channel.message_encoding})" for n, t in sorted(topics.items()))
+        raise ChannelNotFound(f"--map {channel}={source}: no such topic; topics are {listing or 'none'}")
+    rest = source[len(topic):].lstrip(".")
+    if not rest:
+        t = topics[topic]
+        if not t.messages:
+            raise ChannelNotFound(f"--map {channel}={source}: topic {topic} has no messages")
+        rest = _default_field(t, channel, t.decoder(factory)(t.messages[0].data)) or ""
+        if not rest:
+            raise ChannelNotFound(f"--map {channel}={source}: say which field, e.g. {topic}.data; fields are "
+                                  f"{', '.join(_fields(t.decoder(factory)(t.messages[0].data)))}")
+    return topic, rest
+
+
+def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, truncated: bool, warnings: list):
+    tokens = parse_source(path_text)
+    decode = topic.decoder(factory)
+    msgs = sorted(topic.messages, key=lambda m: m.log_time)
+    name = topic.channel.topic
+    t_ns = np.empty(len(msgs), dtype=np.int64)
+    vals = np.empty(len(msgs), dtype=np.float64)
+    kind = time_source
+    bad = np.zeros(len(msgs), dtype=bool)
+    for i, m in enumerate(msgs):
+        try:
+            obj = decode(m.data)
+        except Exception as exc:
+            if truncated:
+                bad[i] = True
+                continue
+            raise LogFormatError(f"topic {name}: message {i} cannot be decoded ({exc})") from None
+        if kind is None:
+            kind = "header" if _has_stamp(obj) else "log"
+        if kind == "header":
+            if not _has_stamp(obj):
+                raise LogFormatError(f"topic {name} ({topic.schema_name}) has no header.stamp; use --time-source log")
+            t_ns[i] = _stamp_ns(obj)
+        else:
+            t_ns[i] = m.log_time if kind == "log" else m.publish_time
+        v = _get(obj, tokens, f"{name}")
+        try:
+            vals[i] = float(v)
+        except (TypeError, ValueError):
+            raise ChannelNotFound(f"{name}.{path_text} is not a number (it is {type(v).__name__}); "
+                                  f"fields are {', '.join(_fields(v))}") from None
+    if bad.any():
+        t_ns, vals = t_ns[~bad], vals[~bad]
+        warnings.append(f"topic {name}: {int(bad.sum())} damaged message(s) skipped")
+    keep, msgs_w = monotonic_keep(t_ns, lambda i: f"message {i}", f"topic {name} ({kind} time)")
+    warnings += msgs_w
+    if keep is not None:
+        t_ns, vals = t_ns[keep], vals[keep]
+    return t_ns / 1e9, vals, kind or "log"
+
+
+def read_mcap_channels(
+    path: str | os.PathLike, spec: ChannelSpec | None = None, time_source: str | None = None
+) -> tuple[dict[str, RawChannel], str, list[str]]:
+    """Read an MCAP log into one :class:`RawChannel` per channel found.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The MCAP file (never modified). May be truncated.
+    spec : ChannelSpec, optional
+        ``--map CHANNEL=TOPIC.FIELD`` / ``--unit`` choices; defaults discover topics.
+    time_source : {None, "header", "log", "publish"}
+        None: header stamp when the message has one, else log time.
+
+    Returns
+    -------
+    channels : dict of str to RawChannel
+    time_source : str
+        ``"header"``, ``"log"``, ``"publish"``, or e.g. ``"header (gyro, encoder); log (tilt)"``.
+    warnings : list of str
+
+    Raises
+    ------
+    LogFormatError
+        Not an MCAP (bad magic), unsupported encoding, undecodable message.
+    ChannelNotFound
+        Unknown topic or field (the message lists what exists); tilt or gyro not found.
+    UnitError
+        ``--map time`` / ``--unit time`` (MCAP time comes from ``time_source``), a bad field path.
+    """
+    spec = spec or ChannelSpec()
+    if time_source not in TIME_SOURCES:
+        raise UnitError(f"time source {time_source!r}: choose header, log or publish")
+    if "time" in spec.maps or "time" in spec.units:
+        raise UnitError("--map time / --unit time apply to CSV logs; for MCAP choose --time-source header|log|publish")
+    if not is_mcap(path):
+        raise LogFormatError(f"{path}: not an MCAP file (bad magic)")
+    topics, truncated, count = _scan(path)
+    warnings: list[str] = []
+    if truncated and count == 0:
+        raise LogFormatError(f"{path}: MCAP magic but no readable message ({truncated})")
+    if truncated:
+        warnings.append(f"{path}: truncated MCAP ({truncated}); read as far as it goes: {count} message(s) "
+                        f"recovered on {sum(1 for t in topics.values() if t.messages)} topic(s)")
+    factory = DecoderFactory()
+    channels: dict[str, RawChannel] = {}
+    kinds: dict[str, list[str]] = {}
+    for channel in ("tilt", "gyro", "encoder", "truth"):
+        if channel in spec.maps:
+            hit = _resolve(spec.maps[channel], topics, channel, factory)
+        else:
+            hit = _discover(topics, channel, factory)
+        if hit is None:
+            continue
+        name, fld = hit
+        topic = topics[name]
+        unit = _unit(topic, parse_source(fld), channel, spec)
+        t_s, vals, kind = _extract(topic, fld, channel, time_source, factory, truncated is not None, warnings)
+        kinds.setdefault(kind, []).append(channel)
+        channels[channel] = RawChannel(channel, t_s, to_internal(vals, unit), f"{name}.{fld}", unit)
+    missing = [c for c in ("tilt", "gyro") if c not in channels]
+    if missing:
+        listing = ", ".join(f"{n} ({t.schema_name or t.channel.message_encoding}, {len(t.messages)} msgs)"
+                            for n, t in sorted(topics.items()))
+        raise ChannelNotFound(f"{path}: no {' or '.join(missing)} channel found; topics are {listing or 'none'}; "
+                              f"choose with --map {missing[0]}=TOPIC.FIELD")
+    if len(kinds) == 1:
+        tsrc = next(iter(kinds))
+    else:
+        tsrc = "; ".join(f"{k} ({', '.join(v)})" for k, v in kinds.items())
+    return channels, tsrc, warnings

@@ -80,6 +80,10 @@ def test_params_errors(tmp_path):
         read_params(p)
     with pytest.raises(ParamsError, match="no such parameter file"):
         read_params(tmp_path / "nope.toml")
+    # A top-level text setting (tune's recommended = NAME) round-trips, written before the tables.
+    write_params(tmp_path / "r.toml", {"identified": {"delay_s": 0.2}, "recommended": "model"})
+    assert (tmp_path / "r.toml").read_text().startswith('recommended = "model"\n')
+    assert read_params(tmp_path / "r.toml") == {"recommended": "model", "identified": {"delay_s": 0.2}}
     with pytest.raises(ParamsError, match="cannot be written"):
         write_params(tmp_path / "o.toml", {"a": {"x": [1, 2]}})
     with pytest.raises(ParamsError, match="one level"):

@@ -1,0 +1,151 @@
+"""Delay-compensating tilt fusion filters: the paper's, exactly, and stronger ones beside them.
+
+Every method is causal (the estimate at ``k`` uses no sample after ``k``) and each
+Kalman-type filter is a pure function of arrays whose gain sequence is computed
+once and whose state recursion runs vectorised (see :mod:`tiltlog.filters._engine`).
+
+=========  ==================================================================
+name       what it is
+=========  ==================================================================
+tilt       the raw tilt sensor
+gyro       the gyro integrated from the first tilt sample
+cf         complementary filter, eq. 34-35 (output still delayed)
+kf         standard KF on the eq. 24-25 model, ignoring the delay
+mkf        the paper's modified KF on the raw tilt, eq. 30-33
+paper      Fig. 9: cf pre-filter -> mkf post-filter
+horizon    exact delayed-horizon KF with an output predictor
+model      delayed-horizon KF that also models the identified sensor lag
+=========  ==================================================================
+"""
+
+from __future__ import annotations
+
+import math
+
+from tiltlog.errors import ParamsError
+from tiltlog.filters.base import Estimate, FilterParams
+from tiltlog.filters.complementary import complementary
+from tiltlog.filters.horizon import delayed_horizon
+from tiltlog.filters.kalman import kalman
+from tiltlog.filters.lagmodel import model_kalman
+from tiltlog.filters.modified import modified_kalman, paper_scheme
+from tiltlog.filters.simple import gyro_integral, tilt_only
+from tiltlog.log import Log
+from tiltlog.sysid.model import SensorModel
+
+__all__ = [
+    "METHODS", "FilterParams", "Estimate", "run_method", "default_params", "params_used",
+    "complementary", "kalman", "modified_kalman", "paper_scheme", "delayed_horizon", "model_kalman",
+    "gyro_integral", "tilt_only",
+]
+
+METHODS: tuple[str, ...] = ("tilt", "gyro", "cf", "kf", "mkf", "paper", "horizon", "model")
+
+_KF = ("A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2")
+_USED = {
+    "tilt": (),
+    "gyro": (),
+    "cf": ("beta_rad_s", "delay_samples"),
+    "kf": _KF,
+    "mkf": _KF + ("A2_deg2", "delay_samples"),
+    "paper": ("beta_rad_s",) + _KF + ("A2_deg2", "delay_samples"),
+    "horizon": _KF + ("delay_samples",),
+    "model": _KF,
+}
+
+#: Gyro white noise density used for the default ``q_angle``, deg/s/sqrt(Hz)
+#: (the MLX90609's data-sheet figure, 0.03 deg/s/sqrt(Hz)).
+GYRO_NOISE_DENSITY_DPS_RTHZ = 0.03
+#: Gyro rate random walk used for the default ``q_bias``, deg/s/sqrt(s).
+GYRO_RATE_RANDOM_WALK_DPS_RTS = 0.003
+
+
+def params_used(name: str) -> tuple[str, ...]:
+    """Names of the :class:`FilterParams` fields that method ``name`` uses."""
+    if name not in _USED:
+        raise ParamsError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}")
+    return _USED[name]
+
+
+def default_params(log: Log, sensor: SensorModel | None = None, delay_samples: int | None = None) -> FilterParams:
+    """Sensible first-run parameters for ``log``, scaled to its sample rate.
+
+    * ``beta_rad_s = 1`` (the paper's crossover);
+    * ``A1_deg2 = 0.5`` (CMPS10: ~1 deg accuracy, a fraction of a degree of scatter);
+    * ``q_angle_deg2 = (0.03 deg/s/sqrt(Hz))^2 * Ts`` (gyro white noise over one sample);
+    * ``q_bias_dps2 = (0.003 deg/s/sqrt(s))^2 * Ts`` (rate random walk over one sample);
+    * ``delay_samples``: the argument if given, else the sensor's group delay
+      (pure delay plus lag) in samples when ``sensor`` is given, else 0.
+    """
+    dt = log.dt_s
+    if delay_samples is None:
+        delay_samples = 0 if sensor is None else int(round(sensor.group_delay_s / dt))
+    return FilterParams(
+        beta_rad_s=1.0,
+        A1_deg2=0.5,
+        A2_deg2=math.inf,
+        q_angle_deg2=GYRO_NOISE_DENSITY_DPS_RTHZ ** 2 * dt,
+        q_bias_dps2=GYRO_RATE_RANDOM_WALK_DPS_RTS ** 2 * dt,
+        delay_samples=int(delay_samples),
+    )
+
+
+def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | None = None) -> Estimate:
+    """Run fusion method ``name`` on ``log``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`METHODS`.
+    log : Log
+        The log (tilt, gyro, ``tilt_new`` mask, rate).
+    params : FilterParams
+        Parameters; the delay-only methods (cf, mkf, paper, horizon) use
+        ``params.delay_samples``; ``kf`` ignores the delay.
+    sensor : SensorModel or None
+        The identified sensor (required by ``model``, which takes its pure delay and
+        lag from it and ignores ``params.delay_samples``).
+
+    Returns
+    -------
+    Estimate
+
+    Raises
+    ------
+    ParamsError
+        Unknown method, ``model`` without a sensor, or invalid parameters.
+    """
+    used = params_used(name)
+    if not isinstance(params, FilterParams):
+        raise ParamsError(f"params must be a FilterParams, got {type(params).__name__}")
+    p = params
+    dt = log.dt_s
+    tilt, gyro, new = log.tilt_deg, log.gyro_dps, log.tilt_new
+    bias = None
+    if name == "tilt":
+        theta = tilt_only(tilt)
+    elif name == "gyro":
+        theta = gyro_integral(tilt, gyro, dt)
+    elif name == "cf":
+        theta = complementary(tilt, gyro, dt, p.beta_rad_s, p.delay_samples)
+    elif name == "kf":
+        theta, bias = kalman(tilt, gyro, dt, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2, tilt_new=new,
+                             p0_bias_dps2=p.p0_bias_dps2)
+    elif name == "mkf":
+        theta, bias = modified_kalman(tilt, gyro, dt, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2, p.delay_samples,
+                                      A2_deg2=p.A2_deg2, tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
+    elif name == "paper":
+        theta, bias = paper_scheme(tilt, gyro, dt, p.beta_rad_s, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2,
+                                   p.delay_samples, A2_deg2=p.A2_deg2, p0_bias_dps2=p.p0_bias_dps2)
+    elif name == "horizon":
+        theta, bias = delayed_horizon(tilt, gyro, dt, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2, p.delay_samples,
+                                      tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
+    else:  # model
+        if sensor is None:
+            raise ParamsError("method 'model' needs the identified sensor model (run identify first)")
+        theta, bias = model_kalman(tilt, gyro, dt, sensor, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2,
+                                   tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
+    used_params: dict = {k: getattr(p, k) for k in used}
+    if name == "model":
+        used_params.update({f"sensor_{k}": v for k, v in sensor.to_dict().items()})
+    return Estimate(method=name, t_s=log.t_s, theta_deg=theta, bias_dps=bias, params=used_params)

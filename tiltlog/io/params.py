@@ -38,8 +38,9 @@ def read_params(path: str | os.PathLike) -> dict[str, dict]:
 
     Returns
     -------
-    dict of str to dict
-        Table name -> its keys (nested tables are nested dicts).
+    dict
+        Table name -> its keys (nested tables are nested dicts); top-level text settings
+        (``recommended = "model"``) as strings.
 
     Raises
     ------
@@ -55,9 +56,12 @@ def read_params(path: str | os.PathLike) -> dict[str, dict]:
         raise ParamsError(f"{path}: not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ParamsError(f"{path}: cannot read parameter file: {exc}") from None
-    loose = [k for k, v in data.items() if not isinstance(v, dict)]
+    loose = [k for k, v in data.items() if not isinstance(v, (dict, str))]
     if loose:
-        raise ParamsError(f"{path}: key(s) {', '.join(loose)} outside any [table]; every parameter belongs to a table")
+        raise ParamsError(
+            f"{path}: key(s) {', '.join(loose)} outside any [table]; only text settings such as "
+            "recommended = \"model\" stand at the top, every parameter belongs to a table"
+        )
     return data
 
 
@@ -92,7 +96,8 @@ def write_params(path: str | os.PathLike, tables: Mapping[str, Mapping]) -> None
     path : str or os.PathLike
     tables : Mapping
         Table name -> {key: float | int | str | bool | Mapping of such scalars}
-        (a Mapping value becomes a ``[table.key]`` sub-table).
+        (a Mapping value becomes a ``[table.key]`` sub-table); a str value at the top
+        level is a top-level setting (``recommended = "model"``), written first.
 
     Raises
     ------
@@ -100,7 +105,14 @@ def write_params(path: str | os.PathLike, tables: Mapping[str, Mapping]) -> None
         A value that is not a scalar, or nesting deeper than one level.
     """
     lines: list[str] = []
+    top = [(k, v) for k, v in tables.items() if isinstance(v, str)]
+    for k, v in top:
+        lines.append(f"{_key(k)} = {_value(v, k)}")
+    if top:
+        lines.append("")
     for name, table in tables.items():
+        if isinstance(table, str):
+            continue
         if not isinstance(table, Mapping):
             raise ParamsError(f"[{name}] must be a table (a mapping), not {type(table).__name__}")
         subs = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]

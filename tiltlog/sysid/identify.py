@@ -1,0 +1,351 @@
+"""``identify``: the tilt sensor's delay and frequency characteristic, and the gyro's sanity, from a log.
+
+Pipeline (each step its own module):
+
+1. :func:`~tiltlog.sysid.signals.prepare` -- decimate to ~100 Hz with one linear-phase
+   filter for all channels (lossless for the band), find gyro saturation.
+2. :func:`~tiltlog.sysid.delay.estimate_delay` -- correlation delay of the tilt rate
+   against the reference rate (encoder, else gyro).
+3. :func:`~tiltlog.sysid.frequency.measure_response` -- Welch H1 and coherence.
+4. :func:`~tiltlog.sysid.fit.fit_sensor_model` -- "lag + pure delay" families, chosen by BIC.
+5. :func:`~tiltlog.sysid.gyro.check_gyro` -- bias, saturation, sign, unit.
+
+Two delays, never to be confused: ``delay_s`` is the model's *pure* delay (what the
+delay-compensating filters need as N); ``group_delay_s`` is pure delay plus the lag's own
+low-frequency group delay (what a plain cross-correlation of angles sees). A held tilt's
+~half update period belongs to the pure delay (it is what the sensor as logged does).
+
+The parameter file
+------------------
+:meth:`Identification.to_dict` is the ``identify --json`` object and the ``[identified]``
+table of ``params.toml`` (keys whose value is ``None`` are unknown; a TOML writer drops
+them). :meth:`Identification.from_dict` reads it back as an :class:`IdentifiedSensor`,
+which has the same figures (``model``, ``delay_s``, ``delay_samples``, ``group_delay_s``,
+``bandwidth_hz``, ...) without the measurement.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiltlog.errors import NotIdentifiable
+from tiltlog.log import Log
+from tiltlog.sysid.delay import DelayEstimate, estimate_delay
+from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band
+from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measure_response
+from tiltlog.sysid.gyro import GyroCheck, check_gyro
+from tiltlog.sysid.model import SensorModel
+from tiltlog.sysid.signals import prepare
+
+__all__ = [
+    "DelayEstimate",
+    "FrequencyResponse",
+    "BodeFit",
+    "GyroCheck",
+    "Identification",
+    "IdentifiedSensor",
+    "identify",
+    "MIN_DURATION_S",
+]
+
+#: Shortest log identify accepts (three 10 s Welch segments with overlap, plus margin).
+MIN_DURATION_S = 30.0
+_MIN_QUALITY = 0.2
+_MIN_SEGMENT_S = 8.0
+
+
+def _finite_or_none(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+class _Figures:
+    """Figures derived from ``model`` and ``sample_rate_hz`` (shared by both result types)."""
+
+    model: SensorModel
+    sample_rate_hz: float
+
+    @property
+    def delay_s(self) -> float:
+        """Pure delay in seconds (the model's delay term)."""
+        return float(self.model.delay_s)
+
+    @property
+    def delay_samples(self) -> int:
+        """Pure delay in samples of the base rate, ``N = round(delay_s * rate)``."""
+        return int(round(self.delay_s * self.sample_rate_hz))
+
+    @property
+    def group_delay_s(self) -> float:
+        """Low-frequency group delay in seconds: pure delay plus the lag's own group delay."""
+        return float(self.model.group_delay_s)
+
+    @property
+    def group_delay_samples(self) -> int:
+        """Group delay in samples of the base rate."""
+        return int(round(self.group_delay_s * self.sample_rate_hz))
+
+    @property
+    def bandwidth_hz(self) -> float:
+        """-3 dB frequency of the sensor's lag in Hz (inf when no lag was identified)."""
+        return float(self.model.bandwidth_hz)
+
+
+@dataclass(frozen=True)
+class IdentifiedSensor(_Figures):
+    """The identification as stored in a parameter file (no measurement attached).
+
+    Attributes
+    ----------
+    sample_rate_hz : float
+        Base rate of the log it came from (the rate ``delay_samples`` counts in).
+    model : SensorModel
+        The tilt sensor model; ``model.delay_s`` is the pure delay.
+    quality : float
+        0..1, see :attr:`Identification.quality`.
+    gyro_bias_dps : float or None
+    gyro_saturation_fraction : float
+    reference : str
+    warnings : tuple of str
+    """
+
+    sample_rate_hz: float
+    model: SensorModel
+    quality: float = float("nan")
+    gyro_bias_dps: float | None = None
+    gyro_saturation_fraction: float = 0.0
+    reference: str = ""
+    warnings: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict:
+        """The same keys as :meth:`Identification.to_dict` that this object holds."""
+        return {
+            "sample_rate_hz": float(self.sample_rate_hz),
+            "reference": self.reference,
+            "delay_s": float(self.delay_s),
+            "delay_samples": self.delay_samples,
+            "group_delay_s": float(self.group_delay_s),
+            "group_delay_samples": self.group_delay_samples,
+            "bandwidth_hz": _finite_or_none(self.bandwidth_hz),
+            "model": self.model.to_dict(),
+            "gyro_bias_dps": _finite_or_none(self.gyro_bias_dps),
+            "gyro_saturation_fraction": float(self.gyro_saturation_fraction),
+            "quality": _finite_or_none(self.quality),
+            "warnings": list(self.warnings),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Identification(_Figures):
+    """Everything :func:`identify` learnt from a log.
+
+    Attributes
+    ----------
+    sample_rate_hz : float
+        The log's base rate.
+    delay : DelayEstimate
+        Correlation delay (start value of the fit; the model's delay when there is no fit).
+    fit : BodeFit or None
+        The Bode fit; None only when no frequency response could be measured against the
+        gyro (then the model is a pure delay equal to the correlation delay, with a warning).
+    gyro : GyroCheck
+    warnings : tuple of str
+        Identification and gyro warnings, one sentence each.
+    reference : str
+        ``"encoder"`` or ``"gyro"``.
+    """
+
+    sample_rate_hz: float
+    delay: DelayEstimate
+    fit: BodeFit | None
+    gyro: GyroCheck
+    warnings: tuple[str, ...] = ()
+    reference: str = "encoder"
+
+    @property
+    def model(self) -> SensorModel:
+        """The identified sensor model (``delay_s`` is the pure delay)."""
+        if self.fit is not None:
+            return self.fit.model
+        return SensorModel("none", delay_s=self.delay.delay_s)
+
+    @property
+    def response(self) -> FrequencyResponse | None:
+        """The measured frequency response (None without a fit)."""
+        return None if self.fit is None else self.fit.response
+
+    @property
+    def quality(self) -> float:
+        """0..1: the smaller of the correlation peak and the median coherence over the fit band."""
+        if self.fit is None or self.fit.used is None:
+            return float(self.delay.quality)
+        return float(min(self.delay.quality, np.median(self.fit.response.coherence[self.fit.used])))
+
+    def summary(self) -> IdentifiedSensor:
+        """The figures a parameter file keeps."""
+        return IdentifiedSensor(
+            sample_rate_hz=self.sample_rate_hz,
+            model=self.model,
+            quality=self.quality,
+            gyro_bias_dps=self.gyro.bias_dps,
+            gyro_saturation_fraction=self.gyro.saturation_fraction,
+            reference=self.reference,
+            warnings=self.warnings,
+        )
+
+    def to_dict(self) -> dict:
+        """The ``identify --json`` object (JSON-safe: unknown numbers are ``None``)."""
+        d = self.summary().to_dict()
+        fit = self.fit
+        d.update(
+            {
+                "correlation_delay_s": float(self.delay.delay_s),
+                "correlation_quality": float(self.delay.quality),
+                "gain": None if fit is None else float(fit.gain),
+                "band_hz": None if fit is None else [float(fit.band_hz[0]), float(fit.band_hz[1])],
+                "gyro_bias_rest_dps": _finite_or_none(self.gyro.bias_rest_dps),
+                "gyro_bias_source": self.gyro.bias_source,
+                "gyro_rest_fraction": float(self.gyro.rest_fraction),
+                "gyro_saturation_dps": _finite_or_none(self.gyro.saturation_dps),
+                "gyro_sign_ok": bool(self.gyro.sign_ok),
+                "gyro_unit_ratio": _finite_or_none(self.gyro.unit_ratio),
+            }
+        )
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> IdentifiedSensor:
+        """Read a :meth:`to_dict` object (or a params.toml ``[identified]`` table) back.
+
+        Raises
+        ------
+        NotIdentifiable
+            Never; a malformed table raises ``KeyError``/``ValueError`` for the params reader to
+            turn into a :class:`~tiltlog.errors.ParamsError`.
+        """
+        m = dict(d["model"])
+        if "delay_s" not in m:
+            m["delay_s"] = d["delay_s"]
+        return IdentifiedSensor(
+            sample_rate_hz=float(d["sample_rate_hz"]),
+            model=SensorModel.from_dict(m),
+            quality=float(d["quality"]) if d.get("quality") is not None else float("nan"),
+            gyro_bias_dps=None if d.get("gyro_bias_dps") is None else float(d["gyro_bias_dps"]),
+            gyro_saturation_fraction=float(d.get("gyro_saturation_fraction") or 0.0),
+            reference=str(d.get("reference", "")),
+            warnings=tuple(d.get("warnings", ())),
+        )
+
+
+def _check_inputs(log: Log) -> None:
+    if log.duration_s < MIN_DURATION_S:
+        raise NotIdentifiable(
+            f"log too short to identify the tilt sensor: {log.duration_s:.1f} s, need at least {MIN_DURATION_S:.0f} s"
+        )
+    chans = {"tilt": log.tilt_deg, "gyro": log.gyro_dps}
+    if log.encoder_deg is not None:
+        chans["encoder"] = log.encoder_deg
+    for name, a in chans.items():
+        if not np.all(np.isfinite(a)):
+            raise NotIdentifiable(f"the {name} channel holds non-finite values; clean the log first")
+    if np.ptp(log.tilt_deg) == 0:
+        raise NotIdentifiable(f"the tilt is constant ({log.tilt_deg[0]:g} deg): nothing excites the sensor")
+    ref = "encoder" if log.encoder_deg is not None else "gyro"
+    if np.ptp(chans[ref]) == 0:
+        raise NotIdentifiable(f"the {ref} is constant: the log holds no motion to identify against")
+
+
+def _fit_warnings(fit: BodeFit, reference: str) -> list[str]:
+    out = []
+    m, hi = fit.model, fit.band_hz[1]
+    if m.kind == "none":
+        out.append(f"no lag seen up to {hi:.3g} Hz: the sensor's bandwidth is above the excited band (unknown)")
+    elif m.bandwidth_hz > hi:
+        out.append(
+            f"the -3 dB point ({m.bandwidth_hz:.3g} Hz) lies above the excited band (up to {hi:.3g} Hz): extrapolated"
+        )
+    if m.delay_s < 0:
+        out.append(f"the fitted pure delay is negative ({m.delay_s * 1e3:.1f} ms): the {reference} lags the tilt")
+    if reference == "encoder":
+        if fit.gain < 0:
+            out.append("the tilt is anti-correlated with the encoder: read it with --unit tilt=-deg")
+        elif not 0.9 <= fit.gain <= 1.1:
+            out.append(f"the tilt reads {fit.gain:.2f}x the encoder at low frequency: check its scale or unit")
+    return out
+
+
+def _measure(prep, reference: str, delay: DelayEstimate, segment_s: float) -> FrequencyResponse:
+    """Welch H1; against a saturated gyro, shorter segments (down to 8 s) fit between the clipped stretches."""
+    shift = max(delay.delay_s, 0.0)
+    while True:
+        try:
+            return measure_response(prep, reference, shift_s=shift, segment_s=segment_s)
+        except NotIdentifiable:
+            if not prep.gyro_bad.any() or segment_s / 2 < _MIN_SEGMENT_S:
+                raise
+            segment_s /= 2
+
+
+def identify(log: Log, segment_s: float | None = None) -> Identification:
+    """Identify the tilt sensor's delay and frequency characteristic and check the gyro.
+
+    Parameters
+    ----------
+    log : Log
+        The log; the encoder is the reference when present, else the gyro.
+    segment_s : float or None
+        Welch segment length in seconds (default: a fifth of the log, 10-120 s).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    NotIdentifiable
+        When the log is too short, a channel is constant, the tilt does not follow the
+        reference, or the motion excites too little band -- the message says which.
+    """
+    _check_inputs(log)
+    prep = prepare(log)
+    reference = "encoder" if log.has_encoder else "gyro"
+    delay = estimate_delay(prep, reference, log.sample_rate_hz)
+    if delay.quality < _MIN_QUALITY:
+        raise NotIdentifiable(
+            f"the tilt hardly follows the {reference} (peak correlation {delay.quality:.2f} < {_MIN_QUALITY}): "
+            f"too little motion, or the wrong channels"
+        )
+    warnings: list[str] = []
+    seg = default_segment_s(log.duration_s) if segment_s is None else float(segment_s)
+    hold_s = 1.0 / prep.tilt_update_hz if prep.tilt_update_hz < 0.9 * log.sample_rate_hz else 0.0
+    fit = None
+    try:
+        resp = _measure(prep, reference, delay, seg)
+        fit = fit_sensor_model(
+            resp, select_band(resp, prep.tilt_update_hz, seg), hold_s=hold_s, delay_guess_s=delay.delay_s
+        )
+    except NotIdentifiable as exc:
+        if reference == "encoder" or prep.saturation_fraction == 0.0:
+            raise
+        warnings.append(
+            f"no frequency response against the saturated gyro ({exc}); the model is a pure delay equal to "
+            f"the correlation delay, bandwidth unknown"
+        )
+    if fit is not None:
+        warnings.extend(_fit_warnings(fit, reference))
+    gyro = check_gyro(
+        prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=delay.sign
+    )
+    return Identification(
+        sample_rate_hz=float(log.sample_rate_hz),
+        delay=delay,
+        fit=fit,
+        gyro=gyro,
+        warnings=tuple(warnings) + gyro.warnings,
+        reference=reference,
+    )

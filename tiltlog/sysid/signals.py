@@ -1,0 +1,167 @@
+"""Signal preparation shared by the sysid steps: decimation, rates, saturation masks, hold rate.
+
+Everything spectral in :mod:`tiltlog.sysid` works on a decimated copy of the log
+(:class:`Prepared`, ~100 Hz): the tilt sensor's band is a few hertz, and applying the
+*same* linear-phase anti-alias filter (:func:`scipy.signal.resample_poly`) to every
+channel leaves every ratio of spectra (H1 = Pxy / Pxx) and every cross-correlation lag
+unchanged, so the decimation is lossless for the band and 10x cheaper for a 1 kHz log.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage, signal
+
+from tiltlog.log import Log
+
+__all__ = [
+    "TARGET_RATE_HZ",
+    "Prepared",
+    "prepare",
+    "central_rate",
+    "central_rate_gain",
+    "detect_saturation",
+    "good_runs",
+]
+
+#: Rate the spectral work runs at (the decimation factor is the integer nearest below rate / this).
+TARGET_RATE_HZ = 100.0
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """A log decimated for spectral work.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Decimated rate (``log.sample_rate_hz / factor``).
+    factor : int
+        Decimation factor.
+    tilt_deg, gyro_dps : numpy.ndarray
+        Decimated channels, shape (m,).
+    encoder_deg : numpy.ndarray or None
+        Decimated encoder, shape (m,), or None.
+    gyro_bad : numpy.ndarray
+        Boolean, shape (m,): decimated gyro samples touched by saturation (dilated by the
+        anti-alias filter's reach).
+    saturation_fraction : float
+        Fraction of the log's gyro samples at the clipping level.
+    saturation_dps : float or None
+        The clipping level, when found.
+    tilt_update_hz : float
+        Rate at which the tilt value really changes (from ``log.tilt_new``).
+    """
+
+    rate_hz: float
+    factor: int
+    tilt_deg: np.ndarray
+    gyro_dps: np.ndarray
+    encoder_deg: np.ndarray | None
+    gyro_bad: np.ndarray
+    saturation_fraction: float
+    saturation_dps: float | None
+    tilt_update_hz: float
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.tilt_deg.shape[0])
+
+
+def detect_saturation(gyro_dps: np.ndarray, known_dps: float | None = None) -> tuple[np.ndarray, float | None]:
+    """Samples at the gyro's clipping level.
+
+    A clipped gyro repeats its extreme value exactly. A level counts as clipping when at
+    least ``max(5, 1e-4 n)`` samples sit on it (each sign is checked on its own).
+
+    Parameters
+    ----------
+    gyro_dps : numpy.ndarray
+        Gyro rate, shape (n,).
+    known_dps : float or None
+        A clipping level already known (e.g. ``Log.gyro_saturation_dps``).
+
+    Returns
+    -------
+    (mask, level_dps)
+        Boolean mask, shape (n,), and the clipping level (None when none was found).
+    """
+    g = np.asarray(gyro_dps, dtype=float)
+    mask = np.zeros(g.shape, dtype=bool)
+    if g.size == 0:
+        return mask, None
+    need = max(5, int(1e-4 * g.size))
+    levels = []
+    for extreme in (g.max(), g.min()):
+        if extreme == 0:
+            continue
+        at = np.abs(g - extreme) <= 1e-9 * abs(extreme)
+        if at.sum() >= need:
+            mask |= at
+            levels.append(abs(extreme))
+    if known_dps is not None and np.isfinite(known_dps) and known_dps > 0:
+        mask |= np.abs(g) >= known_dps * (1 - 1e-9)
+        levels.append(float(known_dps))
+    return mask, (float(max(levels)) if levels else None)
+
+
+def _decimate(x: np.ndarray, q: int) -> np.ndarray:
+    return signal.resample_poly(x, 1, q, padtype="line") if q > 1 else np.asarray(x, dtype=float).copy()
+
+
+def prepare(log: Log, target_hz: float = TARGET_RATE_HZ) -> Prepared:
+    """Decimate a log for spectral work and find where its gyro saturates.
+
+    Parameters
+    ----------
+    log : Log
+        The log.
+    target_hz : float
+        Rate to decimate to (an integer factor is used, so the result is >= ``target_hz``).
+
+    Returns
+    -------
+    Prepared
+    """
+    q = max(1, int(log.sample_rate_hz // target_hz))
+    sat, level = detect_saturation(log.gyro_dps, log.gyro_saturation_dps)
+    m = -(-log.n_samples // q)
+    if sat.any():
+        reach = 10 * q + 1  # resample_poly's default half-length is 10 * q taps
+        bad = ndimage.binary_dilation(sat, structure=np.ones(2 * reach + 1, dtype=bool))[::q][:m]
+    else:
+        bad = np.zeros(m, dtype=bool)
+    n_new = int(np.count_nonzero(log.tilt_new))
+    return Prepared(
+        rate_hz=log.sample_rate_hz / q,
+        factor=q,
+        tilt_deg=_decimate(log.tilt_deg, q),
+        gyro_dps=_decimate(log.gyro_dps, q),
+        encoder_deg=None if log.encoder_deg is None else _decimate(log.encoder_deg, q),
+        gyro_bad=bad,
+        saturation_fraction=max(float(sat.mean()) if sat.size else 0.0, float(log.gyro_saturation_fraction)),
+        saturation_dps=level,
+        tilt_update_hz=min(log.sample_rate_hz, n_new / max(log.duration_s, 1e-12)),
+    )
+
+
+def central_rate(angle_deg: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Rate of an angle by the central difference (zero phase), in deg/s, shape (n,)."""
+    return np.gradient(np.asarray(angle_deg, dtype=float)) * rate_hz
+
+
+def central_rate_gain(f_hz: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Gain of :func:`central_rate` relative to the exact derivative: ``sinc(2 f / rate)`` (real)."""
+    return np.sinc(2.0 * np.asarray(f_hz, dtype=float) / rate_hz)
+
+
+def good_runs(bad: np.ndarray, min_len: int) -> list[tuple[int, int]]:
+    """Contiguous ``[start, stop)`` runs of ``~bad`` at least ``min_len`` long."""
+    good = ~np.asarray(bad, dtype=bool)
+    if good.size == 0:
+        return []
+    edges = np.diff(np.concatenate([[0], good.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= min_len]

@@ -75,8 +75,12 @@ def _line(ax, t, y, name, **kw):
 
 
 def _new_fig(nrows: int = 1, height: float = 4.0, sharex: bool = True) -> tuple[Figure, list]:
-    fig = Figure(figsize=(10, height * nrows), constrained_layout=True)
+    # Fixed margins in inches: constrained layout costs ~0.4 s a figure and these layouts are simple.
+    total = height * nrows + 0.9
+    fig = Figure(figsize=(10, total))
     axes = fig.subplots(nrows, 1, sharex=sharex, squeeze=False)[:, 0]
+    fig.subplots_adjust(left=0.075, right=0.985, top=1 - 0.4 / total, bottom=0.5 / total,
+                        hspace=(0.55 if not sharex else 0.25) / height)
     return fig, list(axes)
 
 

@@ -58,7 +58,7 @@ def test_held_tilt_on_a_fast_clock_is_new_once_per_update():
 def test_gyro_saturation_found_and_not_invented():
     t = np.arange(0, 10, 0.002)
     w = 120 * np.sin(2 * np.pi * 0.5 * t)
-    frac, level = gyro_saturation(np.clip(w, -75, 75))
+    frac, level = gyro_saturation(np.clip(w, -75, 75), rate_hz=500.0)
     expected = np.mean(np.abs(w) >= 75)
     assert level == 75.0
     assert frac == pytest.approx(expected, abs=0.002)
@@ -113,3 +113,15 @@ def test_reader_warnings_come_first_and_metadata_copied():
     log = align_channels(raw, source="x.csv", time_source="column 't'", warnings=["reader said so"])
     assert log.warnings[0] == "reader said so"
     assert (log.source, log.time_source) == ("x.csv", "column 't'")
+
+
+def test_quantised_smooth_peak_is_not_saturation():
+    # A slow swing read by a 10-bit ADC (0.183 deg/s steps): the top code repeats for several
+    # samples at every peak, but the rate enters and leaves it gently -- no clipping.
+    t = np.arange(0, 60, 0.01)
+    lsb = 0.183
+    slow = np.round(24 * np.sin(2 * np.pi * 0.1 * t) / lsb) * lsb
+    assert gyro_saturation(slow, rate_hz=100.0) == (0.0, None)
+    clipped = np.round(np.clip(90 * np.sin(2 * np.pi * 0.5 * t), -75, 75) / lsb) * lsb
+    frac, level = gyro_saturation(clipped, rate_hz=100.0)
+    assert level == pytest.approx(75, abs=lsb) and frac > 0.05

@@ -49,12 +49,28 @@ _FILTER_FIELDS = {f.name for f in dataclasses.fields(FilterParams)}
 
 @dataclass(frozen=True)
 class Identified:
-    """What the filters need from an identification: the sensor model and the two delays (seconds)."""
+    """What the filters need from an identification: the sensor model (its delays derive from it).
+
+    Attributes
+    ----------
+    sensor : SensorModel
+        The lag-plus-delay model; ``sensor.delay_s`` is the pure delay.
+    figures : Mapping
+        The other figures of the identification (``identify --json``), kept for reports.
+    """
 
     sensor: SensorModel
-    delay_s: float
-    group_delay_s: float
     figures: Mapping[str, object] = field(default_factory=dict)
+
+    @property
+    def delay_s(self) -> float:
+        """Pure delay in seconds."""
+        return float(self.sensor.delay_s)
+
+    @property
+    def group_delay_s(self) -> float:
+        """Group delay at low frequency in seconds (pure delay + the lag's own group delay)."""
+        return float(self.sensor.group_delay_s)
 
     def delay_samples(self, sample_rate_hz: float) -> int:
         """Pure delay N in samples of ``sample_rate_hz``."""
@@ -67,26 +83,21 @@ class Identified:
     @classmethod
     def from_identification(cls, ident) -> "Identified":
         """From a :class:`tiltlog.sysid.identify.Identification`."""
-        return cls(
-            sensor=ident.model,
-            delay_s=float(ident.delay_s),
-            group_delay_s=float(ident.group_delay_s),
-            figures=ident.to_dict(),
-        )
+        return cls(sensor=ident.model, figures=ident.to_dict())
 
     @classmethod
     def from_table(cls, table: Mapping) -> "Identified":
-        """From the ``[identified]`` table of a params file."""
+        """From the ``[identified]`` table of a params file (its ``model`` sub-table decides)."""
         try:
-            model = table["model"]
-            sensor = SensorModel.from_dict(dict(model))
-            delay_s = float(table.get("delay_s", sensor.delay_s))
-            group = float(table.get("group_delay_s", sensor.group_delay_s))
+            model = dict(table["model"])
+            model.setdefault("delay_s", table["delay_s"])
+            sensor = SensorModel.from_dict(model)
         except (KeyError, TypeError, ValueError) as exc:
             raise ParamsError(f"[identified] table is incomplete or invalid ({exc}); re-run `tiltlog identify -o`") from None
-        if not (math.isfinite(delay_s) and math.isfinite(group)) or delay_s < 0 or group < 0:
-            raise ParamsError("[identified] delays must be finite and >= 0")
-        return cls(sensor=sensor, delay_s=delay_s, group_delay_s=group, figures=dict(table))
+        values = [sensor.delay_s, *sensor.params().values()]
+        if not all(math.isfinite(v) and v >= 0 for v in values):
+            raise ParamsError(f"[identified.model] values must be finite and >= 0, got {sensor.to_dict()}")
+        return cls(sensor=sensor, figures=dict(table))
 
 
 @dataclass(frozen=True)
@@ -139,8 +150,9 @@ class ParamSet:
             out["recommended"] = self.recommended
         if self.identified is not None:
             fig = {k: v for k, v in self.identified.figures.items() if isinstance(v, (int, float, str, bool))}
-            fig["delay_s"] = float(self.identified.delay_s)
-            fig["group_delay_s"] = float(self.identified.group_delay_s)
+            # The delays derive from the model; written for people, read back from the model.
+            fig["delay_s"] = self.identified.delay_s
+            fig["group_delay_s"] = self.identified.group_delay_s
             fig["model"] = self.identified.sensor.to_dict()
             out["identified"] = fig
         for name, table in self.methods.items():

@@ -132,7 +132,7 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return starts, stops - starts
 
 
-def gyro_saturation(values_dps: np.ndarray, min_run: int = 3) -> tuple[float, float | None]:
+def gyro_saturation(values_dps: np.ndarray, min_run: int = 3, rate_hz: float | None = None) -> tuple[float, float | None]:
     """Detect clipping of a gyro: plateaus at its extreme values.
 
     For each sign, the samples equal (to 1e-9 relative) to the extreme value are
@@ -140,7 +140,11 @@ def gyro_saturation(values_dps: np.ndarray, min_run: int = 3) -> tuple[float, fl
     consecutive samples, the extreme is at least :data:`MIN_SATURATION_DPS`, and
     there are at least two such runs or one of at least 10 samples (a smooth
     unclipped peak reaches its exact maximum once, briefly; a rail is hit again
-    and again, or held).
+    and again, or held). A quantised smooth peak (an ADC reading the same code for a
+    few samples at the top of a slow swing) also repeats its maximum, so a plateau
+    must be *entered or left steeply*: within ~20 ms (``rate_hz``; 2 samples when not
+    given) of its edge the value is at least 2 % of the level away from it (a smooth
+    peak slow enough to hold one ADC code for 3 samples moves about one code there).
 
     Returns
     -------
@@ -159,7 +163,14 @@ def gyro_saturation(values_dps: np.ndarray, min_run: int = 3) -> tuple[float, fl
         if top < MIN_SATURATION_DPS:
             continue
         starts, lengths = _runs(x >= top - 1e-9 * max(1.0, top))
-        lengths = lengths[lengths >= min_run]
+        long = lengths >= min_run
+        starts, lengths = starts[long], lengths[long]
+        if lengths.size:
+            k = max(2, int(round(0.02 * rate_hz))) if rate_hz else 2
+            before = x[np.clip(starts - k, 0, None)]
+            after = x[np.clip(starts + lengths - 1 + k, None, x.size - 1)]
+            steep = np.maximum(top - before, top - after) >= 0.02 * top
+            lengths = lengths[steep]
         if lengths.size >= 2 or (lengths.size == 1 and lengths[0] >= 10):
             total += int(lengths.sum())
             level = top if level is None else max(level, top)
@@ -317,7 +328,9 @@ def align_channels(
             return v[i0 : i0 + n].copy()
         return np.interp(grid, t, v)
 
-    frac, level = gyro_saturation(data["gyro"][1])
+    t_g = data["gyro"][0]
+    g_rate = (t_g.size - 1) / (t_g[-1] - t_g[0]) if t_g.size > 1 and t_g[-1] > t_g[0] else None
+    frac, level = gyro_saturation(data["gyro"][1], rate_hz=g_rate)
     if level is not None:
         out_warnings.append(f"gyro: saturates at about {level:.4g} deg/s; {100 * frac:.2g} % of its samples are "
                             "on the plateau (rates beyond it are lost)")

@@ -9,6 +9,8 @@ Pipeline (each step its own module):
 3. :func:`~tiltlog.sysid.frequency.measure_response` -- Welch H1 and coherence.
 4. :func:`~tiltlog.sysid.fit.fit_sensor_model` -- "lag + pure delay" families, chosen by BIC.
 5. :func:`~tiltlog.sysid.gyro.check_gyro` -- bias, saturation, sign, unit.
+6. :func:`~tiltlog.sysid.gyro_lag.estimate_gyro_lag` -- the gyro's own first-order lag
+   against the encoder (``gyro_lag_s``; the ``model`` filter compensates it).
 
 Two delays, never to be confused: ``delay_s`` is the model's *pure* delay (what the
 delay-compensating filters need as N); ``group_delay_s`` is pure delay plus the lag's own
@@ -37,6 +39,7 @@ from tiltlog.sysid.delay import DelayEstimate, estimate_delay
 from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band
 from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measure_response
 from tiltlog.sysid.gyro import GyroCheck, check_gyro
+from tiltlog.sysid.gyro_lag import GyroLag, estimate_gyro_lag
 from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.signals import prepare
 
@@ -166,6 +169,12 @@ class Identification(_Figures):
     gyro: GyroCheck
     warnings: tuple[str, ...] = ()
     reference: str = "encoder"
+    gyro_lag: GyroLag | None = None
+
+    @property
+    def gyro_lag_s(self) -> float:
+        """The gyro's own first-order lag in seconds (NaN without an encoder)."""
+        return float("nan") if self.gyro_lag is None else float(self.gyro_lag.lag_s)
 
     @property
     def model(self) -> SensorModel:
@@ -214,6 +223,7 @@ class Identification(_Figures):
                 "gyro_saturation_dps": _finite_or_none(self.gyro.saturation_dps),
                 "gyro_sign_ok": bool(self.gyro.sign_ok),
                 "gyro_unit_ratio": _finite_or_none(self.gyro.unit_ratio),
+                "gyro_lag_s": _finite_or_none(self.gyro_lag_s),
             }
         )
         return d
@@ -348,4 +358,5 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
         gyro=gyro,
         warnings=tuple(warnings) + gyro.warnings,
         reference=reference,
+        gyro_lag=estimate_gyro_lag(prep) if reference == "encoder" else None,
     )

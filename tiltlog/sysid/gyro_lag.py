@@ -1,0 +1,82 @@
+"""The gyro's own lag: its output low-pass (MLX90609: 16 Hz) delays the rate by ~10 ms.
+
+Integrated over the N samples of the output predictor, that lag costs ``tau_g * rate`` degrees at
+every instant (0.6 deg at 60 deg/s), more than the rest of the error budget of a good filter. It is
+identified against the encoder: the phase of the cross spectrum of the encoder rate (central
+difference: zero phase) and the gyro follows a first-order lag, ``phi(f) = -atan(2 pi f tau_g)``,
+fitted over the bins where the coherence is high. Without an encoder it is unknown (NaN).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, signal
+
+from tiltlog.sysid.signals import Prepared, central_rate, good_runs
+
+__all__ = ["GyroLag", "estimate_gyro_lag"]
+
+_SEGMENT_S = 8.0
+_MIN_BINS = 5
+
+
+@dataclass(frozen=True)
+class GyroLag:
+    """First-order lag of the gyro against the encoder.
+
+    Attributes
+    ----------
+    lag_s : float
+        Time constant (= low-frequency group delay) of the gyro's lag in seconds; NaN when unknown.
+    n_bins : int
+        Frequency bins the fit used.
+    band_hz : tuple of float
+        Lowest and highest bin used (NaN when none).
+    rms_phase_deg : float
+        RMS phase residual of the fit, degrees.
+    """
+
+    lag_s: float
+    n_bins: int = 0
+    band_hz: tuple[float, float] = (math.nan, math.nan)
+    rms_phase_deg: float = math.nan
+
+
+def estimate_gyro_lag(prep: Prepared, coherence_min: float = 0.9) -> GyroLag:
+    """Fit the gyro's first-order lag against the encoder rate (see the module docstring)."""
+    if prep.encoder_deg is None:
+        return GyroLag(math.nan)
+    fs = prep.rate_hz
+    nper = int(_SEGMENT_S * fs)
+    rate = central_rate(prep.encoder_deg, fs)
+    pxy = pxx = pyy = None
+    for a, b in good_runs(prep.gyro_bad, nper):
+        x, y = rate[a:b], prep.gyro_dps[a:b]
+        f, sxy = signal.csd(x, y, fs=fs, nperseg=nper)
+        _, sxx = signal.welch(x, fs=fs, nperseg=nper)
+        _, syy = signal.welch(y, fs=fs, nperseg=nper)
+        w = b - a
+        pxy = w * sxy if pxy is None else pxy + w * sxy
+        pxx = w * sxx if pxx is None else pxx + w * sxx
+        pyy = w * syy if pyy is None else pyy + w * syy
+    if pxy is None:
+        return GyroLag(math.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coh = np.abs(pxy) ** 2 / (pxx * pyy)
+    use = (f >= 0.2) & (f <= min(0.35 * fs, 25.0)) & (coh >= coherence_min)
+    if np.count_nonzero(use) < _MIN_BINS:
+        return GyroLag(math.nan)
+    fu, phi = f[use], np.angle(pxy[use])
+    wt = coh[use] / (1.0 - np.minimum(coh[use], 0.999999))  # ~ inverse phase variance
+
+    def cost(tau: float) -> float:
+        r = np.angle(np.exp(1j * (phi + np.arctan(2 * np.pi * fu * tau))))
+        return float(np.sum(wt * r * r))
+
+    res = optimize.minimize_scalar(cost, bounds=(0.0, 0.1), method="bounded", options={"xatol": 1e-6})
+    tau = float(res.x)
+    resid = np.angle(np.exp(1j * (phi + np.arctan(2 * np.pi * fu * tau))))
+    return GyroLag(tau, int(fu.size), (float(fu[0]), float(fu[-1])), float(np.degrees(np.sqrt(np.mean(resid**2)))))

@@ -3,11 +3,13 @@
 Usage::
 
     python benchmarks/bench_fuse.py [--json] [--repeat 3] [--seconds 3600] [--rate 1000] [--tilt-rate HZ]
+                                    [--A2 DEG2] [--sensor first_order|second_order|moving_average]
 
 Each method runs once to warm up, then ``--repeat`` times; the median is reported.
-The log is built in memory (a swinging angle, a first-order lag of 0.5 s and 0.3 s
-of pure delay, a biased and drifting gyro, the tilt new every sample unless
-``--tilt-rate`` holds it).  ``model`` uses the true sensor model.
+The log is built in memory (a swinging angle, a sensor lag -- first order of 0.5 s by
+default, ``--sensor`` picks a second-order (0.5 Hz, zeta 0.7) or a 0.6 s moving-average
+one -- and 0.3 s of pure delay, a biased and drifting gyro, the tilt new every sample
+unless ``--tilt-rate`` holds it).  ``model`` uses the true sensor model.
 """
 
 from __future__ import annotations
@@ -26,7 +28,29 @@ from tiltlog.log import Log
 from tiltlog.sysid.model import SensorModel
 
 
-def synthetic_log(seconds: float, rate_hz: float, tilt_rate_hz: float | None, seed: int = 0):
+SENSORS = {
+    "first_order": SensorModel("first_order", delay_s=0.3, tau_s=0.5),
+    "second_order": SensorModel("second_order", delay_s=0.3, f0_hz=0.5, zeta=0.7),
+    "moving_average": SensorModel("moving_average", delay_s=0.3, window_s=0.6),
+}
+
+
+def _lag(kind: str, sensor: SensorModel, theta: np.ndarray, dt: float) -> np.ndarray:
+    if kind == "first_order":
+        a = math.exp(-dt / sensor.tau_s)
+        return lfilter([1 - a], [1, -a], theta, zi=[a * theta[0]])[0]
+    if kind == "second_order":
+        from scipy.signal import bilinear, lfilter_zi
+        w0 = 2 * math.pi * sensor.f0_hz
+        b, a = bilinear([w0 ** 2], [1.0, 2 * sensor.zeta * w0, w0 ** 2], fs=1.0 / dt)
+        return lfilter(b, a, theta, zi=lfilter_zi(b, a) * theta[0])[0]
+    L = max(1, int(round(sensor.window_s / dt)))
+    c = np.cumsum(np.concatenate([np.full(L, theta[0]), theta]))
+    return (c[L:] - c[:-L]) / L
+
+
+def synthetic_log(seconds: float, rate_hz: float, tilt_rate_hz: float | None, seed: int = 0,
+                  sensor_kind: str = "first_order"):
     """A long synthetic log and its sensor model, built with array operations only."""
     rng = np.random.default_rng(seed)
     n = int(round(seconds * rate_hz))
@@ -36,9 +60,8 @@ def synthetic_log(seconds: float, rate_hz: float, tilt_rate_hz: float | None, se
     omega = np.gradient(theta, dt)
     bias = 0.5 + np.cumsum(rng.standard_normal(n)) * 0.003 * math.sqrt(dt)
     gyro = omega + bias + rng.standard_normal(n) * 0.03 * math.sqrt(rate_hz)
-    sensor = SensorModel("first_order", delay_s=0.3, tau_s=0.5)
-    a = math.exp(-dt / sensor.tau_s)
-    lag = lfilter([1 - a], [1, -a], theta, zi=[a * theta[0]])[0]
+    sensor = SENSORS[sensor_kind]
+    lag = _lag(sensor_kind, sensor, theta, dt)
     N = int(round(sensor.delay_s * rate_hz))
     tilt = np.concatenate([np.full(N, lag[0]), lag[:-N]]) + rng.standard_normal(n) * 0.3
     tilt = np.round(tilt, 1)
@@ -59,8 +82,10 @@ def main(argv=None) -> None:
     ap.add_argument("--tilt-rate", type=float, default=None, help="hold the tilt at this update rate (Hz)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--A2", type=float, default=math.inf, help="A2_deg2 for mkf/paper")
+    ap.add_argument("--sensor", choices=sorted(SENSORS), default="first_order",
+                    help="sensor lag of the synthetic log (and of the model method)")
     args = ap.parse_args(argv)
-    log, sensor = synthetic_log(args.seconds, args.rate, args.tilt_rate)
+    log, sensor = synthetic_log(args.seconds, args.rate, args.tilt_rate, sensor_kind=args.sensor)
     params = default_params(log, sensor=sensor)
     from dataclasses import replace
     params = replace(params, A2_deg2=args.A2)
@@ -72,12 +97,13 @@ def main(argv=None) -> None:
             run_method(m, log, params, sensor=sensor)
             times.append(time.perf_counter() - t0)
         sec = statistics.median(times)
-        rec = {"method": m, "samples": log.n_samples, "seconds": round(sec, 4),
+        rec = {"method": m, "sensor": args.sensor, "tilt_rate_hz": args.tilt_rate, "A2_deg2": args.A2 if math.isfinite(args.A2) else None,
+               "samples": log.n_samples, "seconds": round(sec, 4),
                "samples_per_s": round(log.n_samples / sec)}
         if args.json:
             print(json.dumps(rec), flush=True)
         else:
-            print(f"{m:8s} {log.n_samples:>9d} samples  {sec:8.4f} s  {rec['samples_per_s'] / 1e6:8.1f} M samples/s",
+            print(f"{m:8s} {args.sensor:15s} {log.n_samples:>9d} samples  {sec:8.4f} s  {rec['samples_per_s'] / 1e6:8.1f} M samples/s",
                   flush=True)
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters._engine import fill_states, kalman_updates, prior_at
+from tiltlog.filters._engine import angle_bias_block, fill_linear, fill_states, kalman_updates, prior_at
 from tiltlog.filters.base import as_signal_pair
 from tiltlog.filters.kalman import angle_bias_model, check_kalman_params, check_mask
 from tiltlog.filters.simple import gyro_angle_increments
@@ -61,14 +61,32 @@ def horizon_core(theta_ol: np.ndarray, hx_ol: np.ndarray, y: np.ndarray, new: np
     bias = np.zeros(n)
     if N >= n:
         return theta, bias
-    s_idx = np.flatnonzero(new[N:])
-    if s_idx.size == 0:
-        return theta, bias
-    d = y[s_idx + N] - hx_ol[s_idx]
+    m = n - N
+    if new.all():
+        s_idx = np.arange(m)
+        d = y[N:] - hx_ol[:m]
+    else:
+        s_idx = np.flatnonzero(new[N:])
+        if s_idx.size == 0:
+            return theta, bias
+        d = y[s_idx + N] - hx_ol[s_idx]
     P_first = prior_at(F, Q, P0, int(s_idx[0]))
-    _, e_post = kalman_updates(d, F, Q, H, R, P_first, np.diff(s_idx))
-    e_th, e_b = fill_states(e_post, s_idx, n - N, F)
     FN = np.linalg.matrix_power(F, N)
+    dim = F.shape[0]
+    f01 = angle_bias_block(F)
+    if f01 is not None:
+        # output rows: the predicted angle F^N[0] e (angle row of F^N only has angle and bias) and the bias
+        C = np.zeros((2, dim))
+        C[0], C[1, 1] = FN[0], 1.0
+        alpha, beta = kalman_updates(d, F, Q, H, R, P_first, np.diff(s_idx), C)
+        a, b = fill_linear(alpha, beta, s_idx, m, f01)
+        theta[N:] += a
+        bias[N:] = b
+        return theta, bias
+    C = np.eye(dim)[:2]
+    e_post = np.zeros((s_idx.size, dim))
+    e_post[:, :2] = kalman_updates(d, F, Q, H, R, P_first, np.diff(s_idx), C).T
+    e_th, e_b = fill_states(e_post, s_idx, m, F)
     theta[N:] += FN[0, 0] * e_th + FN[0, 1] * e_b
     bias[N:] = e_b
     return theta, bias

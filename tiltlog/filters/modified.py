@@ -17,8 +17,10 @@ covariance gets Larsen's correction ``P_k <- P_k - M F K S K^T F^T M^T``.
 * finite ``A2``: every other sample is a normal KF update of ``theta_k`` with
   variance A2 and ``M`` is the general product of eq. 32 over the stored gains.  The
   gains (a block-periodic pattern after the start-up) are computed once by a loop
-  over samples until the pattern repeats; the states are then computed block by
-  block (vectorised across blocks), the block-to-block recursion by the engine.
+  over *blocks* until the pattern repeats, each block's interior in closed form (it is
+  a plain KF with variance A2, see :func:`_finite_a2`); the states are then computed
+  position by position within a block (vectorised across blocks), the block-to-block
+  recursion by the engine.
 * ``N = 0``: the standard KF on the new samples.
 """
 
@@ -29,8 +31,8 @@ import math
 import numpy as np
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters._engine import fill_states, kalman_updates
-from tiltlog.filters._linear import affine_run, lti_run, riccati_step
+from tiltlog.filters._engine import _solve_small, fill_linear, kalman_updates
+from tiltlog.filters._linear import affine_run, lti_run, matrix_powers, riccati_step, steady_state
 from tiltlog.filters.base import as_signal_pair
 from tiltlog.filters.complementary import complementary
 from tiltlog.filters.horizon import horizon_core
@@ -92,86 +94,147 @@ def modified_kalman(y_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, A1_deg
     if J == 0:
         return theta, bias
     d = y[k[1:]] - theta_ol[k[:-1]]
-    _, e_post = kalman_updates(d, F, Q, H, float(A1_deg2), P0, np.full(J - 1, N))
     FN = np.linalg.matrix_power(F, N)
-    e = np.zeros((J + 1, 2))
-    e[1:] = e_post @ FN.T
-    e_th, e_b = fill_states(e, k, n, F)
-    return theta + e_th, bias + e_b
+    alpha, beta = kalman_updates(d, F, Q, H, float(A1_deg2), P0, np.full(J - 1, N), FN)
+    # e at k_{j+1} is the one-step prediction F^N e+_j (rows: angle, bias); zero at k_0 = 0
+    a, b = fill_linear(np.concatenate([[0.0], alpha]), np.concatenate([[0.0], beta]), k, n, float(F[0, 1]))
+    theta += a
+    return theta, bias + b
 
 
 def _finite_a2(y, theta_ol, F, Q, H, A1, A2, P0, N):
-    """Finite A2: block-periodic gains, states block by block (see module docstring)."""
+    """Finite A2: block-periodic gains, states block by block (see module docstring).
+
+    Gains: the interior of a block (samples ``bN + 1 .. bN + N-1``) is a plain KF with
+    variance A2 every sample, so its priors follow in closed form from the block's first
+    prior ``P_1`` through the A2 steady state ``Pb`` (``D = P_1 - Pb``):
+    ``P_{1+m} = Pb + Ab^m D (I + O_m D)^-1 Ab^mT`` and eq. 32's product is its exact
+    closed loop ``M = Ab^(N-1) (I + D O_(N-1))^-1`` (``Ab = F (I - Kb H)``,
+    ``O_m = sum_{i<m} Ab^iT H^T H Ab^i / Sb``).  A loop over blocks (not samples) runs until
+    a block's gains repeat the previous block's.  States: a loop over the N positions of a
+    block, vectorised across blocks, and the block-to-block recursion by the engine.
+    """
     n = y.size
     dim = 2
     I = np.eye(dim)
     B = -(-n // N)                      # blocks [bN, (b+1)N), the last one maybe partial
     d = y - theta_ol                    # normal updates: measurement of theta_k
-    # ---- gains: loop over samples until a block repeats the previous one
+    # ---- interior closed form (shared by every block)
+    Pb, Kb, Sb = steady_state(F, Q, H, A2)
+    Ab = F @ (I - np.outer(Kb, H))
+    pw = matrix_powers(Ab, N)                                  # Ab^m, m = 0..N-1
+    h = np.tensordot(pw, H, axes=([1], [0]))                   # (N, dim): H Ab^m
+    O = np.zeros((N, dim, dim))
+    if N > 1:
+        np.cumsum(h[:-1, :, None] * h[:-1, None, :], axis=0, out=O[1:])
+    O /= Sb
+    PbH = Pb @ H
     Kn = np.zeros((B, N, dim))          # normal gains (row r = 0 unused for b >= 1)
     MFK = np.zeros((B, dim))            # delayed-correction gain at the instant b N (b >= 1)
-    P = P0.copy()
-    Ps_prev = None                      # covariance held at the previous instant
     b_conv = B
+    P, Kn[0, 0], _ = riccati_step(P0, H, A2)        # k = 0: a normal update
+    Ps_prev = None
     M_prev = I
+    Mb = np.empty((B, dim, dim))        # eq. 32's product over block b's interior
     for b in range(B):
-        for r in range(N):
-            kk = b * N + r
-            if kk:
-                P = F @ P @ F.T + Q
-            if r == 0 and b >= 1:
-                _, Kd, S = riccati_step(Ps_prev, H, A1)
-                MFK[b] = M_prev @ F @ Kd
-                P = P - np.outer(MFK[b], MFK[b]) * S
-                P = 0.5 * (P + P.T)
-            else:
-                P, Kn[b, r], _ = riccati_step(P, H, A2)
-            if r == 0:
-                Ps_prev_next = P.copy()
-        # M = prod_{i=1}^{N-1} F (I - K_{k-i} H) for the next instant: leftmost factor is the latest sample
-        M_prev = I
-        for r in range(1, N):
-            M_prev = F @ (I - np.outer(Kn[b, r], H)) @ M_prev
-        Ps_prev = Ps_prev_next
+        if b >= 1:                                  # instant: Larsen's correction (P is the prior here)
+            _, Kd, S = riccati_step(Ps_prev, H, A1)
+            MFK[b] = M_prev @ F @ Kd
+            P = P - np.outer(MFK[b], MFK[b]) * S
+            P = 0.5 * (P + P.T)
+        Ps_prev = P.copy()
+        D = F @ P @ F.T + Q - Pb                   # prior at r = 1 minus the steady prior
+        Mm = (O.reshape(N * dim, dim) @ D).reshape(N, dim, dim)
+        Mm[:, 0, 0] += 1.0
+        Mm[:, 1, 1] += 1.0                          # I + O_m D
+        sol = _solve_small(Mm, h[:, :, None])[:, :, 0]         # (I + O_m D)^-1 H^T-part
+        Xh = sol @ D.T                                          # X_m h_m^T = D sol
+        PH = PbH + np.einsum("mab,mb->ma", pw, Xh)             # P_{1+m} H^T
+        if N > 1:
+            Kn[b, 1:] = PH[:N - 1] / (PH[:N - 1] @ H + A2)[:, None]
+        X_end = D @ np.linalg.inv(Mm[N - 1])                   # m = N - 1: the next instant's prior
+        P = Pb + pw[N - 1] @ X_end @ pw[N - 1].T
+        P = 0.5 * (P + P.T)
+        M_prev = pw[N - 1] @ np.linalg.inv(I + D @ O[N - 1])   # prod_{i=1}^{N-1} F (I - K_{k-i} H)
+        Mb[b] = M_prev
         if b >= 3:
-            tol = 1e-15
+            tol = 1e-14
             a_now = np.concatenate([Kn[b, 1:].ravel(), MFK[b]])
             a_before = np.concatenate([Kn[b - 1, 1:].ravel(), MFK[b - 1]])
-            same = np.abs(a_now - a_before).max() <= tol * max(np.abs(a_now).max(), 1e-300)
-            if same:
+            if np.abs(a_now - a_before).max() <= tol * max(np.abs(a_now).max(), 1e-300):
                 b_conv = b + 1
                 break
     if b_conv < B:
         Kn[b_conv:] = Kn[b_conv - 1]
         MFK[b_conv:] = MFK[b_conv - 1]
-    # ---- within each block: e_{bN+r} = Phi_{b,r} E_b + c_{b,r}, r = 0..N-1
+    # ---- states: positions r = 1..N-1 of every block, vectorised across blocks
+    #      (blocks before b_conv with their own gains, the rest with the repeating pattern)
     pad = B * N - n
-    dd = np.concatenate([d, np.zeros(pad)]).reshape(B, N)
-    A_r = I[None] - Kn[:, :, :, None] * H[None, None, None, :]      # (B, N, dim, dim): I - K H
-    A_r = A_r @ F                                                    # (I - K_r H) F
-    Phi = np.empty((B, N, dim, dim))
-    c = np.empty((B, N, dim))
-    Phi[:, 0] = I
-    c[:, 0] = 0.0
-    for r in range(1, N):
-        Phi[:, r] = A_r[:, r] @ Phi[:, r - 1]
-        c[:, r] = np.einsum("bij,bj->bi", A_r[:, r], c[:, r - 1]) + Kn[:, r] * dd[:, r, None]
-    # ---- block to block: E_{b+1} = (F Phi_{N-1} - MFK H) E_b + F c_{N-1} + MFK d'_{(b+1)N}
+    ddT = _transpose(np.concatenate([d, np.zeros(pad)]).reshape(B, N))               # (N, B)
+    f = F[0, 1]
+    nt = min(b_conv, B)
+    Kpat = Kn[nt - 1]
+    KA = np.ascontiguousarray(Kn[:nt].transpose(1, 2, 0))                            # (N, dim, nt)
+
+    def run(c0, c1, out_th=None, out_b=None):
+        """e <- (I - K H) F e + K d over r = 1..N-1 (H = [1, 0], F = [[1, f], [0, 1]]), in place."""
+        ca0, ca1, cb0, cb1 = c0[:nt], c1[:nt], c0[nt:], c1[nt:]
+        tb, ib = np.empty(B - nt), np.empty(B - nt)
+        for r in range(1, N):
+            dr = ddT[r]
+            t = ca0 + f * ca1                        # angle after the prediction
+            inn = dr[:nt] - t
+            ca0[:] = t + KA[r, 0] * inn
+            ca1 += KA[r, 1] * inn
+            if B > nt:
+                np.multiply(cb1, f, out=tb)
+                tb += cb0
+                np.subtract(dr[nt:], tb, out=ib)
+                np.multiply(ib, Kpat[r, 0], out=cb0)
+                cb0 += tb
+                ib *= Kpat[r, 1]
+                cb1 += ib
+            if out_th is not None:
+                out_th[r] = c0
+                out_b[r] = c1
+
+    # pass 1: zero-start interior response at the block end
+    c0 = np.zeros(B)
+    c1 = np.zeros(B)
+    run(c0, c1)
+    # ---- block to block: E_{b+1} = (F Phi_b - MFK_{b+1} H) E_b + F c_b + MFK_{b+1} d'_{(b+1)N},
+    #      with F Phi_b = M_b F (Phi_b = prod (I - K H) F over the interior, M_b = eq. 32's product)
     E = np.zeros((B, dim))
     E[0] = Kn[0, 0] * d[0]
     if B > 1:
+        Mb[nt:] = Mb[nt - 1]
         kk = np.arange(1, B) * N
         dprime = y[kk] - theta_ol[kk - N]
-        A_blk = np.einsum("ij,bjk->bik", F, Phi[:-1, N - 1]) - MFK[1:, :, None] * H[None, None, :]
-        w = np.einsum("ij,bj->bi", F, c[:-1, N - 1]) + MFK[1:] * dprime[:, None]
-        nt = min(b_conv, B - 1)
-        E_rest = affine_run(A_blk[:nt], w[:nt], E[0])
-        if nt < B - 1:
-            E_rest = np.concatenate([E_rest, lti_run(A_blk[nt], w[nt:], E_rest[-1])])
+        A_blk = Mb[:-1] @ F - MFK[1:, :, None] * H[None, None, :]
+        cN = np.stack([c0[:-1], c1[:-1]], axis=1)
+        w = cN @ F.T + MFK[1:] * dprime[:, None]
+        nt2 = min(b_conv, B - 1)
+        E_rest = affine_run(A_blk[:nt2], w[:nt2], E[0])
+        if nt2 < B - 1:
+            E_rest = np.concatenate([E_rest, lti_run(A_blk[nt2], w[nt2:], E_rest[-1])])
         E[1:] = E_rest
-    e = np.einsum("brij,bj->bri", Phi, E) + c
-    e = e.reshape(B * N, dim)[:n]
-    return theta_ol + e[:, 0], e[:, 1]
+    # pass 2: the states themselves from E_b
+    e_th = np.empty((N, B))
+    e_b = np.empty((N, B))
+    c0, c1 = E[:, 0].copy(), E[:, 1].copy()
+    e_th[0], e_b[0] = c0, c1
+    run(c0, c1, e_th, e_b)
+    e_th = _transpose(e_th).reshape(B * N)[:n]
+    e_b = _transpose(e_b).reshape(B * N)[:n]
+    return theta_ol + e_th, e_b
+
+
+def _transpose(a, rows=64):
+    """Contiguous transpose of a large 2-D array, in cache-sized row strips (several times faster)."""
+    out = np.empty((a.shape[1], a.shape[0]))
+    for i in range(0, a.shape[0], rows):
+        out[:, i:i + rows] = a[i:i + rows].T
+    return out
 
 
 def paper_scheme(tilt_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, beta_rad_s: float, A1_deg2: float,

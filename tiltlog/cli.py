@@ -223,6 +223,8 @@ def _delay_option(value: str | None):
               help="Process-noise variance of the angle per sample, deg^2 (default: 0.1 deg/s/sqrt(Hz) at the log's rate).")
 @click.option("--q-bias", "q_bias_dps2", type=float, default=None,
               help="Process-noise variance of the bias per sample, (deg/s)^2 (default: 0.003 deg/s/sqrt(s) at the log's rate).")
+@click.option("--gyro-lag", "gyro_lag_s", type=float, default=None,
+              help="Gyro low-pass time constant to compensate, s (default: the identified one for model, 0 otherwise).")
 @click.option("--delay", "delay", default="auto", show_default=True,
               help="Delay N in samples, or 'auto' = the identified group delay (pure delay + lag) of the tilt sensor.")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
@@ -232,7 +234,7 @@ def _delay_option(value: str | None):
 @click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
-def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, delay, params_path,
+def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, delay, params_path,
          out_path, skip_s, as_json, load) -> None:
     """Replay one fusion filter on LOG, causally, as it would have run live.
 
@@ -252,7 +254,7 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     paramset = _read_paramset(params_path)
     log = load(log_path)
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
-                 "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2,
+                 "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
                  "delay_samples": None if delay == "auto" else delay}
     result = fuse_log(log, method=method, paramset=paramset, overrides=overrides, skip_s=skip_s)
     if out_path:

@@ -72,6 +72,12 @@ class Identified:
         """Group delay at low frequency in seconds (pure delay + the lag's own group delay)."""
         return float(self.sensor.group_delay_s)
 
+    @property
+    def gyro_lag_s(self) -> float:
+        """The gyro's identified first-order lag in seconds (0 when unknown)."""
+        v = self.figures.get("gyro_lag_s")
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else 0.0
+
     def delay_samples(self, sample_rate_hz: float) -> int:
         """Pure delay N in samples of ``sample_rate_hz``."""
         return int(round(self.delay_s * sample_rate_hz))
@@ -170,12 +176,16 @@ def resolve_params(
     """The parameters ``method`` runs with on ``log``: defaults < params-file table < overrides.
 
     The delay-only methods get the identified *group* delay in samples of the log's rate as their
-    ``delay_samples`` default; ``model`` uses the sensor model's pure delay itself.
+    ``delay_samples`` default; ``model`` uses the sensor model's pure delay itself, and also
+    compensates the identified gyro lag (``gyro_lag_s``; the paper's methods do not model it, so
+    their default stays 0).
     """
     delay = identified.group_delay_samples(log.sample_rate_hz) if identified is not None else None
     sensor = identified.sensor if identified is not None else None
     base = default_params(log, sensor, delay_samples=delay)
     merged = base.to_dict()
+    if method == "model" and identified is not None:
+        merged["gyro_lag_s"] = identified.gyro_lag_s
     if paramset is not None and method in paramset.methods:
         merged.update(paramset.methods[method])
     if overrides:

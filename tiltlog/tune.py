@@ -97,7 +97,7 @@ class TuneResult:
 
 def _table(p: FilterParams, method: str) -> dict:
     d = p.to_dict()
-    keep = set(SEARCH_SPACE.get(method, ())) | {"delay_samples", "A2_deg2", "p0_bias_dps2"}
+    keep = set(SEARCH_SPACE.get(method, ())) | {"delay_samples", "A2_deg2", "p0_bias_dps2", "gyro_lag_s"}
     if method in ("cf", "paper"):
         keep.add("beta_rad_s")
     return {k: v for k, v in d.items() if k in keep}

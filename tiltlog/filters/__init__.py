@@ -25,6 +25,7 @@ import math
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import Estimate, FilterParams
 from tiltlog.filters.complementary import complementary
+from tiltlog.filters.gyro_lag import compensate_gyro_lag
 from tiltlog.filters.horizon import delayed_horizon
 from tiltlog.filters.kalman import kalman
 from tiltlog.filters.lagmodel import model_kalman
@@ -36,16 +37,16 @@ from tiltlog.sysid.model import SensorModel
 __all__ = [
     "METHODS", "FilterParams", "Estimate", "run_method", "default_params", "params_used",
     "complementary", "kalman", "modified_kalman", "paper_scheme", "delayed_horizon", "model_kalman",
-    "gyro_integral", "tilt_only",
+    "gyro_integral", "tilt_only", "compensate_gyro_lag",
 ]
 
 METHODS: tuple[str, ...] = ("tilt", "gyro", "cf", "kf", "mkf", "paper", "horizon", "model")
 
-_KF = ("A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2")
+_KF = ("A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s")
 _USED = {
     "tilt": (),
-    "gyro": (),
-    "cf": ("beta_rad_s", "delay_samples"),
+    "gyro": ("gyro_lag_s",),
+    "cf": ("beta_rad_s", "delay_samples", "gyro_lag_s"),
     "kf": _KF,
     "mkf": _KF + ("A2_deg2", "delay_samples"),
     "paper": ("beta_rad_s",) + _KF + ("A2_deg2", "delay_samples"),
@@ -101,7 +102,8 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
         The log (tilt, gyro, ``tilt_new`` mask, rate).
     params : FilterParams
         Parameters; the delay-only methods (cf, mkf, paper, horizon) use
-        ``params.delay_samples``; ``kf`` ignores the delay.
+        ``params.delay_samples``; ``kf`` ignores the delay. Every method but ``tilt``
+        first compensates a gyro lag of ``params.gyro_lag_s`` (default 0).
     sensor : SensorModel or None
         The identified sensor (required by ``model``, which takes its pure delay and
         lag from it and ignores ``params.delay_samples``).
@@ -121,6 +123,8 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     p = params
     dt = log.dt_s
     tilt, gyro, new = log.tilt_deg, log.gyro_dps, log.tilt_new
+    if p.gyro_lag_s > 0 and name != "tilt":
+        gyro = compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
     bias = None
     if name == "tilt":
         theta = tilt_only(tilt)

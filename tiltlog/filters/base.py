@@ -68,6 +68,11 @@ class FilterParams:
         Initial variance of the bias estimate, (deg/s)^2.  Default 1 (deg/s)^2: an
         uncalibrated MEMS gyro's offset is of the order of 1 deg/s.  The initial
         angle is the first tilt sample with variance ``A1_deg2``.
+    gyro_lag_s : float
+        Time constant of the gyro's own first-order low-pass (MLX90609: 16 Hz, ~10 ms),
+        compensated before the gyro is used (:func:`tiltlog.filters.gyro_lag.compensate_gyro_lag`).
+        Default 0 (no compensation; the paper's filters do not model it). ``tiltlog`` sets
+        it from the identification for the ``model`` method.
     """
 
     beta_rad_s: float = 1.0
@@ -77,9 +82,10 @@ class FilterParams:
     q_bias_dps2: float = 1e-7
     delay_samples: int = 0
     p0_bias_dps2: float = 1.0
+    gyro_lag_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2"):
+        for name in ("beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s"):
             v = getattr(self, name)
             if not isinstance(v, (int, float, np.floating, np.integer)) or isinstance(v, bool):
                 raise ParamsError(f"{name} must be a number, got {v!r}")
@@ -89,7 +95,7 @@ class FilterParams:
             raise ParamsError(f"beta_rad_s and A1_deg2 must be > 0, got {self.beta_rad_s!r}, {self.A1_deg2!r}")
         if self.A2_deg2 <= 0:
             raise ParamsError(f"A2_deg2 must be > 0 (inf for none), got {self.A2_deg2!r}")
-        for name in ("beta_rad_s", "A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2"):
+        for name in ("beta_rad_s", "A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s"):
             if math.isinf(getattr(self, name)):
                 raise ParamsError(f"{name} must be finite")
         n = self.delay_samples

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-from tiltlog.filters import METHODS
+from tiltlog.filters import METHODS, params_used
 
 __all__ = ["metrics_dict", "log_metrics", "render_markdown", "METHOD_TITLES"]
 
@@ -32,20 +32,8 @@ _PARAM_COLUMNS = [
     ("A2_deg2", "A2 [deg^2]", ".3g"),
     ("q_angle_deg2", "q_angle [deg^2]", ".3g"),
     ("q_bias_dps2", "q_bias [(deg/s)^2]", ".3g"),
+    ("gyro_lag_s", "gyro lag [s]", ".3g"),
 ]
-
-# Which parameters each method actually uses (the rest are shown as "-").
-_USES = {
-    "tilt": set(),
-    "gyro": set(),
-    "cf": {"delay_samples", "beta_rad_s"},
-    "kf": {"A1_deg2", "q_angle_deg2", "q_bias_dps2"},
-    "mkf": {"delay_samples", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2"},
-    "paper": {"delay_samples", "beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2"},
-    "horizon": {"delay_samples", "A1_deg2", "q_angle_deg2", "q_bias_dps2"},
-    "model": {"A1_deg2", "q_angle_deg2", "q_bias_dps2"},
-}
-
 
 def _f(x, spec=".3g", none="-") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
@@ -122,13 +110,13 @@ def _param_table(analysis) -> list[str]:
     lines = [head, "|---|" + "---:|" * len(_PARAM_COLUMNS)]
     for m, r in analysis.results.items():
         p = r.params.to_dict()
-        cells = [(_f(p[k], spec) if k in _USES[m] else "-") for k, _, spec in _PARAM_COLUMNS]
+        cells = [(_f(p[k], spec) if k in params_used(m) else "-") for k, _, spec in _PARAM_COLUMNS]
         if m == "model" and analysis.identified is not None:
             cells[0] = f"model ({analysis.identified.delay_samples(analysis.log.sample_rate_hz)} pure)"
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
         if m in analysis.defaults:
             d = analysis.defaults[m].to_dict()
-            cells = [(_f(d[k], spec) if k in _USES[m] else "-") for k, _, spec in _PARAM_COLUMNS]
+            cells = [(_f(d[k], spec) if k in params_used(m) else "-") for k, _, spec in _PARAM_COLUMNS]
             lines.append(f"| {m} (defaults, for comparison) | " + " | ".join(cells) + " |")
     return lines
 

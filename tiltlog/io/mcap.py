@@ -16,6 +16,10 @@
 * Timestamps (``time_source``): ``None`` = auto (``header.stamp`` -- or a top-level
   ``stamp`` in JSON -- when the message has one, else log time), ``"header"``,
   ``"log"``, ``"publish"``. Messages are taken in log-time order.
+* Speed: chunks are split here and message fields read with numpy; ROS 2 messages of
+  the types in :data:`tiltlog.io.cdr.FAST_TYPES` are read vectorised
+  (:func:`tiltlog.io.cdr.read_fields`). Anything irregular goes through mcap's and
+  mcap_ros2's own code, so results and errors are theirs, only faster.
 """
 
 from __future__ import annotations
@@ -23,14 +27,20 @@ from __future__ import annotations
 import json
 import os
 import re
-from dataclasses import dataclass, field
+import struct
+from dataclasses import dataclass
+from io import BytesIO
 
 import numpy as np
-from mcap.records import Channel, Footer, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 from tiltlog.errors import ChannelNotFound, LogFormatError, UnitError
+from tiltlog.io import cdr
 from tiltlog.io.clean import monotonic_keep
 from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
 from tiltlog.log import RawChannel
@@ -45,6 +55,9 @@ _KEYWORDS = {"tilt": ("tilt", "pitch", "inclinometer"), "gyro": ("gyro",),
 _IMU = ("sensor_msgs/msg/Imu", "sensor_msgs/Imu")
 _JOINT = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 _TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+#: Read ROS 2 messages of :data:`tiltlog.io.cdr.FAST_TYPES` with numpy. Same numbers either
+#: way; False forces the generic mcap_ros2 decoder (tests and benchmarks compare the two).
+USE_FAST_CDR = True
 
 
 def is_mcap(path: str | os.PathLike) -> bool:
@@ -67,12 +80,32 @@ def parse_source(text: str) -> list[str | int]:
     return tokens
 
 
+class _Messages:
+    """The messages of one topic, column-wise; their bytes stay in the file's (decompressed) buffer.
+
+    ``start``/``size`` (int64) locate each message's data in ``buf``; ``log_time`` and
+    ``publish_time`` are uint64 ns. Order is the file's.
+    """
+
+    def __init__(self, buf: bytes, u8: np.ndarray, start, size, log_time, publish_time):
+        self.buf, self.u8 = buf, u8
+        self.start, self.size, self.log_time, self.publish_time = start, size, log_time, publish_time
+
+    def __len__(self) -> int:
+        return int(self.start.shape[0])
+
+    def data(self, i: int) -> bytes:
+        s = int(self.start[i])
+        return self.buf[s:s + int(self.size[i])]
+
+
 @dataclass
 class _Topic:
     channel: Channel
     schema: Schema | None
-    messages: list[Message] = field(default_factory=list)
+    messages: _Messages | None = None
     _decoder: object = None
+    _layout: object = False
 
     @property
     def schema_name(self) -> str:
@@ -90,33 +123,187 @@ class _Topic:
                                      f"(schema {self.schema_name or 'none'}); tiltlog reads json and ros2 cdr")
         return self._decoder
 
+    def layout(self) -> cdr.Layout | None:
+        """The compiled CDR layout for the vectorised reader, or None (then: the generic decoder)."""
+        if self._layout is False:
+            self._layout = None
+            if self.channel.message_encoding == "cdr" and self.schema is not None and self.schema.encoding == "ros2msg":
+                try:
+                    self._layout = cdr.compile_layout(self.schema.name, self.schema.data.decode())
+                except UnicodeDecodeError:
+                    pass
+        return self._layout
+
+
+_REC = struct.Struct("<BQ")
+_MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
+_OP_MESSAGE, _OP_SCHEMA, _OP_CHANNEL = int(Opcode.MESSAGE), int(Opcode.SCHEMA), int(Opcode.CHANNEL)
+_OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    """A chunk's records, as :func:`mcap.stream_reader.breakup_chunk` reads them."""
+    if chunk.compression == "zstd":
+        import zstandard
+        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    if chunk.compression == "lz4":
+        import lz4.frame
+        return lz4.frame.decompress(chunk.data)
+    return chunk.data
+
+
+def _split_chunk(chunk: Chunk):
+    """(bytes, message record offsets, [(offset, Schema or Channel)]) of a well-formed chunk, else None.
+
+    Well-formed: every record lies inside the chunk, a message record is at least 22
+    bytes, a schema or channel record parses to exactly its length. A chunk that is not
+    is left to :func:`~mcap.stream_reader.breakup_chunk`, whose reading (or error) counts.
+    """
+    try:
+        data = _decompress(chunk)
+        n, pos = len(data), 0
+        msgs, other = [], []
+        unpack = _REC.unpack_from
+        while pos < n:
+            if pos + 9 > n:
+                return None
+            op, length = unpack(data, pos)
+            end = pos + 9 + length
+            if end > n:
+                return None
+            if op == _OP_MESSAGE:
+                if length < 22:
+                    return None
+                msgs.append(pos)
+            elif op == _OP_SCHEMA or op == _OP_CHANNEL:
+                stream = ReadDataStream(BytesIO(data[pos + 9:end]))
+                rec = (Schema if op == _OP_SCHEMA else Channel).read(stream)
+                if stream.count != length:
+                    return None
+                other.append((pos, rec))
+            pos = end
+        return data, msgs, other
+    except Exception:
+        return None
+
+
+class _Collector:
+    """Schemas, channels and the bytes of every message record, in stream order.
+
+    A message counts when its channel record came before it: channels remember the
+    position (in the joined buffer) where they became known.
+    """
+
+    def __init__(self):
+        self.schemas: dict[int, Schema] = {}
+        self.by_id: dict[int, _Topic] = {}
+        self.known: dict[int, int] = {}
+        self.pieces: list[bytes] = []
+        self.positions: list[np.ndarray] = []
+        self.size = 0
+
+    def _meta(self, rec, where: int) -> None:
+        if isinstance(rec, Schema):
+            self.schemas[rec.id] = rec
+        elif isinstance(rec, Channel) and rec.id not in self.by_id:
+            self.by_id[rec.id] = _Topic(rec, self.schemas.get(rec.schema_id))
+            self.known[rec.id] = where
+
+    def _piece(self, data: bytes, positions) -> None:
+        self.positions.append(np.asarray(positions, dtype=np.int64) + self.size)
+        self.pieces.append(data)
+        self.size += len(data)
+
+    def records(self, records) -> None:
+        for rec in records:
+            if isinstance(rec, Message):
+                head = _MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(rec.data), rec.channel_id, rec.sequence,
+                                      rec.log_time, rec.publish_time)
+                self._piece(head + rec.data, [0])
+            else:
+                self._meta(rec, self.size)
+
+    def chunk(self, data: bytes, msgs: list[int], other: list) -> None:
+        for pos, rec in other:
+            self._meta(rec, self.size + pos)
+        self._piece(data, msgs)
+
+    def finish(self) -> tuple[dict[str, _Topic], int]:
+        buf = b"".join(self.pieces)
+        self.pieces = []
+        u8 = np.frombuffer(buf, dtype=np.uint8)
+        pos = np.concatenate(self.positions) if self.positions else np.zeros(0, dtype=np.int64)
+
+        def col(at: int, code: str) -> np.ndarray:
+            return cdr.read_at(u8, pos + at, code)
+
+        cid = col(9, "u2")
+        known = np.full(1 << 16, np.iinfo(np.int64).max, dtype=np.int64)
+        for i, where in self.known.items():
+            known[i] = where
+        keep = known[cid] <= pos
+        count = int(keep.sum())
+        length, log_time, publish_time = col(1, "u8").astype(np.int64), col(15, "u8"), col(23, "u8")
+        for i, topic in self.by_id.items():
+            sel = np.flatnonzero(keep & (cid == i))
+            topic.messages = _Messages(buf, u8, pos[sel] + 31, length[sel] - 22, log_time[sel], publish_time[sel])
+        return {t.channel.topic: t for t in self.by_id.values()}, count
+
+
+class _StreamReader(StreamReader):
+    """mcap's stream reader, but message index records are skipped rather than parsed.
+
+    The index (16 bytes per message) is not used here, and parsing it entry by entry
+    cost more than the rest of the scan. The bytes read -- and the error raised when
+    the file ends inside an index record -- are those of ``MessageIndex.read``.
+    """
+
+    def _read_record(self, opcode: int, length: int):
+        if opcode != _OP_MESSAGE_INDEX:
+            return super()._read_record(opcode, length)
+        stream = self._stream
+        stream.read2()
+        entries = stream.read4()
+        want = -(-entries // 16) * 16  # MessageIndex.read reads (u64, u64) pairs until it has passed the entries
+        got = stream.read(want) if want else b""
+        if len(got) < want:  # the file ends: fail as the 8-byte read that came up short would
+            if len(got) % 8 == 0:
+                raise EndOfFile()
+            struct.unpack("<Q", got[len(got) - len(got) % 8:])
+        return None
+
 
 def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
-    """Read every record as a stream. Returns topics, the reason the file is truncated (or None), #messages."""
-    schemas: dict[int, Schema] = {}
-    by_id: dict[int, _Topic] = {}
-    count, reason = 0, "the file ends before its footer"
+    """Read every record as a stream. Returns topics, the reason the file is truncated (or None), #messages.
+
+    Chunks are split here (one pass over record headers, message fields then read
+    with numpy); a chunk that is not well formed goes through mcap's own
+    ``breakup_chunk``, so what is read from a damaged file, and the reason given, are
+    mcap's.
+    """
+    col = _Collector()
+    reason = "the file ends before its footer"
     with open(path, "rb") as f:
-        reader = StreamReader(f, record_size_limit=1 << 30)
+        reader = _StreamReader(f, emit_chunks=True, record_size_limit=1 << 30)
         try:
             for rec in reader.records:
-                if isinstance(rec, Message):
-                    topic = by_id.get(rec.channel_id)
-                    if topic is not None:
-                        topic.messages.append(rec)
-                        count += 1
-                elif isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel) and rec.id not in by_id:
-                    by_id[rec.id] = _Topic(rec, schemas.get(rec.schema_id))
+                if isinstance(rec, Chunk):
+                    split = _split_chunk(rec)
+                    if split is None:
+                        col.records(breakup_chunk(rec))
+                    else:
+                        col.chunk(*split)
+                elif isinstance(rec, (Message, Schema, Channel)):
+                    col.records([rec])
                 elif isinstance(rec, Footer):
                     reason = None
         except Exception as exc:  # any broken record ends the readable part
-            if count == 0 and not by_id and f.tell() <= len(MCAP_MAGIC) + 64 and "magic" in str(exc).lower():
+            if not col.by_id and f.tell() <= len(MCAP_MAGIC) + 64 and "magic" in str(exc).lower():
                 raise LogFormatError(f"{path}: not an MCAP file (bad magic)") from None
             reason = f"{type(exc).__name__} {exc}".strip()
             reason = f"a broken record near byte {f.tell()} ({reason})"
-    return {t.channel.topic: t for t in by_id.values()}, reason, count
+    topics, count = col.finish()
+    return topics, reason, count
 
 
 def _fields(obj) -> list[str]:
@@ -184,7 +371,7 @@ def _discover(topics: dict[str, _Topic], channel: str, factory) -> tuple[str, st
         if not (schema_hit or any(k in words for k in _KEYWORDS[channel])):
             continue
         try:
-            first = topic.decoder(factory)(topic.messages[0].data)
+            first = topic.decoder(factory)(topic.messages.data(0))
         except Exception:
             continue
         fld = _default_field(topic, channel, first)
@@ -227,25 +414,66 @@ def _resolve(source: str, topics: dict[str, _Topic], channel: str, factory) -> t
         t = topics[topic]
         if not t.messages:
             raise ChannelNotFound(f"--map {channel}={source}: topic {topic} has no messages")
-        rest = _default_field(t, channel, t.decoder(factory)(t.messages[0].data)) or ""
+        rest = _default_field(t, channel, t.decoder(factory)(t.messages.data(0))) or ""
         if not rest:
             raise ChannelNotFound(f"--map {channel}={source}: say which field, e.g. {topic}.data; fields are "
-                                  f"{', '.join(_fields(t.decoder(factory)(t.messages[0].data)))}")
+                                  f"{', '.join(_fields(t.decoder(factory)(t.messages.data(0))))}")
     return topic, rest
+
+
+def _extract_fast(topic: _Topic, tokens: list, time_source, order: np.ndarray):
+    """(t_ns, values, kind) read vectorised, or None when the generic decoder must do it."""
+    layout = topic.layout() if USE_FAST_CDR else None
+    if layout is None:
+        return None
+    msgs = topic.messages
+    stamped = cdr.has_stamp(layout)
+    kind = time_source if time_source is not None else ("header" if stamped else "log")
+    if kind == "header" and not stamped:
+        return None  # the generic path raises the error that says so
+    got = cdr.read_fields(layout, msgs.u8, msgs.start[order], msgs.size[order], tokens, kind == "header")
+    if got is None:
+        return None
+    vals, t_ns = got
+    if kind != "header":
+        t = (msgs.log_time if kind == "log" else msgs.publish_time)[order]
+        if t.size and t.max() > np.iinfo(np.int64).max:
+            return None
+        t_ns = t.astype(np.int64)
+    return t_ns, vals, kind
 
 
 def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, truncated: bool, warnings: list):
     tokens = parse_source(path_text)
     decode = topic.decoder(factory)
-    msgs = sorted(topic.messages, key=lambda m: m.log_time)
+    msgs = topic.messages
+    order = np.argsort(msgs.log_time, kind="stable")
     name = topic.channel.topic
+    fast = _extract_fast(topic, tokens, time_source, order) if len(msgs) else None
+    if fast is not None:
+        t_ns, vals, kind = fast
+    else:
+        t_ns, vals, kind = _extract_generic(topic, tokens, path_text, decode, order, time_source, truncated, warnings)
+    keep, msgs_w = monotonic_keep(t_ns, lambda i: f"message {i}", f"topic {name} ({kind} time)")
+    warnings += msgs_w
+    if keep is not None:
+        t_ns, vals = t_ns[keep], vals[keep]
+    return t_ns / 1e9, vals, kind or "log"
+
+
+def _extract_generic(topic: _Topic, tokens: list, path_text: str, decode, order: np.ndarray, time_source,
+                     truncated: bool, warnings: list):
+    """One message at a time through the generic decoder (JSON, other types, anything irregular)."""
+    msgs = topic.messages
+    name = topic.channel.topic
+    log_times, publish_times = msgs.log_time[order].tolist(), msgs.publish_time[order].tolist()
     t_ns = np.empty(len(msgs), dtype=np.int64)
     vals = np.empty(len(msgs), dtype=np.float64)
     kind = time_source
     bad = np.zeros(len(msgs), dtype=bool)
-    for i, m in enumerate(msgs):
+    for i, j in enumerate(order.tolist()):
         try:
-            obj = decode(m.data)
+            obj = decode(msgs.data(j))
         except Exception as exc:
             if truncated:
                 bad[i] = True
@@ -258,7 +486,7 @@ def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, 
                 raise LogFormatError(f"topic {name} ({topic.schema_name}) has no header.stamp; use --time-source log")
             t_ns[i] = _stamp_ns(obj)
         else:
-            t_ns[i] = m.log_time if kind == "log" else m.publish_time
+            t_ns[i] = log_times[i] if kind == "log" else publish_times[i]
         v = _get(obj, tokens, f"{name}")
         try:
             vals[i] = float(v)
@@ -268,11 +496,7 @@ def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, 
     if bad.any():
         t_ns, vals = t_ns[~bad], vals[~bad]
         warnings.append(f"topic {name}: {int(bad.sum())} damaged message(s) skipped")
-    keep, msgs_w = monotonic_keep(t_ns, lambda i: f"message {i}", f"topic {name} ({kind} time)")
-    warnings += msgs_w
-    if keep is not None:
-        t_ns, vals = t_ns[keep], vals[keep]
-    return t_ns / 1e9, vals, kind or "log"
+    return t_ns, vals, kind
 
 
 def read_mcap_channels(

@@ -16,10 +16,10 @@ from tiltlog.log import Log
 from tiltlog.metrics import (
     DEFAULT_SKIP_S,
     BandwidthEstimate,
+    BandwidthMeter,
     ErrorMetrics,
     Window,
     error_metrics,
-    estimate_bandwidth,
     evaluation_window,
 )
 from tiltlog.paramset import Identified, ParamSet, resolve_params
@@ -81,8 +81,12 @@ def run_one(
     overrides: Mapping[str, float] | None = None,
     window: Window | None = None,
     with_bandwidth: bool = True,
+    meter: BandwidthMeter | None = None,
 ) -> MethodResult:
-    """Resolve the parameters of ``method`` for ``log``, run it and measure it against the encoder."""
+    """Resolve the parameters of ``method`` for ``log``, run it and measure it against the encoder.
+
+    ``meter`` (one per log and window) saves recomputing the encoder's spectra for every method.
+    """
     params = resolve_params(method, log, identified, paramset, overrides)
     sensor = identified.sensor if identified is not None else None
     if method == "model" and sensor is None:
@@ -92,7 +96,9 @@ def run_one(
     if log.encoder_deg is not None:
         errors = error_metrics(est.theta_deg, log.encoder_deg, window)
         if with_bandwidth:
-            bandwidth = estimate_bandwidth(est.theta_deg, log.encoder_deg, log.sample_rate_hz, window=window)
+            if meter is None:
+                meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window)
+            bandwidth = meter.measure(est.theta_deg)
     return MethodResult(method, params, est, errors, bandwidth)
 
 
@@ -133,10 +139,11 @@ def analyse(
 
     results: dict[str, MethodResult] = {}
     defaults: dict[str, FilterParams] = {}
+    meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window) if log.has_encoder else None
     for m in methods:
         if m == "model" and identified is None:
             continue  # reported as unavailable, with the identification error
-        results[m] = run_one(m, log, identified, paramset, window=window)
+        results[m] = run_one(m, log, identified, paramset, window=window, meter=meter)
         if paramset is not None and m in paramset.methods:
             defaults[m] = resolve_params(m, log, identified, None)
 

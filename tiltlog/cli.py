@@ -389,14 +389,13 @@ def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_js
 def _simulate_options(func):
     import dataclasses
 
-    from tiltlog.simulate import RigConfig
+    # config only (not the simulator package): keeps `import tiltlog.cli` light.
+    from tiltlog.simulate.config import TILT_FILTERS, RigConfig
 
     for f in reversed([f for f in dataclasses.fields(RigConfig) if f.name != "profile"]):
         default = f.default
         typ = {"int": int, "float": float, "str": str}.get(type(default).__name__, float)
         if f.name == "tilt_filter":
-            from tiltlog.simulate import TILT_FILTERS
-
             typ = click.Choice(TILT_FILTERS)
         func = click.option(
             "--" + f.name.replace("_", "-"), f.name, type=typ, default=None,

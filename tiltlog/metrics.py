@@ -15,7 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-__all__ = ["Window", "ErrorMetrics", "BandwidthEstimate", "evaluation_window", "error_metrics", "estimate_bandwidth"]
+__all__ = [
+    "Window", "ErrorMetrics", "BandwidthEstimate", "BandwidthMeter", "evaluation_window", "error_metrics",
+    "estimate_bandwidth",
+]
 
 #: Default warm-up skipped before errors are computed, seconds.
 DEFAULT_SKIP_S = 2.0
@@ -106,21 +109,13 @@ def error_metrics(theta_deg: np.ndarray, reference_deg: np.ndarray, window: Wind
     )
 
 
-def estimate_bandwidth(
-    theta_deg: np.ndarray,
-    reference_deg: np.ndarray,
-    sample_rate_hz: float,
-    *,
-    window: Window | None = None,
-    coherence_min: float = 0.5,
-    segment_s: float = 20.0,
-) -> BandwidthEstimate:
-    """-3 dB point of the frequency response of ``theta_deg`` against ``reference_deg`` (Welch H1).
+class BandwidthMeter:
+    """-3 dB bandwidth of estimates against one reference (Welch H1), the reference's spectra computed once.
 
     Parameters
     ----------
-    theta_deg, reference_deg : numpy.ndarray
-        Estimate and reference on one grid, degrees.
+    reference_deg : numpy.ndarray
+        The reference (encoder), degrees, shape (n,).
     sample_rate_hz : float
         Grid rate.
     window : Window, optional
@@ -130,27 +125,46 @@ def estimate_bandwidth(
     segment_s : float
         Welch segment length in seconds (shortened for short logs).
     """
-    sl = window.slice if window is not None else slice(None)
-    y = np.asarray(theta_deg, dtype=float)[sl]
-    x = np.asarray(reference_deg, dtype=float)[sl]
-    ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
-    # Decimate for speed: the band of interest is far below 50 Hz.
-    q = max(1, int(sample_rate_hz // 100))
-    if q > 1:
-        x = x[: x.size - x.size % q].reshape(-1, q).mean(axis=1)
-        y = y[: y.size - y.size % q].reshape(-1, q).mean(axis=1)
-    fs = sample_rate_hz / q
-    nperseg = int(min(segment_s * fs, max(16, x.size // 4)))
-    if x.size < 32 or nperseg < 16:
-        return BandwidthEstimate(math.nan, False, math.nan)
-    x = signal.detrend(x)
-    y = signal.detrend(y)
-    f, pxy = signal.csd(x, y, fs=fs, nperseg=nperseg)
-    _, pxx = signal.welch(x, fs=fs, nperseg=nperseg)
-    _, coh = signal.coherence(x, y, fs=fs, nperseg=nperseg)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mag = np.abs(pxy / pxx)
+
+    def __init__(self, reference_deg, sample_rate_hz, *, window=None, coherence_min=0.5, segment_s=20.0):
+        self._sl = window.slice if window is not None else slice(None)
+        # Decimate for speed (block means, the same for every estimate): the band of interest is < 50 Hz.
+        self._q = max(1, int(sample_rate_hz // 100))
+        self.fs = sample_rate_hz / self._q
+        x = self._decimate(np.asarray(reference_deg, dtype=float)[self._sl])
+        self._ok = np.isfinite(x)
+        x = x[self._ok]
+        self.nperseg = int(min(segment_s * self.fs, max(16, x.size // 4)))
+        self.coherence_min = coherence_min
+        self._valid = x.size >= 32 and self.nperseg >= 16
+        if self._valid:
+            self._x = signal.detrend(x)
+            self.f, self._pxx = signal.welch(self._x, fs=self.fs, nperseg=self.nperseg)
+
+    def _decimate(self, a: np.ndarray) -> np.ndarray:
+        q = self._q
+        if q == 1:
+            return a
+        return a[: a.size - a.size % q].reshape(-1, q).mean(axis=1)
+
+    def measure(self, theta_deg: np.ndarray) -> BandwidthEstimate:
+        """The -3 dB bandwidth of ``theta_deg`` (same grid as the reference)."""
+        if not self._valid:
+            return BandwidthEstimate(math.nan, False, math.nan)
+        y = self._decimate(np.asarray(theta_deg, dtype=float)[self._sl])[self._ok]
+        if not np.all(np.isfinite(y)):
+            return BandwidthEstimate(math.nan, False, math.nan)
+        y = signal.detrend(y)
+        f, pxx = self.f, self._pxx
+        _, pxy = signal.csd(self._x, y, fs=self.fs, nperseg=self.nperseg)
+        _, pyy = signal.welch(y, fs=self.fs, nperseg=self.nperseg)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mag = np.abs(pxy / pxx)
+            coh = np.abs(pxy) ** 2 / (pxx * pyy)
+        return _crossing(f, mag, coh, self.coherence_min)
+
+
+def _crossing(f, mag, coh, coherence_min) -> BandwidthEstimate:
     trusted = (coh >= coherence_min) & (f > 0) & np.isfinite(mag)
     if not np.any(trusted):
         return BandwidthEstimate(math.nan, False, math.nan)
@@ -171,3 +185,21 @@ def estimate_bandwidth(
     else:
         fc = float(f[k])
     return BandwidthEstimate(fc, False, band_top)
+
+
+def estimate_bandwidth(
+    theta_deg: np.ndarray,
+    reference_deg: np.ndarray,
+    sample_rate_hz: float,
+    *,
+    window: Window | None = None,
+    coherence_min: float = 0.5,
+    segment_s: float = 20.0,
+) -> BandwidthEstimate:
+    """-3 dB point of the frequency response of ``theta_deg`` against ``reference_deg`` (Welch H1).
+
+    One-shot form of :class:`BandwidthMeter` (use the meter to measure several estimates).
+    """
+    meter = BandwidthMeter(reference_deg, sample_rate_hz, window=window, coherence_min=coherence_min,
+                           segment_s=segment_s)
+    return meter.measure(theta_deg)

@@ -60,11 +60,11 @@ def zoom_window(analysis, span_s: float | None = None) -> slice:
     if n <= span:
         return slice(0, n)
     w = analysis.window
-    rate = np.abs(np.gradient(ref[w.start : w.stop])) if w.stop - w.start > 2 else np.abs(np.gradient(ref))
-    # Smooth the rate over ~1 s so one noisy sample does not decide.
-    k = max(1, int(fs))
-    smooth = np.convolve(rate, np.ones(k) / k, mode="same")
-    centre = w.start + int(np.argmax(smooth))
+    seg = ref[w.start : w.stop] if w.stop - w.start > 2 else ref
+    # The largest change over ~1 s (a moving mean of |rate| by differences): one noisy sample does not decide.
+    k = max(1, min(int(fs), seg.size - 1))
+    c = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(seg)))])
+    centre = (w.start if seg is not ref else 0) + int(np.argmax(c[k:] - c[:-k])) + k // 2
     start = int(np.clip(centre - span // 2, 0, n - span))
     return slice(start, start + span)
 

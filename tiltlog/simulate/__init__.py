@@ -18,13 +18,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tiltlog.log import Log, RawChannel
 from tiltlog.simulate.config import PROFILES, TILT_FILTERS, RigConfig
-from tiltlog.simulate.profiles import Motion, make_motion, time_grid
-from tiltlog.simulate import sensors
+
+if TYPE_CHECKING:  # the physics modules pull in scipy; import them when simulating, not on `import tiltlog.cli`
+    from tiltlog.simulate.profiles import Motion
 
 __all__ = ["PROFILES", "TILT_FILTERS", "RigConfig", "Recording", "simulate", "simulate_motion"]
 
@@ -86,12 +88,17 @@ class Recording:
 
 def simulate_motion(config: RigConfig) -> Motion:
     """The true motion of ``config`` on the fine grid, as :func:`simulate` uses it."""
+    from tiltlog.simulate.profiles import make_motion, time_grid
+
     rngs = _rngs(config.seed)
     return make_motion(config, time_grid(config, _preroll_s(config)), rngs["motion"])
 
 
 def simulate(config: RigConfig) -> Recording:
     """Simulate one recording of the bench described by ``config`` (deterministic for a seed)."""
+    from tiltlog.simulate import sensors
+    from tiltlog.simulate.profiles import make_motion, time_grid
+
     rngs = _rngs(config.seed)
     motion = make_motion(config, time_grid(config, _preroll_s(config)), rngs["motion"])
     d, j = config.duration_s, config.jitter_s

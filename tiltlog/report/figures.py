@@ -97,6 +97,13 @@ def plot_delay(analysis, ax=None) -> Figure:
     _line(ax, t, log.tilt_deg[sl], "tilt", lw=1.2)
     ident = analysis.identified
     if ident is not None:
+        # The same tilt moved back by the group delay: if it lies on the reference, the delay is right.
+        n = ident.group_delay_samples(log.sample_rate_hz)
+        if 0 < n < log.n_samples:
+            idx = np.arange(sl.start, sl.stop)
+            ok = idx + n < log.n_samples
+            ax.plot(t[ok], log.tilt_deg[idx[ok] + n], color=_COLORS["tilt"], lw=1.0, ls="--", alpha=0.7,
+                    label=f"tilt moved back by the group delay ({1e3 * ident.group_delay_s:.0f} ms)")
         ax.set_title(
             f"Tilt sensor vs reference: pure delay {1e3 * ident.delay_s:.0f} ms, "
             f"group delay {1e3 * ident.group_delay_s:.0f} ms "

@@ -5,7 +5,7 @@
    segments, or the residual against the identified model driven by the encoder), ``beta`` from the
    identified bandwidth (``beta = 2 pi f_-3dB``; the paper's 1 rad/s for its 0.16 Hz sensor).
 2. For each method, a bounded search (:func:`scipy.optimize.minimize`, Nelder-Mead in log10 of
-   the parameters, within two decades of the start) minimising the RMS error against the encoder
+   the parameters, within three decades of the start) minimising the RMS error against the encoder
    over the evaluation window, with the identified sensor model held fixed. For the delay-only
    methods, the delay N is then refined over N0-3..N0+3 samples and kept only if it lowers the RMS
    by more than 1 %.
@@ -41,7 +41,7 @@ SEARCH_SPACE: Mapping[str, tuple[str, ...]] = {
     "model": ("A1_deg2", "q_angle_deg2", "q_bias_dps2"),
 }
 _DELAY_METHODS = ("cf", "mkf", "paper", "horizon")
-_DECADES = 2.0
+_DECADES = 3.0
 
 
 @dataclass(frozen=True)

@@ -128,13 +128,25 @@ def allan_deviation(segments: list[np.ndarray], dt_s: float, n_tau: int = 24) ->
     return np.asarray(taus), np.asarray(adevs)
 
 
-def _fit_terms(tau: np.ndarray, adev: np.ndarray) -> tuple[float, float, float]:
+def _fit_terms(tau: np.ndarray, adev: np.ndarray, quantisation: bool = True,
+               duration_s: float | None = None) -> tuple[float, float, float]:
+    """Non-negative fit of ``(Q, N, K)``; ``quantisation=False`` leaves the Q term out (Q = 0).
+
+    At rest there is no white angle noise to fit, and a free Q term would trade off against N at
+    the few short cluster times where the two differ.
+    """
     if tau.size < 3:
         return math.nan, math.nan, math.nan
-    # Relative least squares on sigma^2 (each point weighted by 1/sigma^2), non-negative terms.
-    A = np.column_stack([3.0 / tau**2, 1.0 / tau, tau / 3.0]) / (adev**2)[:, None]
-    coef, _ = optimize.nnls(A, np.ones_like(tau))
-    q2, n2, k2 = coef
+    # Relative least squares on sigma^2, non-negative terms; each point weighted by the square root
+    # of the number of independent clusters it rests on (its relative accuracy).
+    cols = [1.0 / tau, tau / 3.0]
+    if quantisation:
+        cols.insert(0, 3.0 / tau**2)
+    T = float(duration_s) if duration_s else float(tau[-1] * 4)
+    w = np.sqrt(np.maximum(T / tau - 1.0, 1.0))
+    A = np.column_stack(cols) / (adev**2)[:, None] * w[:, None]
+    coef, _ = optimize.nnls(A, w)
+    q2, n2, k2 = coef if quantisation else (0.0, *coef)
     return math.sqrt(q2), math.sqrt(n2), math.sqrt(k2)
 
 
@@ -153,7 +165,8 @@ def gyro_noise(log: Log, min_rest_s: float = 20.0) -> AllanFit:
     else:
         return AllanFit(np.array([]), np.array([]), math.nan, math.nan, math.nan, "none", 0.0)
     tau, adev = allan_deviation(pieces, dt)
-    q, n, k = _fit_terms(tau, adev)
+    # The encoder's counts are white angle noise in e = integral(gyro) - encoder; at rest there is none.
+    q, n, k = _fit_terms(tau, adev, quantisation=source == "encoder", duration_s=dur)
     return AllanFit(tau, adev, n, k, q, source, dur)
 
 

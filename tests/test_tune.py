@@ -1,0 +1,83 @@
+"""tune's building blocks: Allan deviation against known noise, the model's predicted tilt, the search."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy import signal
+
+from tiltlog.errors import ParamsError
+from tiltlog.log import Log
+from tiltlog.paramset import Identified
+from tiltlog.simulate import RigConfig, simulate
+from tiltlog.sysid.model import SensorModel
+from tiltlog.sysid.noise import allan_deviation, gyro_noise, predicted_tilt, _fit_terms
+from tiltlog.tune import starting_params, tune, tune_method
+
+
+@pytest.mark.parametrize("fs, N, K", [(100.0, 0.03, 0.003), (500.0, 0.1, 0.01)])
+def test_allan_terms_of_white_noise_plus_rate_random_walk(fs, N, K):
+    dt = 1 / fs
+    n = int(1800 * fs)
+    n_fits, k_fits = [], []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        rate = rng.normal(0, N / math.sqrt(dt), n) + np.cumsum(rng.normal(0, K * math.sqrt(dt), n))
+        tau, adev = allan_deviation([np.cumsum(rate) * dt], dt)
+        _, n_fit, k_fit = _fit_terms(tau, adev, duration_s=1800.0)
+        n_fits.append(n_fit)
+        k_fits.append(k_fit)
+    assert np.median(n_fits) == pytest.approx(N, rel=0.05)
+    # The rate random walk shows only at long tau, where 30 min hold few independent clusters:
+    # single fits scatter by tens of percent, their median is close.
+    assert np.median(k_fits) == pytest.approx(K, rel=0.2)
+
+
+def test_gyro_noise_at_rest_from_a_log():
+    fs = 100.0
+    rng = np.random.default_rng(7)
+    n = int(300 * fs)
+    gyro = 0.4 + rng.normal(0, 0.03 / math.sqrt(1 / fs), n)
+    log = Log.from_arrays(np.zeros(n), gyro, fs, encoder_deg=np.zeros(n))
+    fit = gyro_noise(log)
+    assert fit.source == "rest"
+    assert fit.arw_dps_rt_hz == pytest.approx(0.03, rel=0.1)
+    assert fit.q_angle_deg2(1 / fs) == pytest.approx(0.03**2 / fs, rel=0.2)
+
+
+@pytest.mark.parametrize("sensor", [
+    SensorModel("first_order", delay_s=0.1, tau_s=0.5),
+    SensorModel("second_order", delay_s=0.05, f0_hz=0.5, zeta=0.7),
+    SensorModel("moving_average", delay_s=0.2, window_s=0.6),
+])
+def test_predicted_tilt_follows_the_model_response(sensor):
+    fs = 200.0
+    t = np.arange(0, 120, 1 / fs)
+    f0 = 0.3
+    x = np.sin(2 * np.pi * f0 * t)
+    y = predicted_tilt(x, sensor, fs)
+    H = sensor.response(np.array([f0]))[0]
+    expect = abs(H) * np.sin(2 * np.pi * f0 * t + np.angle(H))
+    assert_allclose(y[int(30 * fs):], expect[int(30 * fs):], atol=0.02)
+
+
+def test_search_never_worse_than_its_start_and_stays_in_bounds():
+    log = simulate(RigConfig(profile="swing", duration_s=40.0, seed=4)).to_log()
+    ident = Identified(SensorModel("moving_average", delay_s=0.2, window_s=0.6), {"sample_rate_hz": 100.0})
+    start = starting_params(log, ident)
+    for m in ("paper", "model"):
+        t = tune_method(m, log, ident, start.params)
+        assert t.rms_tuned_deg <= t.rms_start_deg
+        for name in ("A1_deg2", "q_angle_deg2"):
+            ratio = getattr(t.tuned, name) / getattr(start.params, name)
+            assert 10**-3.01 <= ratio <= 10**3.01
+
+
+def test_tune_refuses_a_log_without_encoder():
+    log = simulate(RigConfig(profile="swing", duration_s=20.0, seed=4)).to_log()
+    from dataclasses import replace
+
+    ident = Identified(SensorModel("none", delay_s=0.2), {})
+    with pytest.raises(ParamsError, match="encoder"):
+        tune_method("paper", replace(log, encoder_deg=None), ident, starting_params(log, ident).params)

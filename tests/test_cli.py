@@ -219,3 +219,13 @@ def test_bad_params_file_is_one_line(tmp_path, swing_csv):
     p.write_text("[nonsense]\nx = 1\n")
     res = run("fuse", swing_csv, "--params", p, ok=False)
     assert res.exit_code == 2 and "unknown table" in res.stderr
+
+
+@pytest.mark.parametrize("name", ["swing", "fast"])
+def test_one_answer_through_csv_and_ros2_mcap(name):
+    a = json.loads(run("fuse", SAMPLES / f"{name}.csv", "--method", "model", "--json").stdout)
+    b = json.loads(run("fuse", SAMPLES / f"{name}.mcap", "--method", "model", "--json").stdout)
+    assert a["rms_deg"] == pytest.approx(b["rms_deg"], rel=1e-9)
+    assert a["max_deg"] == pytest.approx(b["max_deg"], rel=1e-9)
+    for k, v in a["params"].items():
+        assert (b["params"][k] == pytest.approx(v, rel=1e-9)) if isinstance(v, float) else b["params"][k] == v

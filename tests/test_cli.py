@@ -225,7 +225,9 @@ def test_bad_params_file_is_one_line(tmp_path, swing_csv):
 def test_one_answer_through_csv_and_ros2_mcap(name):
     a = json.loads(run("fuse", SAMPLES / f"{name}.csv", "--method", "model", "--json").stdout)
     b = json.loads(run("fuse", SAMPLES / f"{name}.mcap", "--method", "model", "--json").stdout)
-    assert a["rms_deg"] == pytest.approx(b["rms_deg"], rel=1e-9)
-    assert a["max_deg"] == pytest.approx(b["max_deg"], rel=1e-9)
+    # ROS 2 stores rad and rad/s: the deg round trip differs in the last bit, which the
+    # identification's optimiser carries to ~1e-9 in the fitted model.
+    assert a["rms_deg"] == pytest.approx(b["rms_deg"], rel=1e-6)
+    assert a["max_deg"] == pytest.approx(b["max_deg"], rel=1e-6)
     for k, v in a["params"].items():
-        assert (b["params"][k] == pytest.approx(v, rel=1e-9)) if isinstance(v, float) else b["params"][k] == v
+        assert (b["params"][k] == pytest.approx(v, rel=1e-6)) if isinstance(v, float) else b["params"][k] == v

@@ -52,3 +52,17 @@ def test_bandwidth_of_a_perfect_estimate_is_a_lower_bound():
     bw = estimate_bandwidth(x + 0.001 * np.random.default_rng(1).normal(size=x.size), x, fs)
     assert bw.lower_bound
     assert bw.bandwidth_hz >= 8.0
+
+
+def test_bandwidth_of_the_integrated_gyro_on_a_swing_is_only_a_lower_bound():
+    # On a pendulum swing the encoder moves by only a few counts above ~2 Hz; there H1 reads low
+    # although the gyro (16 Hz) tracks. Those bins are below 100x the one-count noise floor and must
+    # not give a -3 dB point: the answer is ">= the top of the excited band".
+    from tiltlog.filters import FilterParams, run_method
+    from tiltlog.simulate import RigConfig, simulate
+
+    log = simulate(RigConfig(profile="swing", duration_s=60.0, seed=0)).to_log()
+    est = run_method("gyro", log, FilterParams(gyro_lag_s=0.00995)).theta_deg
+    bw = estimate_bandwidth(est, log.encoder_deg, log.sample_rate_hz, window=evaluation_window(log.n_samples, 100.0))
+    assert bw.lower_bound
+    assert 1.0 < bw.bandwidth_hz < 8.0

@@ -140,6 +140,13 @@ class BandwidthMeter:
         if self._valid:
             self._x = signal.detrend(x)
             self.f, self._pxx = signal.welch(self._x, fs=self.fs, nperseg=self.nperseg)
+            # An encoder's counts are quantisation noise, and where the motion is only a few counts
+            # it is correlated with the signal (H1 then reads low however high the coherence):
+            # bins must carry 100x the white-noise floor of one count, step^2 / 12 over fs / 2.
+            u = np.unique(np.asarray(reference_deg, dtype=float)[self._sl][: 200_000])
+            steps = np.diff(u)
+            step = float(steps[steps > 0].min()) if np.any(steps > 0) else 0.0
+            self.floor = step * step / 12.0 / (self.fs / 2.0) / self._q
 
     def _decimate(self, a: np.ndarray) -> np.ndarray:
         q = self._q
@@ -161,7 +168,7 @@ class BandwidthMeter:
         with np.errstate(divide="ignore", invalid="ignore"):
             mag = np.abs(pxy / pxx)
             coh = np.abs(pxy) ** 2 / (pxx * pyy)
-        return _crossing(f, mag, coh, self.coherence_min)
+        return _crossing(f, mag, np.where(pxx >= 100.0 * self.floor, coh, 0.0), self.coherence_min)
 
 
 def _crossing(f, mag, coh, coherence_min) -> BandwidthEstimate:

@@ -220,9 +220,9 @@ def _delay_option(value: str | None):
 @click.option("--A2", "A2_deg2", type=float, default=None,
               help="mkf measurement variance between updates, deg^2 (default inf: M = F^(N-1), eq. 33).")
 @click.option("--q-angle", "q_angle_deg2", type=float, default=None,
-              help="Process-noise variance of the angle per sample, deg^2 (default: 0.1 deg/s/sqrt(Hz) at the log's rate).")
+              help="Process-noise variance of the angle per sample, deg^2 (default: (0.03 deg/s/sqrt(Hz))^2 x Ts, a gyro's white noise over one sample).")
 @click.option("--q-bias", "q_bias_dps2", type=float, default=None,
-              help="Process-noise variance of the bias per sample, (deg/s)^2 (default: 0.003 deg/s/sqrt(s) at the log's rate).")
+              help="Process-noise variance of the bias per sample, (deg/s)^2 (default: (0.003 deg/s/sqrt(s))^2 x Ts, a rate random walk over one sample).")
 @click.option("--gyro-lag", "gyro_lag_s", type=float, default=None,
               help="Gyro low-pass time constant to compensate, s (default: the identified one for model, 0 otherwise).")
 @click.option("--delay", "delay", default="auto", show_default=True,

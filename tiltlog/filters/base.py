@@ -53,10 +53,9 @@ class FilterParams:
         the gain is zero between updates and M = F^(N-1) (eq. 33).
     q_angle_deg2 : float
         Discrete process-noise variance of the angle per sample, deg^2 (the gyro's
-        white noise integrated over one sample).  Default 1e-5 deg^2 at the log's rate
-        set by :func:`tiltlog.filters.default_params` (0.1 deg/s/sqrt(Hz), a
-        conservative figure for an analog MEMS gyro read by a 10-bit ADC); the class
-        default corresponds to 100 Hz.
+        white noise integrated over one sample).  The class default is 1e-5 deg^2;
+        :func:`tiltlog.filters.default_params` sets ``(0.03 deg/s/sqrt(Hz))^2 * Ts``
+        (9e-6 deg^2 at 100 Hz: the MLX90609's noise density).
     q_bias_dps2 : float
         Discrete process-noise variance of the bias per sample, (deg/s)^2 (the rate
         random walk).  Default 1e-7 (deg/s)^2, i.e. 0.003 deg/s/sqrt(s) at 100 Hz

@@ -6,7 +6,6 @@ Each test asserts on what was printed or written (numbers, keys, files), not jus
 from __future__ import annotations
 
 import json
-import math
 import shutil
 from pathlib import Path
 

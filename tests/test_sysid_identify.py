@@ -6,7 +6,6 @@ The truth's delay includes the hold's mean age for held tilts (see sysid_sim).
 """
 
 import json
-import math
 
 import numpy as np
 import pytest

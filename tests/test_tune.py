@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from scipy import signal
 
 from tiltlog.errors import ParamsError
 from tiltlog.log import Log
@@ -13,7 +12,7 @@ from tiltlog.paramset import Identified
 from tiltlog.simulate import RigConfig, simulate
 from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.noise import allan_deviation, gyro_noise, predicted_tilt, _fit_terms
-from tiltlog.tune import starting_params, tune, tune_method
+from tiltlog.tune import starting_params, tune_method
 
 
 @pytest.mark.parametrize("fs, N, K", [(100.0, 0.03, 0.003), (500.0, 0.1, 0.01)])

@@ -24,30 +24,21 @@
 
 from __future__ import annotations
 
-import json
 import os
 import re
-import struct
-from dataclasses import dataclass
-from io import BytesIO
 
 import numpy as np
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile
-from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Footer, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 from tiltlog.errors import ChannelNotFound, LogFormatError, UnitError
 from tiltlog.io import cdr
 from tiltlog.io.clean import monotonic_keep
+from tiltlog.io.mcap_scan import MCAP_MAGIC, _Topic, _scan
 from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
 from tiltlog.log import RawChannel
 
 __all__ = ["MCAP_MAGIC", "TIME_SOURCES", "is_mcap", "read_mcap_channels", "parse_source"]
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 TIME_SOURCES = (None, "header", "log", "publish")
 _DEFAULT_UNIT = {"tilt": "deg", "gyro": "deg/s", "encoder": "deg", "truth": "deg"}
 _KEYWORDS = {"tilt": ("tilt", "pitch", "inclinometer"), "gyro": ("gyro",),
@@ -78,232 +69,6 @@ def parse_source(text: str) -> list[str | int]:
     if pos != len(text) or not tokens:
         raise UnitError(f"cannot parse field path {text!r}")
     return tokens
-
-
-class _Messages:
-    """The messages of one topic, column-wise; their bytes stay in the file's (decompressed) buffer.
-
-    ``start``/``size`` (int64) locate each message's data in ``buf``; ``log_time`` and
-    ``publish_time`` are uint64 ns. Order is the file's.
-    """
-
-    def __init__(self, buf: bytes, u8: np.ndarray, start, size, log_time, publish_time):
-        self.buf, self.u8 = buf, u8
-        self.start, self.size, self.log_time, self.publish_time = start, size, log_time, publish_time
-
-    def __len__(self) -> int:
-        return int(self.start.shape[0])
-
-    def data(self, i: int) -> bytes:
-        s = int(self.start[i])
-        return self.buf[s:s + int(self.size[i])]
-
-
-@dataclass
-class _Topic:
-    channel: Channel
-    schema: Schema | None
-    messages: _Messages | None = None
-    _decoder: object = None
-    _layout: object = False
-
-    @property
-    def schema_name(self) -> str:
-        return self.schema.name if self.schema is not None else ""
-
-    def decoder(self, factory: DecoderFactory):
-        if self._decoder is None:
-            enc = self.channel.message_encoding
-            if enc == "json":
-                self._decoder = json.loads
-            elif enc == "cdr" and self.schema is not None:
-                self._decoder = factory.decoder_for(enc, self.schema)
-            if self._decoder is None:
-                raise LogFormatError(f"topic {self.channel.topic}: unsupported message encoding {enc!r} "
-                                     f"(schema {self.schema_name or 'none'}); tiltlog reads json and ros2 cdr")
-        return self._decoder
-
-    def layout(self) -> cdr.Layout | None:
-        """The compiled CDR layout for the vectorised reader, or None (then: the generic decoder)."""
-        if self._layout is False:
-            self._layout = None
-            if self.channel.message_encoding == "cdr" and self.schema is not None and self.schema.encoding == "ros2msg":
-                try:
-                    self._layout = cdr.compile_layout(self.schema.name, self.schema.data.decode())
-                except UnicodeDecodeError:
-                    pass
-        return self._layout
-
-
-_REC = struct.Struct("<BQ")
-_MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
-_OP_MESSAGE, _OP_SCHEMA, _OP_CHANNEL = int(Opcode.MESSAGE), int(Opcode.SCHEMA), int(Opcode.CHANNEL)
-_OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
-
-
-def _decompress(chunk: Chunk) -> bytes:
-    """A chunk's records, as :func:`mcap.stream_reader.breakup_chunk` reads them."""
-    if chunk.compression == "zstd":
-        import zstandard
-        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    if chunk.compression == "lz4":
-        import lz4.frame
-        return lz4.frame.decompress(chunk.data)
-    return chunk.data
-
-
-def _split_chunk(chunk: Chunk):
-    """(bytes, message record offsets, [(offset, Schema or Channel)]) of a well-formed chunk, else None.
-
-    Well-formed: every record lies inside the chunk, a message record is at least 22
-    bytes, a schema or channel record parses to exactly its length. A chunk that is not
-    is left to :func:`~mcap.stream_reader.breakup_chunk`, whose reading (or error) counts.
-    """
-    try:
-        data = _decompress(chunk)
-        n, pos = len(data), 0
-        msgs, other = [], []
-        unpack = _REC.unpack_from
-        while pos < n:
-            if pos + 9 > n:
-                return None
-            op, length = unpack(data, pos)
-            end = pos + 9 + length
-            if end > n:
-                return None
-            if op == _OP_MESSAGE:
-                if length < 22:
-                    return None
-                msgs.append(pos)
-            elif op == _OP_SCHEMA or op == _OP_CHANNEL:
-                stream = ReadDataStream(BytesIO(data[pos + 9:end]))
-                rec = (Schema if op == _OP_SCHEMA else Channel).read(stream)
-                if stream.count != length:
-                    return None
-                other.append((pos, rec))
-            pos = end
-        return data, msgs, other
-    except Exception:
-        return None
-
-
-class _Collector:
-    """Schemas, channels and the bytes of every message record, in stream order.
-
-    A message counts when its channel record came before it: channels remember the
-    position (in the joined buffer) where they became known.
-    """
-
-    def __init__(self):
-        self.schemas: dict[int, Schema] = {}
-        self.by_id: dict[int, _Topic] = {}
-        self.known: dict[int, int] = {}
-        self.pieces: list[bytes] = []
-        self.positions: list[np.ndarray] = []
-        self.size = 0
-
-    def _meta(self, rec, where: int) -> None:
-        if isinstance(rec, Schema):
-            self.schemas[rec.id] = rec
-        elif isinstance(rec, Channel) and rec.id not in self.by_id:
-            self.by_id[rec.id] = _Topic(rec, self.schemas.get(rec.schema_id))
-            self.known[rec.id] = where
-
-    def _piece(self, data: bytes, positions) -> None:
-        self.positions.append(np.asarray(positions, dtype=np.int64) + self.size)
-        self.pieces.append(data)
-        self.size += len(data)
-
-    def records(self, records) -> None:
-        for rec in records:
-            if isinstance(rec, Message):
-                head = _MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(rec.data), rec.channel_id, rec.sequence,
-                                      rec.log_time, rec.publish_time)
-                self._piece(head + rec.data, [0])
-            else:
-                self._meta(rec, self.size)
-
-    def chunk(self, data: bytes, msgs: list[int], other: list) -> None:
-        for pos, rec in other:
-            self._meta(rec, self.size + pos)
-        self._piece(data, msgs)
-
-    def finish(self) -> tuple[dict[str, _Topic], int]:
-        buf = b"".join(self.pieces)
-        self.pieces = []
-        u8 = np.frombuffer(buf, dtype=np.uint8)
-        pos = np.concatenate(self.positions) if self.positions else np.zeros(0, dtype=np.int64)
-
-        def col(at: int, code: str) -> np.ndarray:
-            return cdr.read_at(u8, pos + at, code)
-
-        cid = col(9, "u2")
-        known = np.full(1 << 16, np.iinfo(np.int64).max, dtype=np.int64)
-        for i, where in self.known.items():
-            known[i] = where
-        keep = known[cid] <= pos
-        count = int(keep.sum())
-        length, log_time, publish_time = col(1, "u8").astype(np.int64), col(15, "u8"), col(23, "u8")
-        for i, topic in self.by_id.items():
-            sel = np.flatnonzero(keep & (cid == i))
-            topic.messages = _Messages(buf, u8, pos[sel] + 31, length[sel] - 22, log_time[sel], publish_time[sel])
-        return {t.channel.topic: t for t in self.by_id.values()}, count
-
-
-class _StreamReader(StreamReader):
-    """mcap's stream reader, but message index records are skipped rather than parsed.
-
-    The index (16 bytes per message) is not used here, and parsing it entry by entry
-    cost more than the rest of the scan. The bytes read -- and the error raised when
-    the file ends inside an index record -- are those of ``MessageIndex.read``.
-    """
-
-    def _read_record(self, opcode: int, length: int):
-        if opcode != _OP_MESSAGE_INDEX:
-            return super()._read_record(opcode, length)
-        stream = self._stream
-        stream.read2()
-        entries = stream.read4()
-        want = -(-entries // 16) * 16  # MessageIndex.read reads (u64, u64) pairs until it has passed the entries
-        got = stream.read(want) if want else b""
-        if len(got) < want:  # the file ends: fail as the 8-byte read that came up short would
-            if len(got) % 8 == 0:
-                raise EndOfFile()
-            struct.unpack("<Q", got[len(got) - len(got) % 8:])
-        return None
-
-
-def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
-    """Read every record as a stream. Returns topics, the reason the file is truncated (or None), #messages.
-
-    Chunks are split here (one pass over record headers, message fields then read
-    with numpy); a chunk that is not well formed goes through mcap's own
-    ``breakup_chunk``, so what is read from a damaged file, and the reason given, are
-    mcap's.
-    """
-    col = _Collector()
-    reason = "the file ends before its footer"
-    with open(path, "rb") as f:
-        reader = _StreamReader(f, emit_chunks=True, record_size_limit=1 << 30)
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Chunk):
-                    split = _split_chunk(rec)
-                    if split is None:
-                        col.records(breakup_chunk(rec))
-                    else:
-                        col.chunk(*split)
-                elif isinstance(rec, (Message, Schema, Channel)):
-                    col.records([rec])
-                elif isinstance(rec, Footer):
-                    reason = None
-        except Exception as exc:  # any broken record ends the readable part
-            if not col.by_id and f.tell() <= len(MCAP_MAGIC) + 64 and "magic" in str(exc).lower():
-                raise LogFormatError(f"{path}: not an MCAP file (bad magic)") from None
-            reason = f"{type(exc).__name__} {exc}".strip()
-            reason = f"a broken record near byte {f.tell()} ({reason})"
-    topics, count = col.finish()
-    return topics, reason, count
 
 
 def _fields(obj) -> list[str]:

@@ -153,7 +153,7 @@ def _identification(analysis) -> list[str]:
     params = ", ".join(f"{k} = {v:.4g}" for k, v in sm.params().items())
     src = f" (from {analysis.paramset.source})" if analysis.identification is None and analysis.paramset else ""
     lines = [
-        f"| quantity | value |",
+        "| quantity | value |",
         "|---|---|",
         f"| sensor model{src} | {sm.kind.replace('_', ' ')}{' (' + params + ')' if params else ''} + pure delay |",
         f"| pure delay | {1e3 * ident.delay_s:.1f} ms = {ident.delay_samples(fs)} samples |",

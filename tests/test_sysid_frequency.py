@@ -40,9 +40,10 @@ def test_central_rate_gain_is_the_central_difference():
 
 
 def test_saturation_detection_and_runs():
+    # a 100 deg/s swing at 0.5 Hz sampled at 157 Hz (0.01 rad of phase per sample), clipped at 75
     g = np.sin(np.linspace(0, 20, 2000)) * 100
     clipped = np.clip(g, -75, 75)
-    mask, level = detect_saturation(clipped)
+    mask, level = detect_saturation(clipped, rate_hz=157.0)
     assert level == 75.0 and mask.sum() == np.sum(np.abs(g) >= 75)
     assert detect_saturation(g)[1] is None
     assert good_runs(np.array([1, 0, 0, 0, 1, 0, 0], bool), 2) == [(1, 4), (5, 7)]

@@ -70,41 +70,40 @@ class Prepared:
         return int(self.tilt_deg.shape[0])
 
 
-def detect_saturation(gyro_dps: np.ndarray, known_dps: float | None = None) -> tuple[np.ndarray, float | None]:
+def detect_saturation(
+    gyro_dps: np.ndarray, known_dps: float | None = None, rate_hz: float | None = None
+) -> tuple[np.ndarray, float | None]:
     """Samples at the gyro's clipping level.
 
-    A clipped gyro repeats its extreme value exactly. A level counts as clipping when at
-    least ``max(5, 1e-4 n)`` samples sit on it (each sign is checked on its own).
+    The level is ``known_dps`` when given (``Log.gyro_saturation_dps``, found when the log was
+    aligned), else the one :func:`tiltlog.io.align.gyro_saturation` finds -- one detector for the
+    whole tool, so ``info`` and ``identify`` never disagree about clipping.
 
     Parameters
     ----------
     gyro_dps : numpy.ndarray
         Gyro rate, shape (n,).
     known_dps : float or None
-        A clipping level already known (e.g. ``Log.gyro_saturation_dps``).
+        A clipping level already known.
+    rate_hz : float or None
+        The gyro's rate (lets the detector tell a clipped plateau from a slow quantised peak).
 
     Returns
     -------
     (mask, level_dps)
         Boolean mask, shape (n,), and the clipping level (None when none was found).
     """
+    from tiltlog.io.align import gyro_saturation
+
     g = np.asarray(gyro_dps, dtype=float)
-    mask = np.zeros(g.shape, dtype=bool)
     if g.size == 0:
-        return mask, None
-    need = max(5, int(1e-4 * g.size))
-    levels = []
-    for extreme in (g.max(), g.min()):
-        if extreme == 0:
-            continue
-        at = np.abs(g - extreme) <= 1e-9 * abs(extreme)
-        if at.sum() >= need:
-            mask |= at
-            levels.append(abs(extreme))
-    if known_dps is not None and np.isfinite(known_dps) and known_dps > 0:
-        mask |= np.abs(g) >= known_dps * (1 - 1e-9)
-        levels.append(float(known_dps))
-    return mask, (float(max(levels)) if levels else None)
+        return np.zeros(g.shape, dtype=bool), None
+    level = known_dps if known_dps is not None and np.isfinite(known_dps) and known_dps > 0 else None
+    if level is None:
+        level = gyro_saturation(g, rate_hz=rate_hz)[1]
+    if level is None:
+        return np.zeros(g.shape, dtype=bool), None
+    return np.abs(g) >= level * (1 - 1e-9), float(level)
 
 
 def _decimate(x: np.ndarray, q: int) -> np.ndarray:
@@ -126,7 +125,7 @@ def prepare(log: Log, target_hz: float = TARGET_RATE_HZ) -> Prepared:
     Prepared
     """
     q = max(1, int(log.sample_rate_hz // target_hz))
-    sat, level = detect_saturation(log.gyro_dps, log.gyro_saturation_dps)
+    sat, level = detect_saturation(log.gyro_dps, log.gyro_saturation_dps, log.sample_rate_hz)
     m = -(-log.n_samples // q)
     if sat.any():
         reach = 10 * q + 1  # resample_poly's default half-length is 10 * q taps

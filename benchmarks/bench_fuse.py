@@ -4,12 +4,17 @@ Usage::
 
     python benchmarks/bench_fuse.py [--json] [--repeat 3] [--seconds 3600] [--rate 1000] [--tilt-rate HZ]
                                     [--A2 DEG2] [--sensor first_order|second_order|moving_average]
+                                    [--irregular]
 
 Each method runs once to warm up, then ``--repeat`` times; the median is reported.
 The log is built in memory (a swinging angle, a sensor lag -- first order of 0.5 s by
 default, ``--sensor`` picks a second-order (0.5 Hz, zeta 0.7) or a 0.6 s moving-average
 one -- and 0.3 s of pure delay, a biased and drifting gyro, the tilt new every sample
 unless ``--tilt-rate`` holds it).  ``model`` uses the true sensor model.
+``--irregular`` makes the tilt-update mask realistic (75 Hz unless ``--tilt-rate``): +-1
+sample clock jitter on 5 % of the updates, an update whose quantised value repeats the
+previous one is not new, and a 2 s rest (no new value) every 10 minutes -- so the gaps
+never settle into a pattern and the filters take their irregular-gap path.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ def _lag(kind: str, sensor: SensorModel, theta: np.ndarray, dt: float) -> np.nda
 
 
 def synthetic_log(seconds: float, rate_hz: float, tilt_rate_hz: float | None, seed: int = 0,
-                  sensor_kind: str = "first_order"):
+                  sensor_kind: str = "first_order", irregular: bool = False):
     """A long synthetic log and its sensor model, built with array operations only."""
     rng = np.random.default_rng(seed)
     n = int(round(seconds * rate_hz))
@@ -66,10 +71,20 @@ def synthetic_log(seconds: float, rate_hz: float, tilt_rate_hz: float | None, se
     tilt = np.concatenate([np.full(N, lag[0]), lag[:-N]]) + rng.standard_normal(n) * 0.3
     tilt = np.round(tilt, 1)
     new = np.ones(n, bool)
+    if irregular and not tilt_rate_hz:
+        tilt_rate_hz = 75.0
     if tilt_rate_hz:
+        idx = np.floor(np.arange(0, seconds, 1 / tilt_rate_hz) * rate_hz).astype(int)
+        if irregular:
+            idx = idx + rng.choice([-1, 0, 1], idx.size, p=[0.025, 0.95, 0.025])
+            t_idx = idx / rate_hz
+            idx = idx[(t_idx % 600.0 < 300.0) | (t_idx % 600.0 >= 302.0)]      # a 2 s rest every 10 min
         new = np.zeros(n, bool)
-        new[np.unique(np.floor(np.arange(0, seconds, 1 / tilt_rate_hz) * rate_hz).astype(int))] = True
+        new[np.unique(np.clip(idx, 0, n - 1))] = True
+        new[0] = True
         tilt = tilt[np.maximum.accumulate(np.where(new, np.arange(n), 0))]
+        if irregular:                                   # a repeated quantised value is not a new sample
+            new[1:] &= tilt[1:] != tilt[:-1]
     return Log.from_arrays(tilt, gyro, rate_hz, encoder_deg=theta, tilt_new=new), sensor
 
 
@@ -84,8 +99,11 @@ def main(argv=None) -> None:
     ap.add_argument("--A2", type=float, default=math.inf, help="A2_deg2 for mkf/paper")
     ap.add_argument("--sensor", choices=sorted(SENSORS), default="first_order",
                     help="sensor lag of the synthetic log (and of the model method)")
+    ap.add_argument("--irregular", action="store_true",
+                    help="realistic, non-periodic tilt-update mask (jitter, repeated values, rests)")
     args = ap.parse_args(argv)
-    log, sensor = synthetic_log(args.seconds, args.rate, args.tilt_rate, sensor_kind=args.sensor)
+    log, sensor = synthetic_log(args.seconds, args.rate, args.tilt_rate, sensor_kind=args.sensor,
+                                irregular=args.irregular)
     params = default_params(log, sensor=sensor)
     from dataclasses import replace
     params = replace(params, A2_deg2=args.A2)
@@ -97,7 +115,8 @@ def main(argv=None) -> None:
             run_method(m, log, params, sensor=sensor)
             times.append(time.perf_counter() - t0)
         sec = statistics.median(times)
-        rec = {"method": m, "sensor": args.sensor, "tilt_rate_hz": args.tilt_rate, "A2_deg2": args.A2 if math.isfinite(args.A2) else None,
+        rec = {"method": m, "sensor": args.sensor, "tilt_rate_hz": args.tilt_rate, "irregular": args.irregular,
+               "A2_deg2": args.A2 if math.isfinite(args.A2) else None,
                "samples": log.n_samples, "seconds": round(sec, 4),
                "samples_per_s": round(log.n_samples / sec)}
         if args.json:

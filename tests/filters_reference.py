@@ -292,3 +292,34 @@ def ref_moving_average(tilt, gyro, dt, sensor, A1, qa, qb, new, p0b=1.0):
             xp = F @ xp + G * gyro[i]
         th.append(xp[0]); bs.append(xp[1])
     return np.array(th), np.array(bs)
+
+
+def ref_updates(d, F, Q, H, R, P_first, gaps):
+    """The error-state KF at its update instants, one update at a time (the engine's recursion, literally).
+
+    ``e-_j = F^g e+_{j-1}``, ``P-_j = F^g P+_{j-1} F^gT + sum_{i<g} F^i Q F^iT``, then
+    ``K = P- H^T / (H P- H^T + R)``, ``e+ = e- + K (d_j - H e-)``, ``P+ = (I - K H) P-``.
+    Returns ``e+_j``, shape (U, dim).
+    """
+    dim = F.shape[0]
+    cache = {}
+    out = np.empty((len(d), dim))
+    P, e = np.array(P_first, float), np.zeros(dim)
+    for j in range(len(d)):
+        if j:
+            g = int(gaps[j - 1])
+            if g not in cache:
+                Qs = np.zeros((dim, dim))
+                for _ in range(g):
+                    Qs = F @ Qs @ F.T + Q
+                cache[g] = (np.linalg.matrix_power(F, g), Qs)
+            Fg, Qg = cache[g]
+            P = Fg @ P @ Fg.T + Qg
+            e = Fg @ e
+        S = H @ P @ H + R
+        K = P @ H / S
+        e = e + K * (d[j] - H @ e)
+        P = (np.eye(dim) - np.outer(K, H)) @ P
+        P = 0.5 * (P + P.T)
+        out[j] = e
+    return out

@@ -7,7 +7,8 @@ from numpy.testing import assert_allclose
 from filters_reference import ref_horizon, ref_mkf
 from filters_sim import simulate
 from tiltlog.filters import delayed_horizon, modified_kalman
-from tiltlog.filters._engine import _solve_small, periodic_reference
+from tiltlog.filters._periodic import periodic_reference
+from tiltlog.filters._transient import solve_small
 from tiltlog.filters._linear import discrete_noise_sum, riccati_step
 from tiltlog.filters.kalman import angle_bias_model
 from tiltlog.sysid.model import SensorModel
@@ -32,7 +33,7 @@ def test_solve_small_matches_lapack():
     for dim in (2, 3, 4):
         M = rng.normal(size=(500, dim, dim)) + 3 * np.eye(dim)
         rhs = rng.normal(size=(500, dim, 2))
-        assert_allclose(_solve_small(M, rhs), np.linalg.solve(M, rhs), rtol=1e-10, atol=1e-12)
+        assert_allclose(solve_small(M, rhs), np.linalg.solve(M, rhs), rtol=1e-10, atol=1e-12)
 
 
 def test_transient_then_periodic_fast_path_matches_twin():

@@ -31,7 +31,8 @@ import math
 import numpy as np
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters._engine import _solve_small, fill_linear, kalman_updates
+from tiltlog.filters._engine import fill_linear, kalman_updates
+from tiltlog.filters._transient import solve_small
 from tiltlog.filters._linear import affine_run, lti_run, matrix_powers, riccati_step, steady_state
 from tiltlog.filters.base import as_signal_pair
 from tiltlog.filters.complementary import complementary
@@ -147,7 +148,7 @@ def _finite_a2(y, theta_ol, F, Q, H, A1, A2, P0, N):
         Mm = (O.reshape(N * dim, dim) @ D).reshape(N, dim, dim)
         Mm[:, 0, 0] += 1.0
         Mm[:, 1, 1] += 1.0                          # I + O_m D
-        sol = _solve_small(Mm, h[:, :, None])[:, :, 0]         # (I + O_m D)^-1 H^T-part
+        sol = solve_small(Mm, h[:, :, None])[:, :, 0]         # (I + O_m D)^-1 H^T-part
         Xh = sol @ D.T                                          # X_m h_m^T = D sol
         PH = PbH + np.einsum("mab,mb->ma", pw, Xh)             # P_{1+m} H^T
         if N > 1:

@@ -1,0 +1,80 @@
+"""States at every sample from the error states at the update instants."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tiltlog.filters._linear import matrix_powers
+
+__all__ = ["fill_linear", "angle_bias_block", "fill_states"]
+
+
+def fill_linear(alpha: np.ndarray, beta: np.ndarray, idx: np.ndarray, n: int, f01: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Angle and bias at every sample from their values at the updates, for an angle/bias block
+    ``[[1, f01], [0, 1]]`` (the angle row of ``F^r`` is ``[1, r f01]``, the bias row ``[0, 1]``).
+
+    ``a_k = alpha_j + (k - idx_j) f01 beta_j``, ``b_k = beta_j`` after the last update
+    ``idx_j <= k``; zero before the first update.  Shapes (n,) each.
+    """
+    a_out, b_out = np.zeros(n), np.zeros(n)
+    U = idx.size
+    if U == 0:
+        return a_out, b_out
+    start = int(idx[0])
+    if U == n - start and idx[-1] == n - 1:
+        a_out[start:] = alpha
+        b_out[start:] = beta
+        return a_out, b_out
+    counts = np.diff(np.append(idx, n))
+    b_rep = np.repeat(beta, counts)
+    r = np.arange(start, n)
+    r -= np.repeat(idx, counts)
+    a = np.multiply(r, f01)
+    a *= b_rep
+    a += np.repeat(alpha, counts)
+    a_out[start:] = a
+    b_out[start:] = b_rep
+    return a_out, b_out
+
+
+def angle_bias_block(F: np.ndarray) -> float | None:
+    """``F[0, 1]`` when the angle row of F is ``[1, F01, 0, ...]`` and the bias row ``[0, 1, 0, ...]``, else None."""
+    e1 = np.zeros(F.shape[0])
+    e1[1] = 1.0
+    if F[0, 0] == 1.0 and not np.any(F[0, 2:]) and np.array_equal(F[1], e1):
+        return float(F[0, 1])
+    return None
+
+
+def fill_states(e_post: np.ndarray, idx: np.ndarray, n: int, F: np.ndarray, rows=(0, 1)) -> list[np.ndarray]:
+    """Error state at every sample: ``e_k = F^(k - idx_j) e+_j`` after the last update ``idx_j <= k``.
+
+    Before the first update the error state is zero. Returns the requested
+    components (default: angle and bias), each of shape (n,).
+    """
+    dim = F.shape[0]
+    out = [np.zeros(n) for _ in rows]
+    U = idx.size
+    if U == 0:
+        return out
+    start = int(idx[0])
+    if U == n or (U == n - start and idx[-1] == n - 1):
+        for o, c in zip(out, rows):
+            o[start:] = e_post[:, c]
+        return out
+    counts = np.diff(np.append(idx, n))
+    r = np.arange(start, n) - np.repeat(idx, counts)
+    Fr = matrix_powers(F, int(counts.max()))
+    e_rep = [np.repeat(e_post[:, m], counts) for m in range(dim)]
+    for o, c in zip(out, rows):
+        acc = o[start:]
+        for m in range(dim):
+            coef = Fr[:, c, m]
+            if not np.any(coef):
+                continue
+            if np.all(coef == 1.0):
+                acc += e_rep[m]
+            else:
+                acc += coef[r] * e_rep[m]
+    return out

@@ -1,0 +1,174 @@
+"""Closed-form start-up transient of a KF around a (periodic) steady-state reference filter.
+
+The exact filter started from ``P_first`` is the reference filter (priors ``Pb_j``) plus a
+correction that is valid for any time-varying reference:
+
+``e-_j = e-ss_j + Phi_j X_j z_j``,  ``P_j = Pb_j + Phi_j X_j Phi_j^T``,
+``X_j = D0 (I + O_j D0)^-1``,  ``z_j = sum_{i<j} h_i^T nu_i / S_i``,
+``O_j = sum_{i<j} h_i^T h_i / S_i``,  ``h_i = H Phi_i``,
+
+with ``Phi_j = Ab_{j-1} .. Ab_0`` the reference filter's prior-to-prior closed loop
+(``Ab_r = F^{g_r} (I - Kb_r H)``), ``D0 = P_first - Pb_0`` and ``nu`` the reference
+filter's innovations: the exact KF is the reference one plus the Bayesian estimate of
+the initial-state part of its error, revealed by its innovations through ``h``.  The
+correction is evaluated while ``Phi_j`` is not negligible (entries above 1e-15; the
+dropped remainder is checked to be below 1e-12 deg, else the window grows).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tiltlog.filters._linear import matrix_powers
+
+__all__ = ["transient", "transient_length", "solve_small", "DROP_TOL"]
+
+#: The transient correction is evaluated while some entry of Phi_j is above this.
+_TRANSIENT_TOL = 1e-15
+#: ... and the remainder dropped after it must be below this (deg, or the state's unit).
+DROP_TOL = 1e-12
+
+
+#: Updates per chunk of the transient correction (bounds its memory).
+_CHUNK = 1 << 15
+
+
+def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc):
+    """Closed-form start-up correction on the first ``Jc`` updates (see the module docstring).
+
+    Returns ``C e+_j`` of the exact filter there and a bound on the part dropped after ``Jc``.
+    """
+    dim, p = D0.shape[0], len(Psi) - 1
+    Sb, PbH, Fg = ref["S"], ref["P"] @ H, ref["Fg"]
+    # reference priors e-_i = Fg[phase(i-1)] e+_{i-1}
+    e_pr = np.empty((Jc, dim))
+    e_pr[0] = e_init
+    for r in range(p):
+        e_pr[r + 1::p] = e_post_ss[r:Jc - 1:p] @ Fg[r].T
+    nu = d - e_pr @ H
+    Phi_per = Psi[p]
+    Lb = min(Jb, max(1, _CHUNK // p))
+    base = matrix_powers(Phi_per, Lb)                    # Phi_per^m, m < Lb
+    Psi_s = np.stack(Psi[:p])                            # (p, dim, dim)
+    O_c = np.zeros((dim, dim))
+    z_c = np.zeros(dim)
+    out = np.empty((C.shape[0], Jc))
+    shift = np.eye(dim)                                  # Phi_per^(first block of the chunk)
+    Xz_last = np.zeros(dim)
+    for b0 in range(0, Jb, Lb):
+        nb = min(Lb, Jb - b0)
+        i0, i1 = b0 * p, min((b0 + nb) * p, Jc)
+        L = i1 - i0
+        pw = (base[:nb].reshape(nb * dim, dim) @ shift).reshape(nb, dim, dim)
+        if p == 1:
+            Phi = pw
+        else:                                            # Phi_{m p + r} = Psi_r Phi_per^m
+            Phi = np.einsum("rab,mbc->mrac", Psi_s, pw).reshape(nb * p, dim, dim)
+        Phi = Phi[:L]
+        h = np.tensordot(Phi, H, axes=([1], [0]))        # (L, dim): H Phi_i
+        ph = np.arange(i0, i1) % p
+        hw = h / Sb[ph][:, None]
+        O = np.empty((L, dim, dim))
+        O[0] = O_c
+        if L > 1:
+            np.cumsum(hw[:-1, :, None] * h[:-1, None, :], axis=0, out=O[1:])
+            O[1:] += O_c
+        O_c = O[-1] + np.outer(hw[-1], h[-1])
+        z = np.empty((L, dim))
+        z[0] = z_c
+        if L > 1:
+            np.cumsum(hw[:-1] * nu[i0:i1 - 1, None], axis=0, out=z[1:])
+            z[1:] += z_c
+        z_c = z[-1] + hw[-1] * nu[i1 - 1]
+        M = (O.reshape(L * dim, dim) @ D0).reshape(L, dim, dim)
+        M[:, range(dim), range(dim)] += 1.0              # I + O_i D0
+        rhs = np.stack([z, h], axis=2)                   # (L, dim, 2)
+        sol = solve_small(M, rhs)
+        Xv = np.tensordot(sol, D0, axes=([1], [1]))      # (L, 2, dim): D0 sol
+        Xz_last = Xv[-1, 0]
+        corr = Phi[:, :, 0] * Xv[:, 0, 0][:, None]
+        phc = Phi[:, :, 0] * Xv[:, 1, 0][:, None]
+        for b in range(1, dim):
+            corr += Phi[:, :, b] * Xv[:, 0, b][:, None]
+            phc += Phi[:, :, b] * Xv[:, 1, b][:, None]
+        ep = e_pr[i0:i1] + corr
+        PH = PbH[ph] + phc
+        K = PH / (PH @ H + R)[:, None]
+        inn = d[i0:i1] - ep @ H
+        ep += K * inn[:, None]
+        out[:, i0:i1] = C @ ep.T
+        shift = shift @ np.linalg.matrix_power(Phi_per, nb)
+    # Dropped after Jc: the state correction Phi_i X_i z_i (and its effect (I - K H) on e+, a
+    # factor <= 2), with ||Phi_i|| <= ||Phi_per^Jb|| (decaying) and X_i z_i converged; the
+    # gain correction Phi_i X_i h_i^T is second order in Phi_i.
+    bound = 2.0 * np.abs(C).sum(axis=1).max() * dim * np.abs(shift).max() * np.abs(Xz_last).max()
+    return out, bound
+
+
+def solve_small(M, rhs):
+    """Batched solve of tiny systems ``M_i x_i = rhs_i``; explicit for 2x2, Gaussian elimination otherwise.
+
+    The elimination runs without pivoting on component arrays; rows whose residual is not
+    at rounding level are re-solved by LAPACK.
+    """
+    dim = M.shape[1]
+    if dim == 1:
+        return rhs / M[:, :1, :1]
+    if dim == 2:
+        a, b, c, e = M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1]
+        det = a * e - b * c
+        r0, r1 = rhs[:, 0], rhs[:, 1]
+        out = np.empty_like(rhs)
+        out[:, 0] = (e[:, None] * r0 - b[:, None] * r1) / det[:, None]
+        out[:, 1] = (a[:, None] * r1 - c[:, None] * r0) / det[:, None]
+        return out
+    A = [[M[:, i, j].copy() for j in range(dim)] for i in range(dim)]
+    x = [rhs[:, i, :].copy() for i in range(dim)]
+    for k in range(dim):
+        inv = 1.0 / A[k][k]
+        for i in range(k + 1, dim):
+            f = A[i][k] * inv
+            for j in range(k + 1, dim):
+                A[i][j] -= f * A[k][j]
+            x[i] -= f[:, None] * x[k]
+    for k in range(dim - 1, -1, -1):
+        for j in range(k + 1, dim):
+            x[k] -= A[k][j][:, None] * x[j]
+        x[k] /= A[k][k][:, None]
+    out = np.stack(x, axis=1)
+    # componentwise backward error (Oettli-Prager): |M x - rhs| <= tol (|M| |x| + |rhs|)
+    ax = [np.abs(v) for v in x]
+    bad = np.zeros(rhs.shape[:1] + rhs.shape[2:], dtype=bool)
+    for i in range(dim):
+        r = -rhs[:, i, :]
+        scale = np.abs(rhs[:, i, :])
+        for j in range(dim):
+            mij = M[:, i, j, None]
+            r += mij * x[j]
+            scale += np.abs(mij) * ax[j]
+        bad |= np.abs(r) > 1e-13 * scale
+    bad = np.flatnonzero(bad.any(axis=1))
+    if bad.size:
+        out[bad] = np.linalg.solve(M[bad], rhs[bad])
+    return out
+
+
+def transient_length(Ab, U):
+    """Smallest j (capped at U) with every entry of Ab^i below the tolerance for i >= j.
+
+    Found by repeated squaring and a binary search over exponents (a few small products).
+    """
+    def small(A):
+        return np.abs(A).max() < _TRANSIENT_TOL
+
+    squares = [np.array(Ab, dtype=float)]
+    while not small(squares[-1]):
+        if 2 ** (len(squares) - 1) >= U:
+            return U
+        squares.append(squares[-1] @ squares[-1])
+    j, A = 0, np.eye(Ab.shape[0])
+    for m in range(len(squares) - 2, -1, -1):
+        cand = A @ squares[m]
+        if not small(cand):
+            j, A = j + 2 ** m, cand
+    return min(j + 1 + 8, U)       # a few extra steps against non-monotone decay

@@ -159,7 +159,7 @@ class _SteadyRun:
     def outputs(self, C, nblocks):
         """``C x+`` at the updates of the first ``nblocks`` blocks, shape (k, min(nblocks p, U))."""
         C = np.atleast_2d(C)
-        p, dim = self.p, self.Z.shape[0]
+        p = self.p
         nb = nblocks
         Y = self.Y[:, :nb]
         cplx = np.iscomplexobj(Y)

@@ -139,7 +139,8 @@ def test_tilt_is_clipped_to_85_degrees():
 # ---------------------------------------------------------------- sensor_model
 def test_default_sensor_model_is_the_cmps10_buffer_plus_delay():
     model = RigConfig().sensor_model()
-    assert model == SensorModel("moving_average", delay_s=0.2, window_s=0.6)
+    accel = 0.05 / 9.80665  # the accelerometer 5 cm from the pivot: tilt ~ theta + (r / g) theta''
+    assert model == SensorModel("moving_average", delay_s=0.2, window_s=0.6, accel_s2=accel)
     assert model.group_delay_s == pytest.approx(0.5)
 
 
@@ -150,7 +151,7 @@ def test_iir_sensor_models_carry_the_half_update_of_the_hold():
     assert fo.bandwidth_hz == pytest.approx(0.16)
     so = RigConfig(tilt_filter="second_order", tilt_bandwidth_hz=0.5, tilt_zeta=0.5).sensor_model()
     assert so.bandwidth_hz == pytest.approx(0.5) and so.zeta == 0.5
-    assert RigConfig(tilt_filter="none").sensor_model() == SensorModel("none", delay_s=0.2 + half_update)
+    assert RigConfig(tilt_filter="none", lever_arm_m=0.0).sensor_model() == SensorModel("none", delay_s=0.2 + half_update)
 
 
 def test_moving_average_window_is_whole_updates():

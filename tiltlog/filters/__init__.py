@@ -14,7 +14,8 @@ kf         standard KF on the eq. 24-25 model, ignoring the delay
 mkf        the paper's modified KF on the raw tilt, eq. 30-33
 paper      Fig. 9: cf pre-filter -> mkf post-filter
 horizon    exact delayed-horizon KF with an output predictor
-model      delayed-horizon KF that also models the identified sensor lag
+model      delayed-horizon KF that also models the identified sensor lag (and
+           takes the identified dynamic acceleration out of the tilt with the gyro)
 =========  ==================================================================
 """
 
@@ -25,7 +26,7 @@ import math
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import Estimate, FilterParams
 from tiltlog.filters.complementary import complementary
-from tiltlog.filters.gyro_lag import compensate_gyro_lag
+from tiltlog.filters.gyro_lag import compensate_gyro_lag, remove_dynamic_acceleration
 from tiltlog.filters.horizon import delayed_horizon
 from tiltlog.filters.kalman import kalman
 from tiltlog.filters.lagmodel import model_kalman
@@ -147,6 +148,8 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     else:  # model
         if sensor is None:
             raise ParamsError("method 'model' needs the identified sensor model (run identify first)")
+        # the sensor's identified dynamic-acceleration term (lever arm), taken out with the gyro
+        tilt = remove_dynamic_acceleration(tilt, gyro, dt, sensor)
         theta, bias = model_kalman(tilt, gyro, dt, sensor, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2,
                                    tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
     used_params: dict = {k: getattr(p, k) for k in used}

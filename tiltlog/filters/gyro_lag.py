@@ -1,4 +1,4 @@
-"""Compensation of the gyro's own lag before any filter integrates it.
+"""Input corrections before a filter runs: the gyro's own lag, and the tilt's dynamic acceleration.
 
 An analog MEMS gyro's output low-pass (MLX90609: 16 Hz, time constant ~10 ms) makes the
 integrated gyro lag the true angle by ``tau_g * rate``: 0.6 deg at 60 deg/s, more than the rest
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["compensate_gyro_lag"]
+__all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration"]
 
 
 def compensate_gyro_lag(gyro_dps: np.ndarray, dt_s: float, lag_s: float) -> np.ndarray:
@@ -37,3 +37,18 @@ def compensate_gyro_lag(gyro_dps: np.ndarray, dt_s: float, lag_s: float) -> np.n
     out = g.copy()
     out[1:] += (lag_s / dt_s) * np.diff(g)
     return out
+
+
+def remove_dynamic_acceleration(tilt_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, sensor) -> np.ndarray:
+    """Take the tangential-acceleration term out of an accelerometer tilt, causally, with the gyro.
+
+    The sensor reads ``lag * delay * (theta + accel_s2 theta'')`` (:class:`~tiltlog.sysid.model.SensorModel`);
+    ``theta''`` is the gyro's backward difference, run through the same lag and delay
+    (:meth:`SensorModel.apply`) and subtracted. Returns ``tilt_deg`` itself when ``accel_s2`` is 0.
+    """
+    if sensor is None or sensor.accel_s2 <= 0:
+        return tilt_deg
+    g = np.asarray(gyro_dps, dtype=float)
+    acc = np.zeros_like(g)
+    acc[1:] = np.diff(g) / dt_s
+    return np.asarray(tilt_deg, dtype=float) - sensor.accel_s2 * sensor.apply(acc, 1.0 / dt_s)

@@ -53,6 +53,9 @@ def plot_bode(ident, ax=None) -> Figure:
     f, H, coh = resp.f_hz, resp.H, resp.coherence
     shown = (f <= 1.5 * fit.band_hz[1]) & (f >= 0.5 * fit.band_hz[0])
     f, H, coh = f[shown], H[shown], coh[shown]
+    if f.size > 300:  # a long log has thousands of bins, crowded at the top of a log axis: thin them there
+        keep = np.unique(np.searchsorted(f, np.geomspace(f[0], f[-1], 300)).clip(0, f.size - 1))
+        f, H, coh = f[keep], H[keep], coh[keep]
     fm = np.geomspace(f.min(), f.max(), 400)
     Hm = fit.predicted(fm)
     Hm_at = fit.predicted(f)

@@ -15,7 +15,9 @@ def _g(d: dict, key: str, spec: str = ".4g", scale: float = 1.0, unit: str = "")
 def format_identification(d: dict, label: str = "") -> str:
     """Render the identification summary (pure vs group delay kept distinct)."""
     model = d.get("model") or {}
-    params = ", ".join(f"{k} = {v:.4g}" for k, v in model.items() if k not in ("kind", "delay_s") and isinstance(v, (int, float)))
+    params = ", ".join(f"{k} = {v:.4g}" for k, v in model.items()
+                       if k not in ("kind", "delay_s", "accel_s2") and isinstance(v, (int, float)))
+    accel = float(model.get("accel_s2") or 0.0)
     rows = [
         ("log", label or "-"),
         ("base rate", _g(d, "sample_rate_hz", ".6g", unit=" Hz")),
@@ -23,6 +25,9 @@ def format_identification(d: dict, label: str = "") -> str:
         ("pure delay", f"{_g(d, 'delay_s', '.1f', 1e3, ' ms')}  = N {d.get('delay_samples', '-')} samples"),
         ("group delay (low freq.)", f"{_g(d, 'group_delay_s', '.1f', 1e3, ' ms')}  = {d.get('group_delay_samples', '-')} samples"),
         ("tilt bandwidth (-3 dB)", _g(d, "bandwidth_hz", ".3g", unit=" Hz")),
+        ("dynamic acceleration", f"accelerometer ~{100 * accel * 9.80665:.1f} cm from the pivot (r/g = {accel:.3g} s^2)"
+         if accel > 0 else "not seen"),
+        ("gyro lag", _g(d, "gyro_lag_s", ".1f", 1e3, " ms")),
         ("gyro bias", _g(d, "gyro_bias_dps", "+.3f", unit=" deg/s")),
         ("gyro saturation", _g(d, "gyro_saturation_fraction", ".2f", 100.0, " % of samples")),
         ("quality", _g(d, "quality", ".3f")),

@@ -159,6 +159,10 @@ def _identification(analysis) -> list[str]:
         f"| pure delay | {1e3 * ident.delay_s:.1f} ms = {ident.delay_samples(fs)} samples |",
         f"| group delay at low frequency | {1e3 * ident.group_delay_s:.1f} ms = {ident.group_delay_samples(fs)} samples (what the delay-only filters compensate) |",
         f"| -3 dB bandwidth of the tilt sensor | {sm.bandwidth_hz:.3g} Hz |",
+        "| dynamic acceleration | "
+        + (f"accelerometer ~{100 * sm.lever_arm_m:.1f} cm from the pivot (r/g = {sm.accel_s2:.3g} s²); "
+           "`model` takes it out with the gyro |" if sm.accel_s2 > 0 else "not seen |"),
+        f"| gyro lag | {1e3 * ident.gyro_lag_s:.1f} ms (`model` compensates it) |",
     ]
     d = identify_dict(analysis)
     if "gyro_bias_dps" in d and d["gyro_bias_dps"] is not None:

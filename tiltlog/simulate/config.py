@@ -315,9 +315,12 @@ class RigConfig:
           hold adds T/2, so ``delay_s = tilt_delay_s + T/2``.
         * ``none``: ``delay_s = tilt_delay_s + T/2``.
 
+        The accelerometer at ``lever_arm_m`` sees the tangential acceleration: for small angles the
+        tilt is ``theta + (r / g) theta''``, so ``accel_s2 = lever_arm_m / g``.
+
         Not in the model (small or not linear): the hold's extra magnitude roll-off
         ``|sinc(f T)|`` (< 0.1 % below 1 Hz at 75 Hz), aliasing of the 75 Hz sampling, the
-        corruption by dynamic acceleration at ``lever_arm_m``, noise, quantisation, the +-85 deg
+        centripetal term and large-angle nonlinearity of the accelerometer tilt, noise, quantisation, the +-85 deg
         clip and the offset. Sampling the held output at ``poll_rate_hz`` adds no delay of its own
         (a poll reads the value valid at its time stamp), but the T/2 of the hold is a mean over
         poll phases: with commensurate clocks (75 Hz updates read at 100 Hz) a poll sees only four
@@ -326,11 +329,13 @@ class RigConfig:
         """
         t_update = 1.0 / self.tilt_rate_hz
         kind = self.tilt_filter
+        accel = self.lever_arm_m / STANDARD_GRAVITY_M_S2  # tilt ~ theta + (r / g) theta'' (small angles)
         if kind == "moving_average":
-            return SensorModel(kind, delay_s=self.tilt_delay_s, window_s=self.window_samples / self.tilt_rate_hz)
+            return SensorModel(kind, delay_s=self.tilt_delay_s, window_s=self.window_samples / self.tilt_rate_hz,
+                               accel_s2=accel)
         delay = self.tilt_delay_s + t_update / 2
         if kind == "first_order":
-            return SensorModel(kind, delay_s=delay, tau_s=1.0 / (2 * math.pi * self.tilt_bandwidth_hz))
+            return SensorModel(kind, delay_s=delay, tau_s=1.0 / (2 * math.pi * self.tilt_bandwidth_hz), accel_s2=accel)
         if kind == "second_order":
-            return SensorModel(kind, delay_s=delay, f0_hz=self.tilt_f0_hz, zeta=self.tilt_zeta)
-        return SensorModel("none", delay_s=delay)
+            return SensorModel(kind, delay_s=delay, f0_hz=self.tilt_f0_hz, zeta=self.tilt_zeta, accel_s2=accel)
+        return SensorModel("none", delay_s=delay, accel_s2=accel)

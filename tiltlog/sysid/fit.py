@@ -1,7 +1,9 @@
 """Fit "lag plus pure delay" models to a measured frequency response, and choose the family.
 
-For each family (:data:`FIT_KINDS`) the complex response ``g * lag(f) * exp(-2j pi f D)``
-is fitted to the measured ``H`` -- magnitude and phase together, as one complex residual
+For each family (:data:`FIT_KINDS`) the complex response
+``g * (1 - a (2 pi f)^2) * lag(f) * exp(-2j pi f D)`` is fitted (``a = r / g >= 0``: the
+accelerometer's distance from the pivot makes it see the tangential acceleration, a zero-phase
+term that otherwise masquerades as a faster, lower-gain lag on fast motion) to the measured ``H`` -- magnitude and phase together, as one complex residual
 ``(H - model) / sigma`` (so the wrapping of a delay's phase never enters) -- by
 :func:`scipy.optimize.least_squares`. ``sigma`` is the H1 estimate's standard error per
 bin (coherence-weighted) with a 1 % floor for model error. ``g`` is a free real gain
@@ -19,7 +21,9 @@ one matrix product per family with the gain solved in closed form; the least-squ
 fit then refines the best grid point, so there is no dependence on a lucky start.
 
 The family is chosen by a BIC on the residual sum of squares,
-``n ln(RSS / n) + k ln n`` (n real residuals, k parameters including gain and delay).
+``n ln(RSS / n) + k ln n`` (n real residuals, k parameters including gain and delay; each
+family is fitted with and without the acceleration term, which must earn its own penalty); the
+simplest family within 6 (strong evidence) of the lowest BIC wins.
 A second order whose damping reaches ``zeta >= 3`` is not eligible: its poles are then
 more than 30x apart, i.e. it is a first order with a second pole outside the band (the
 two families are nested in that limit, and noise would decide between them).
@@ -50,6 +54,8 @@ _MIN_BINS = 8
 _MIN_COHERENCE = 0.2
 _MODEL_ERROR = 0.01
 _MAX_ZETA = 3.0
+#: Upper bound of the acceleration term r / g, s^2 (an accelerometer up to ~1 m from the pivot).
+_MAX_ACCEL_S2 = 0.1
 _ZETAS = np.array([0.15, 0.25, 0.35, 0.5, 0.6, 0.7, 0.85, 1.0, 1.3, 1.8, 2.5, 3.5])
 
 
@@ -155,14 +161,16 @@ _LAG_BOUNDS = {
 }
 
 
-def _to_model(kind: str, p: np.ndarray, delay_s: float) -> SensorModel:
+def _to_model(kind: str, p: np.ndarray, delay_s: float, accel_s2: float = 0.0) -> SensorModel:
+    a = float(accel_s2)
     if kind == "first_order":
-        return SensorModel(kind, delay_s=float(delay_s), tau_s=float(np.exp(p[0])))
+        return SensorModel(kind, delay_s=float(delay_s), tau_s=float(np.exp(p[0])), accel_s2=a)
     if kind == "second_order":
-        return SensorModel(kind, delay_s=float(delay_s), f0_hz=float(np.exp(p[0])), zeta=float(np.exp(p[1])))
+        return SensorModel(kind, delay_s=float(delay_s), f0_hz=float(np.exp(p[0])), zeta=float(np.exp(p[1])),
+                           accel_s2=a)
     if kind == "moving_average":
-        return SensorModel(kind, delay_s=float(delay_s), window_s=float(np.exp(p[0])))
-    return SensorModel("none", delay_s=float(delay_s))
+        return SensorModel(kind, delay_s=float(delay_s), window_s=float(np.exp(p[0])), accel_s2=a)
+    return SensorModel("none", delay_s=float(delay_s), accel_s2=a)
 
 
 def _hann_kernel(segment_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -172,19 +180,37 @@ def _hann_kernel(segment_s: float) -> tuple[np.ndarray, np.ndarray]:
     return x / segment_s, k / k.sum()
 
 
-def _fit_kind(kind, f, H, w, hold_s, delay_grid, segment_s, shift_s):
-    """Grid start then least squares for one family. Returns (lag params, delay, gain, rss)."""
+def _fit_kind(kind, f, H, w, hold_s, delay_grid, segment_s, shift_s, with_accel=True):
+    """Grid start then least squares for one family. Returns (lag params, delay, accel, gain, rss).
+
+    ``with_accel=False`` holds the acceleration term at 0.
+    """
     hold = _hold_gain(f, hold_s)
     P = _grid(kind)
     L = _lag(kind, P, f) * hold[None, :]
     w2 = w**2
+    om2 = (2 * np.pi * f) ** 2
     E = np.exp(-2j * np.pi * f[:, None] * delay_grid[None, :])  # (F, ND)
-    cross = ((w2 * np.conj(H))[None, :] * L) @ E  # (P, ND): sum w2 conj(H) L E
-    ll = (w2[None, :] * np.abs(L) ** 2).sum(axis=1)  # (P,)
-    gain = cross.real / ll[:, None]
-    rss = (w2 * np.abs(H) ** 2).sum() - cross.real**2 / ll[:, None]
+    # model = a L E - b om^2 L E (a: gain, b = a * accel_s2): two real linear parameters per grid point
+    c1 = (((w2 * np.conj(H))[None, :] * L) @ E).real  # (P, ND)
+    c2 = -(((w2 * om2 * np.conj(H))[None, :] * L) @ E).real
+    l2 = np.abs(L) ** 2
+    g11 = (w2[None, :] * l2).sum(axis=1)[:, None]
+    g12 = -(w2[None, :] * om2[None, :] * l2).sum(axis=1)[:, None]
+    g22 = (w2[None, :] * om2[None, :] ** 2 * l2).sum(axis=1)[:, None]
+    det = g11 * g22 - g12**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a2 = (g22 * c1 - g12 * c2) / det
+        b2 = (g11 * c2 - g12 * c1) / det
+    two = np.isfinite(a2) & np.isfinite(b2) & (b2 * np.sign(a2) >= 0) & with_accel  # accel_s2 = b / a >= 0
+    explained = np.where(two, a2 * c1 + b2 * c2, c1**2 / g11)
+    rss = (w2 * np.abs(H) ** 2).sum() - explained
     ip, idl = np.unravel_index(int(np.argmin(rss)), rss.shape)
-    x0 = np.concatenate([P[ip], [delay_grid[idl], gain[ip, idl]]])
+    if two[ip, idl]:
+        gain0, accel0 = a2[ip, idl], b2[ip, idl] / a2[ip, idl]
+    else:
+        gain0, accel0 = c1[ip, idl] / g11[ip, 0], 0.0
+    x0 = np.concatenate([P[ip], [delay_grid[idl], accel0, gain0]])
     n_lag = P.shape[1]
 
     # Welch's expectation: the true response smoothed by the window's kernel (shift undone around it)
@@ -194,18 +220,32 @@ def _fit_kind(kind, f, H, w, hold_s, delay_grid, segment_s, shift_s):
     back = np.exp(-2j * np.pi * f * shift_s)
     hold_g = _hold_gain(fg, hold_s)
 
+    om2g = (2 * np.pi * fg) ** 2
+
     def resid(x):
-        mg = _lag(kind, x[None, :n_lag], fg)[0] * hold_g * np.exp(-2j * np.pi * fg * x[n_lag]) * turn
+        accel = 1.0 - x[n_lag + 1] * om2g
+        mg = _lag(kind, x[None, :n_lag], fg)[0] * accel * hold_g * np.exp(-2j * np.pi * fg * x[n_lag]) * turn
         m = x[-1] * mg.reshape(f.size, nu.size).sum(axis=1) * back
         r = w * (H - m)
         return np.concatenate([r.real, r.imag])
 
     lo, hi = _LAG_BOUNDS[kind]
-    lb = np.array(lo + [-1.0, -np.inf])
-    ub = np.array(hi + [30.0, np.inf])
-    x0 = np.clip(x0, lb + 1e-9, ub - 1e-9)
+    lb = np.array(lo + [-1.0, 0.0, -np.inf])
+    ub = np.array(hi + [30.0, _MAX_ACCEL_S2 if with_accel else 1e-9, np.inf])  # 1e-9 s^2: a 10 um arm
+    x0 = np.clip(x0, lb + 1e-13, ub - 1e-13)
     sol = optimize.least_squares(resid, x0, bounds=(lb, ub), method="trf", x_scale="jac")
-    return sol.x[:n_lag], float(sol.x[n_lag]), float(sol.x[-1]), float(2.0 * sol.cost)
+    x = sol.x
+    return x[:n_lag], float(x[n_lag]), float(x[n_lag + 1]), float(x[-1]), float(2.0 * sol.cost)
+
+
+_BIC_MARGIN = 6.0
+#: Bins the least-squares fit evaluates at most.
+_MAX_FIT_BINS = 600
+
+
+def _n_params(model: SensorModel) -> int:
+    """Parameters of a fitted model: lag parameters, delay, gain and (when used) the acceleration term."""
+    return len(model.params()) + 2 + int(model.accel_s2 > 0)
 
 
 def _degenerate(model: SensorModel) -> bool:
@@ -253,20 +293,36 @@ def fit_sensor_model(
             f"too little band: only {n_sig} frequency bins with a significant coherence (>= {strict:.2f}; "
             f"need {_MIN_BINS}); the motion does not excite the tilt sensor enough"
         )
-    f, H = resp.f_hz[used], resp.H[used]
-    sigma = np.sqrt(resp.sigma[used] ** 2 + (_MODEL_ERROR * np.abs(H)) ** 2)
+    idx = np.flatnonzero(used)
+    if idx.size > _MAX_FIT_BINS:
+        # A long log has thousands of bins, crowded at high frequency on the log axis the models vary
+        # along; a log-spaced subset keeps the fit's cost bounded (each bin is evaluated ~100 times
+        # through the window kernel per residual).
+        pick = np.unique(np.searchsorted(resp.f_hz[idx], np.geomspace(resp.f_hz[idx[0]], resp.f_hz[idx[-1]],
+                                                                        _MAX_FIT_BINS)).clip(0, idx.size - 1))
+        idx = idx[pick]
+    f, H = resp.f_hz[idx], resp.H[idx]
+    sigma = np.sqrt(resp.sigma[idx] ** 2 + (_MODEL_ERROR * np.abs(H)) ** 2)
     w = 1.0 / sigma
     d_hi = max(1.0, 2.0 * abs(delay_guess_s) + 0.5)
     delay_grid = np.arange(-0.1, d_hi, 0.08 / f.max())
     n = 2 * f.size
     candidates = {}
     for kind in kinds:
-        p, d, g, rss = _fit_kind(kind, f, H, w, hold_s, delay_grid, resp.segment_s, resp.shift_s)
-        k = p.size + 2
-        score = n * np.log(max(rss, 1e-300) / n) + k * np.log(n)
-        candidates[kind] = (_to_model(kind, p, d), rss, float(score), g)
+        # each family with and without the acceleration term; the term must earn its own penalty
+        for with_accel in (False, True):
+            p, d, acc, g, rss = _fit_kind(kind, f, H, w, hold_s, delay_grid, resp.segment_s, resp.shift_s,
+                                          with_accel=with_accel)
+            k = p.size + 2 + int(with_accel)
+            score = n * np.log(max(rss, 1e-300) / n) + k * np.log(n)
+            if kind not in candidates or score < candidates[kind][2]:
+                candidates[kind] = (_to_model(kind, p, d, acc if with_accel else 0.0), rss, float(score), g)
     eligible = [k for k in candidates if not _degenerate(candidates[k][0])] or list(candidates)
-    best = min(eligible, key=lambda k: candidates[k][2])
+    lowest = min(candidates[k][2] for k in eligible)
+    # Occam: the family with the fewest parameters whose BIC is within "strong evidence" (6) of the
+    # lowest wins -- a resonance cancelled by an acceleration term must not beat a plain delay by luck.
+    close = [k for k in eligible if candidates[k][2] <= lowest + _BIC_MARGIN]
+    best = min(close, key=lambda k: (_n_params(candidates[k][0]), candidates[k][2]))
     model, rss, _, g = candidates[best]
     return BodeFit(
         model=model,

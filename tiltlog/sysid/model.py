@@ -7,6 +7,12 @@ The sensor output is ``y(t) = (h * theta)(t - delay_s)`` where ``h`` is one of
 * ``moving_average``:  boxcar (mean) over a window of ``window_s``  params: ``window_s``
 * ``none``:            H = 1 (a pure delay)
 
+An accelerometer-based sensor at a distance ``r`` from the pivot also sees the tangential
+acceleration: its tilt is ``theta + (r / g) theta''`` for small angles, a real zero-phase factor
+``1 - accel_s2 (2 pi f)^2`` on the response with ``accel_s2 = r / g`` (s^2). It is part of the
+model (``accel_s2``, 0 when not identified) but not of the lag: bandwidth and group delay are the
+lag's.
+
 ``delay_s`` is the *pure* delay (the model's delay term). The *group delay at low
 frequency* is ``delay_s + lag group delay`` (what a cross-correlation sees):
 ``tau_s`` for first order, ``zeta / (pi f0_hz)`` for second order, ``window_s / 2``
@@ -41,6 +47,9 @@ class SensorModel:
         Natural frequency and damping (``second_order`` only).
     window_s : float
         Boxcar window length (``moving_average`` only).
+    accel_s2 : float
+        Dynamic-acceleration term ``r / g`` in s^2 (the accelerometer's distance from the pivot over
+        gravity); 0 when not modelled.
     """
 
     kind: str
@@ -49,6 +58,7 @@ class SensorModel:
     f0_hz: float = float("nan")
     zeta: float = float("nan")
     window_s: float = float("nan")
+    accel_s2: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in MODEL_KINDS:
@@ -69,9 +79,47 @@ class SensorModel:
         return np.ones_like(s)
 
     def response(self, f_hz: np.ndarray) -> np.ndarray:
-        """Complex frequency response of lag and pure delay at ``f_hz``."""
+        """Complex frequency response of lag, pure delay and acceleration term at ``f_hz``."""
         f = np.asarray(f_hz, dtype=float)
-        return self.lag_response(f) * np.exp(-2j * np.pi * f * self.delay_s)
+        accel = 1.0 - self.accel_s2 * (2 * np.pi * f) ** 2
+        return accel * self.lag_response(f) * np.exp(-2j * np.pi * f * self.delay_s)
+
+    @property
+    def lever_arm_m(self) -> float:
+        """The accelerometer's distance from the pivot implied by ``accel_s2`` (standard gravity)."""
+        return float(self.accel_s2 * 9.80665)
+
+    def apply(self, x: np.ndarray, sample_rate_hz: float) -> np.ndarray:
+        """Pass a signal sampled at ``sample_rate_hz`` through the lag and the pure delay, causally.
+
+        The lag is discretised with the bilinear transform (moving average: a boxcar of the
+        window's length in samples); the pure delay is rounded to whole samples; the filter
+        starts at rest at the first value. The acceleration term is not applied.
+        """
+        from scipy import signal
+
+        fs = float(sample_rate_hz)
+        x = np.asarray(x, dtype=float)
+        if x.size == 0:
+            return x.copy()
+        if self.kind == "first_order":
+            b, a = signal.bilinear([1.0], [self.tau_s, 1.0], fs)
+        elif self.kind == "second_order":
+            w0 = 2 * np.pi * self.f0_hz
+            b, a = signal.bilinear([w0 * w0], [1.0, 2 * self.zeta * w0, w0 * w0], fs)
+        elif self.kind == "moving_average":
+            L = max(1, int(round(self.window_s * fs)))
+            b, a = np.ones(L) / L, np.array([1.0])
+        else:
+            b, a = np.array([1.0]), np.array([1.0])
+        if len(a) > 1 or len(b) > 1:
+            y = signal.lfilter(b, a, x, zi=signal.lfilter_zi(b, a) * x[0])[0]
+        else:
+            y = x.copy()
+        n = int(round(self.delay_s * fs))
+        if n > 0:
+            y = np.concatenate([np.full(min(n, y.size), y[0]), y[: max(y.size - n, 0)]])
+        return y
 
     @property
     def lag_group_delay_s(self) -> float:
@@ -113,11 +161,11 @@ class SensorModel:
         return {k: float(getattr(self, k)) for k in keys}
 
     def to_dict(self) -> dict:
-        """``{"kind": ..., "delay_s": ..., <params>}``."""
-        return {"kind": self.kind, "delay_s": float(self.delay_s), **self.params()}
+        """``{"kind": ..., "delay_s": ..., <params>, "accel_s2": ...}``."""
+        return {"kind": self.kind, "delay_s": float(self.delay_s), **self.params(), "accel_s2": float(self.accel_s2)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "SensorModel":
         """Inverse of :meth:`to_dict` (extra keys are ignored only if they are known derived figures)."""
-        known = {"kind", "delay_s", "tau_s", "f0_hz", "zeta", "window_s"}
+        known = {"kind", "delay_s", "tau_s", "f0_hz", "zeta", "window_s", "accel_s2"}
         return cls(**{k: (v if k == "kind" else float(v)) for k, v in d.items() if k in known})

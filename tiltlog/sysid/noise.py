@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import optimize
 
 from tiltlog.log import Log
 from tiltlog.sysid.model import SensorModel
@@ -173,26 +173,13 @@ def gyro_noise(log: Log, min_rest_s: float = 20.0) -> AllanFit:
 def predicted_tilt(reference_deg: np.ndarray, sensor: SensorModel, sample_rate_hz: float) -> np.ndarray:
     """What a noise-free tilt sensor with model ``sensor`` would output for ``reference_deg``.
 
-    The lag is discretised with the bilinear transform (moving average: a boxcar of the window's
-    length); the pure delay is rounded to whole samples. The first samples repeat the first value.
+    The lag and pure delay as :meth:`SensorModel.apply` runs them, plus the acceleration term
+    ``accel_s2 * theta''`` (second difference of the reference) passed through them.
     """
-    fs = sample_rate_hz
-    x = np.asarray(reference_deg, dtype=float)
-    if sensor.kind == "first_order":
-        b, a = signal.bilinear([1.0], [sensor.tau_s, 1.0], fs)
-    elif sensor.kind == "second_order":
-        w0 = 2 * math.pi * sensor.f0_hz
-        b, a = signal.bilinear([w0 * w0], [1.0, 2 * sensor.zeta * w0, w0 * w0], fs)
-    elif sensor.kind == "moving_average":
-        L = max(1, int(round(sensor.window_s * fs)))
-        b, a = np.ones(L) / L, np.array([1.0])
-    else:
-        b, a = np.array([1.0]), np.array([1.0])
-    zi = signal.lfilter_zi(b, a) * x[0] if len(a) > 1 or len(b) > 1 else None
-    y = signal.lfilter(b, a, x, zi=zi)[0] if zi is not None else x.copy()
-    n = int(round(sensor.delay_s * fs))
-    if n > 0:
-        y = np.concatenate([np.full(n, y[0]), y[:-n]])
+    y = sensor.apply(reference_deg, sample_rate_hz)
+    if sensor.accel_s2 > 0:
+        acc = np.gradient(np.gradient(np.asarray(reference_deg, dtype=float))) * sample_rate_hz**2
+        y = y + sensor.accel_s2 * sensor.apply(acc, sample_rate_hz)
     return y
 
 

@@ -60,3 +60,26 @@ def test_negative_gyro_lag_is_rejected():
 
     with pytest.raises(ParamsError):
         FilterParams(gyro_lag_s=-0.01)
+
+
+def test_dynamic_acceleration_is_taken_out_of_the_tilt():
+    from tiltlog.filters import remove_dynamic_acceleration
+
+    fs = 200.0
+    t = np.arange(0, 30, 1 / fs)
+    theta = 15 * np.sin(2 * np.pi * 1.2 * t)
+    rate = 15 * 2 * np.pi * 1.2 * np.cos(2 * np.pi * 1.2 * t)
+    acc = -15 * (2 * np.pi * 1.2) ** 2 * np.sin(2 * np.pi * 1.2 * t)
+    sensor = SensorModel("first_order", delay_s=0.1, tau_s=0.2, accel_s2=0.05 / 9.80665)
+    clean = sensor.apply(theta, fs)
+    tilt = clean + sensor.accel_s2 * sensor.apply(acc, fs)
+    out = remove_dynamic_acceleration(tilt, rate, 1 / fs, sensor)
+    term = np.abs(tilt - clean)[2000:].max()
+    assert term > 0.5  # the term matters (~4 deg here)
+    # the backward difference lags half a sample: what is left is ~1 % of the term
+    assert np.abs(out - clean)[2000:].max() < 0.02 * term
+    # causal: a change of the gyro at sample k changes nothing before k
+    g2 = rate.copy()
+    g2[3000:] += 5.0
+    assert np.array_equal(remove_dynamic_acceleration(tilt, g2, 1 / fs, sensor)[:3000], out[:3000])
+    assert remove_dynamic_acceleration(tilt, rate, 1 / fs, SensorModel("none")) is tilt

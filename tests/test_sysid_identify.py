@@ -164,3 +164,15 @@ def test_on_the_rig_simulator():
     assert ident.model.kind == truth.kind
     assert abs(ident.delay_s - truth.delay_s) * fs <= 1.0
     assert abs(ident.group_delay_s - truth.group_delay_s) * fs <= 2.0
+
+
+@pytest.mark.parametrize("lever_arm_m, seed", [(0.05, 1), (0.12, 2), (0.0, 3)])
+def test_lever_arm_identified_on_the_fast_rig(lever_arm_m, seed):
+    from tiltlog.simulate import RigConfig, simulate
+
+    cfg = RigConfig(profile="fast", duration_s=120.0, seed=seed, lever_arm_m=lever_arm_m)
+    ident = identify(simulate(cfg).to_log())
+    true = cfg.sensor_model()
+    assert ident.model.kind == "moving_average"
+    assert ident.model.accel_s2 == pytest.approx(true.accel_s2, abs=0.0015)
+    assert ident.group_delay_s == pytest.approx(true.group_delay_s, abs=0.02)

@@ -16,7 +16,9 @@ def _model_label(ident) -> str:
     params = ", ".join(f"{k}={v:.3g}" for k, v in m.params().items())
     return (
         f"{m.kind.replace('_', '-')} fit ({params}{', ' if params else ''}"
-        f"pure delay {1e3 * ident.delay_s:.1f} ms = {ident.delay_samples} samples)"
+        f"pure delay {1e3 * ident.delay_s:.1f} ms = {ident.delay_samples} samples"
+        + (f", lever arm {100 * m.lever_arm_m:.1f} cm" if m.accel_s2 > 0 else "")
+        + ")"
     )
 
 
@@ -44,8 +46,9 @@ def plot_bode(ident, ax=None) -> Figure:
     if fit is None:
         raise ValueError("no frequency response to plot: the identification has no Bode fit")
     if ax is None:
-        fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+        fig = Figure(figsize=(8.0, 6.5))  # fixed margins: constrained layout costs ~0.5 s here
         ax_mag, ax_ph = fig.subplots(2, 1, sharex=True)
+        fig.subplots_adjust(left=0.1, right=0.86, top=0.94, bottom=0.08, hspace=0.08)
     else:
         ax_mag, ax_ph = ax
         fig = ax_mag.figure
@@ -88,5 +91,8 @@ def plot_bode(ident, ax=None) -> Figure:
         f"group delay {1e3 * ident.group_delay_s:.0f} ms"
     )
     ax_mag.legend(loc="lower left", fontsize="small")
-    fig.colorbar(sc, ax=[ax_mag, ax_ph], label="coherence", shrink=0.8)
+    if ax is None:
+        fig.colorbar(sc, cax=fig.add_axes([0.885, 0.15, 0.022, 0.7]), label="coherence")
+    else:
+        fig.colorbar(sc, ax=[ax_mag, ax_ph], label="coherence", shrink=0.8)
     return fig

@@ -128,8 +128,9 @@ class BandwidthMeter:
 
     def __init__(self, reference_deg, sample_rate_hz, *, window=None, coherence_min=0.5, segment_s=20.0):
         self._sl = window.slice if window is not None else slice(None)
-        # Decimate for speed (block means, the same for every estimate): the band of interest is < 50 Hz.
-        self._q = max(1, int(sample_rate_hz // 100))
+        # Decimate for speed (block means, the same for every estimate, so their ratio is unbiased):
+        # to ~50 Hz, which resolves -3 dB points up to ~20 Hz (the gyro's 16 Hz caps any estimate).
+        self._q = max(1, int(sample_rate_hz // 50))
         self.fs = sample_rate_hz / self._q
         x = self._decimate(np.asarray(reference_deg, dtype=float)[self._sl])
         self._ok = np.isfinite(x)

@@ -175,7 +175,7 @@ def _to_model(kind: str, p: np.ndarray, delay_s: float, accel_s2: float = 0.0) -
 
 def _hann_kernel(segment_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Offsets (Hz) and weights of the Hann window's spectral kernel ``|W(nu)|^2`` (sum 1)."""
-    x = np.arange(-6.0, 6.0 + 1e-9, 0.125)
+    x = np.arange(-6.0, 6.0 + 1e-9, 0.25)
     k = (0.5 * np.sinc(x) + 0.25 * np.sinc(x - 1) + 0.25 * np.sinc(x + 1)) ** 2
     return x / segment_s, k / k.sum()
 

@@ -230,7 +230,7 @@ def _fit_kind(kind, f, H, w, hold_s, delay_grid, segment_s, shift_s, with_accel=
         return np.concatenate([r.real, r.imag])
 
     lo, hi = _LAG_BOUNDS[kind]
-    lb = np.array(lo + [-1.0, 0.0, -np.inf])
+    lb = np.array(lo + [0.0, 0.0, -np.inf])  # a pure delay is never negative (causal sensor)
     ub = np.array(hi + [30.0, _MAX_ACCEL_S2 if with_accel else 1e-9, np.inf])  # 1e-9 s^2: a 10 um arm
     x0 = np.clip(x0, lb + 1e-13, ub - 1e-13)
     sol = optimize.least_squares(resid, x0, bounds=(lb, ub), method="trf", x_scale="jac")
@@ -305,7 +305,7 @@ def fit_sensor_model(
     sigma = np.sqrt(resp.sigma[idx] ** 2 + (_MODEL_ERROR * np.abs(H)) ** 2)
     w = 1.0 / sigma
     d_hi = max(1.0, 2.0 * abs(delay_guess_s) + 0.5)
-    delay_grid = np.arange(-0.1, d_hi, 0.08 / f.max())
+    delay_grid = np.arange(0.0, d_hi, 0.08 / f.max())
     n = 2 * f.size
     candidates = {}
     for kind in kinds:

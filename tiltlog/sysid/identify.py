@@ -270,7 +270,7 @@ def _check_inputs(log: Log) -> None:
         raise NotIdentifiable(f"the {ref} is constant: the log holds no motion to identify against")
 
 
-def _fit_warnings(fit: BodeFit, reference: str) -> list[str]:
+def _fit_warnings(fit: BodeFit, reference: str, correlation_delay_s: float) -> list[str]:
     out = []
     m, hi = fit.model, fit.band_hz[1]
     if m.kind == "none":
@@ -279,8 +279,11 @@ def _fit_warnings(fit: BodeFit, reference: str) -> list[str]:
         out.append(
             f"the -3 dB point ({m.bandwidth_hz:.3g} Hz) lies above the excited band (up to {hi:.3g} Hz): extrapolated"
         )
-    if m.delay_s < 0:
-        out.append(f"the fitted pure delay is negative ({m.delay_s * 1e3:.1f} ms): the {reference} lags the tilt")
+    if correlation_delay_s < 0:
+        out.append(
+            f"the tilt leads the {reference} by {-correlation_delay_s * 1e3:.1f} ms: the {reference} lags "
+            "(check its timestamps); the pure delay is held at 0"
+        )
     if reference == "encoder":
         if fit.gain < 0:
             out.append("the tilt is anti-correlated with the encoder: read it with --unit tilt=-deg")
@@ -347,7 +350,7 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
             f"the correlation delay, bandwidth unknown"
         )
     if fit is not None:
-        warnings.extend(_fit_warnings(fit, reference))
+        warnings.extend(_fit_warnings(fit, reference, delay.delay_s))
     gyro = check_gyro(
         prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=delay.sign
     )

@@ -311,7 +311,11 @@ def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
         _progress(f"[{i}/{len(log_paths)}] loading {path}")
         log = load(path)
         _progress(f"[{i}/{len(log_paths)}] identifying and running {len(methods)} methods on {log.n_samples} samples")
-        analyses.append(analyse(log, paramset=paramset, methods=methods, skip_s=skip_s))
+        analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s)
+        if analysis.identified is None:
+            warn(f"{path}: not identified ({analysis.identify_error}); model skipped, delay-based methods ran "
+                 "with N = 0 -- pass --params from a longer log of the same rig")
+        analyses.append(analysis)
     metrics = write_report(analyses, list(log_paths), out_dir, progress=_progress)
     for entry in metrics["logs"]:
         rec = entry["recommended"]

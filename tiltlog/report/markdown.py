@@ -146,7 +146,11 @@ def _loaded(analysis) -> list[str]:
 
 def _identification(analysis) -> list[str]:
     if analysis.identified is None:
-        return [f"Not identified: {analysis.identify_error}. The `model` method is unavailable."]
+        return [
+            f"Not identified: {analysis.identify_error}. The `model` method is unavailable, and the "
+            "delay-compensating methods ran with **N = 0** (no delay known): their numbers here do not show "
+            "what they can do. Identify on a longer log of the same rig and pass it with `--params`."
+        ]
     ident = analysis.identified
     fs = analysis.log.sample_rate_hz
     sm = ident.sensor

@@ -13,9 +13,7 @@ worse than the better of the two).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import math
 
 import numpy as np
 

@@ -25,7 +25,8 @@ def slug(label: str) -> str:
 def write_figure(fig, path: str | os.PathLike, dpi: int = 110) -> None:
     """Save a matplotlib figure as PNG atomically."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    # zlib level 1: a quarter faster than the default 6 for ~15 % larger files
+    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
     with atomic_write(path, "wb") as f:
         f.write(buf.getvalue())
 

@@ -108,11 +108,16 @@ class SensorModel:
             w0 = 2 * np.pi * self.f0_hz
             b, a = signal.bilinear([w0 * w0], [1.0, 2 * self.zeta * w0, w0 * w0], fs)
         elif self.kind == "moving_average":
+            # a running sum, O(n) for any window (an L-tap FIR would be O(n L)); at rest before x[0]
             L = max(1, int(round(self.window_s * fs)))
-            b, a = np.ones(L) / L, np.array([1.0])
+            c = np.cumsum(np.concatenate([np.full(L, x[0]), x]))
+            y = (c[L:] - c[:-L]) / L
+            b = a = None
         else:
             b, a = np.array([1.0]), np.array([1.0])
-        if len(a) > 1 or len(b) > 1:
+        if b is None:
+            pass
+        elif len(a) > 1 or len(b) > 1:
             y = signal.lfilter(b, a, x, zi=signal.lfilter_zi(b, a) * x[0])[0]
         else:
             y = x.copy()

@@ -67,7 +67,8 @@ class ChannelInfo:
     name, source, unit : str
         As in :class:`RawChannel`.
     rate_hz : float
-        The channel's own sample rate (1 / median step of its own timestamps).
+        The channel's own sample rate: 1 / the mean of its typical steps (those within 25 % of
+        the median step, so gaps and bursts do not count; see :mod:`tiltlog.io.align`).
     n_samples : int
         Number of samples the channel had in the file (after cleaning).
     held_fraction : float

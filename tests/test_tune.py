@@ -80,3 +80,23 @@ def test_tune_refuses_a_log_without_encoder():
     ident = Identified(SensorModel("none", delay_s=0.2), {})
     with pytest.raises(ParamsError, match="encoder"):
         tune_method("paper", replace(log, encoder_deg=None), ident, starting_params(log, ident).params)
+
+
+def test_model_is_tuned_with_the_gyro_lag_it_runs_with():
+    # A simulated MLX90609-like gyro lags ~10 ms. fuse/report run `model` with the identified lag
+    # compensated, so its search must start from (and keep) that lag; the paper's methods run without.
+    log = simulate(RigConfig(profile="swing", duration_s=40.0, seed=4)).to_log()
+    ident = Identified(SensorModel("moving_average", delay_s=0.2, window_s=0.6),
+                       {"sample_rate_hz": 100.0, "gyro_lag_s": 0.0099})
+    from tiltlog.tune import tune
+
+    res = tune(log, ident, methods=("paper", "model", "tilt"))
+    assert res.methods["model"].start.gyro_lag_s == pytest.approx(0.0099)
+    assert res.methods["model"].tuned.gyro_lag_s == pytest.approx(0.0099)
+    assert res.methods["paper"].tuned.gyro_lag_s == 0.0
+    assert res.untuned["tilt"].gyro_lag_s == 0.0
+    assert res.paramset().methods["model"]["gyro_lag_s"] == pytest.approx(0.0099)
+    # and the lag is worth having: the same search without it ends clearly worse
+    start = starting_params(log, ident)
+    without = tune_method("model", log, ident, start.params)
+    assert res.methods["model"].rms_tuned_deg < 0.8 * without.rms_tuned_deg

@@ -26,7 +26,7 @@ from tiltlog.errors import ParamsError
 from tiltlog.filters import METHODS, FilterParams, default_params, run_method
 from tiltlog.log import Log
 from tiltlog.metrics import DEFAULT_SKIP_S, error_metrics, evaluation_window
-from tiltlog.paramset import Identified, ParamSet
+from tiltlog.paramset import Identified, ParamSet, resolve_params
 from tiltlog.sysid.noise import gyro_noise, tilt_noise_var
 
 __all__ = ["StartingValues", "MethodTuning", "TuneResult", "starting_params", "tune_method", "tune", "SEARCH_SPACE"]
@@ -181,6 +181,16 @@ def tune_method(
     return MethodTuning(method, start, best, rms0, best_rms, evals)
 
 
+def _method_start(start: StartingValues, method: str, log: Log, identified: Identified) -> FilterParams:
+    """``start`` plus what ``method`` runs with by default beyond the shared values.
+
+    That is the gyro lag: :func:`~tiltlog.paramset.resolve_params` gives ``model`` the identified
+    one and the paper's methods none, and a search that started without it would tune ``model``
+    around a 10 ms-late gyro (A1 and q_angle pushed to trusting the tilt).
+    """
+    return replace(start.params, gyro_lag_s=resolve_params(method, log, identified).gyro_lag_s)
+
+
 def _simplex(x0: np.ndarray) -> np.ndarray:
     # Steps of half a decade: the cost is flat at finer scales.
     s = [x0]
@@ -209,11 +219,11 @@ def tune(
     untuned = {}
     for m in methods:
         if m not in SEARCH_SPACE:
-            untuned[m] = start.params
+            untuned[m] = _method_start(start, m, log, identified)
             continue
         if progress:
             progress(f"tuning {m} ({', '.join(SEARCH_SPACE[m])})")
-        t = tune_method(m, log, identified, start.params, skip_s=skip_s)
+        t = tune_method(m, log, identified, _method_start(start, m, log, identified), skip_s=skip_s)
         held = tuple(_held_out(m, v, t.tuned, identified, skip_s) for v in validate)
         results[m] = replace(t, held_out_rms_deg=held)
     if not results:

@@ -21,6 +21,20 @@ def test_gyro_lag_matches_the_simulated_low_pass(bandwidth_hz, rate_hz, seed):
     assert lag.lag_s == pytest.approx(truth, rel=0.1, abs=0.5e-3)
 
 
+@pytest.mark.parametrize("profile, range_dps, bandwidth_hz, seed", [
+    ("swing", 40.0, 16.0, 1), ("swing", 30.0, 8.0, 2), ("fast", 40.0, 16.0, 3), ("fast", 50.0, 30.0, 1),
+])
+def test_gyro_lag_of_a_gyro_that_clips_every_half_period(profile, range_dps, bandwidth_hz, seed):
+    # 20-50 % of the samples on the rails: no clean 8 s stretch for a spectrum, the time-domain fit answers
+    cfg = RigConfig(profile=profile, duration_s=90.0, seed=seed, gyro_range_dps=range_dps,
+                    gyro_bandwidth_hz=bandwidth_hz, sim_rate_hz=2400.0)
+    prep = prepare(simulate(cfg).to_log())
+    assert prep.saturation_fraction > 0.1
+    lag = estimate_gyro_lag(prep)
+    truth = 1.0 / (2 * math.pi * bandwidth_hz)
+    assert lag.lag_s == pytest.approx(truth, rel=0.1, abs=0.5e-3)
+
+
 def test_no_encoder_no_gyro_lag():
     log = simulate(RigConfig(profile="fast", duration_s=40.0, seed=5)).to_log()
     from dataclasses import replace

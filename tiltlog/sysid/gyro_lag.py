@@ -5,6 +5,13 @@ every instant (0.6 deg at 60 deg/s), more than the rest of the error budget of a
 identified against the encoder: the phase of the cross spectrum of the encoder rate (central
 difference: zero phase) and the gyro follows a first-order lag, ``phi(f) = -atan(2 pi f tau_g)``,
 fitted over the bins where the coherence is high. Without an encoder it is unknown (NaN).
+
+A gyro that clips often (a swing beyond its range, every half period) leaves no clean stretch
+long enough for a spectrum (or only short, contaminated ones: a phase residual above 10 deg).
+The lag is then fitted in the time domain on the unclipped samples
+alone: ``gyro ~ a * lag_tau(encoder rate) + b``, the encoder rate smoothed without phase (its
+counts make it noisy) and ``lag_tau`` the Tustin discretisation of ``1 / (1 + s tau)``; ``a`` and
+``b`` are solved by least squares for each ``tau``, ``tau`` by a bounded scalar search.
 """
 
 from __future__ import annotations
@@ -21,6 +28,11 @@ __all__ = ["GyroLag", "estimate_gyro_lag"]
 
 _SEGMENT_S = 8.0
 _MIN_BINS = 5
+_MAX_RMS_PHASE_DEG = 10.0  # a spectrum fit worse than this on a clipping gyro gives way to the time domain
+_SETTLE_S = 1.0            # time-domain fit: skip the smoothing/lag filters' start
+_MIN_TIME_DOMAIN_S = 10.0  # ... and needs this much unclipped data
+_SMOOTH_HZ = 8.0           # zero-phase smoothing of the encoder rate (above the motion, below the gyro's lag)
+_MIN_RATE_STD_DPS = 1.0    # ... and some motion
 
 
 @dataclass(frozen=True)
@@ -63,7 +75,7 @@ def estimate_gyro_lag(prep: Prepared, coherence_min: float = 0.9) -> GyroLag:
         pxx = w * sxx if pxx is None else pxx + w * sxx
         pyy = w * syy if pyy is None else pyy + w * syy
     if pxy is None:
-        return GyroLag(math.nan)
+        return _lag_in_time_domain(prep, rate)
     with np.errstate(divide="ignore", invalid="ignore"):
         coh = np.abs(pxy) ** 2 / (pxx * pyy)
     use = (f >= 0.2) & (f <= min(0.35 * fs, 25.0)) & (coh >= coherence_min)
@@ -79,4 +91,41 @@ def estimate_gyro_lag(prep: Prepared, coherence_min: float = 0.9) -> GyroLag:
     res = optimize.minimize_scalar(cost, bounds=(0.0, 0.1), method="bounded", options={"xatol": 1e-6})
     tau = float(res.x)
     resid = np.angle(np.exp(1j * (phi + np.arctan(2 * np.pi * fu * tau))))
-    return GyroLag(tau, int(fu.size), (float(fu[0]), float(fu[-1])), float(np.degrees(np.sqrt(np.mean(resid**2)))))
+    rms_deg = float(np.degrees(np.sqrt(np.mean(resid**2))))
+    if rms_deg > _MAX_RMS_PHASE_DEG and prep.gyro_bad.any():
+        # the clean stretches were contaminated (clipping between them): not a first-order lag
+        return _lag_in_time_domain(prep, rate)
+    return GyroLag(tau, int(fu.size), (float(fu[0]), float(fu[-1])), rms_deg)
+
+
+def _lag_in_time_domain(prep: Prepared, rate_dps: np.ndarray) -> GyroLag:
+    """The lag fitted on the unclipped samples when no clean stretch suits a spectrum."""
+    fs = prep.rate_hz
+    n = rate_dps.size
+    start = int(round(_SETTLE_S * fs))
+    use = ~prep.gyro_bad
+    use[:start] = False
+    if np.count_nonzero(use) < _MIN_TIME_DOMAIN_S * fs:
+        return GyroLag(math.nan)
+    fc = min(_SMOOTH_HZ, 0.25 * fs)
+    sos = signal.butter(4, fc, fs=fs, output="sos")
+    r = signal.sosfiltfilt(sos, rate_dps)
+    g = prep.gyro_dps[use]
+    if np.std(r[use]) < _MIN_RATE_STD_DPS:
+        return GyroLag(math.nan)
+
+    def fit(tau: float) -> tuple[float, np.ndarray]:
+        if tau <= 0:
+            x = r
+        else:
+            b, a = signal.bilinear([1.0], [tau, 1.0], fs=fs)
+            x = signal.lfilter(b, a, r, zi=signal.lfilter_zi(b, a) * r[0])[0]
+        X = np.column_stack([x[use], np.ones(g.size)])
+        coef, *_ = np.linalg.lstsq(X, g, rcond=None)
+        return float(np.sum((g - X @ coef) ** 2)), coef
+
+    res = optimize.minimize_scalar(lambda t: fit(t)[0], bounds=(0.0, 0.1), method="bounded", options={"xatol": 1e-6})
+    tau = float(res.x)
+    if not 0.0 < tau < 0.0999:
+        return GyroLag(math.nan)
+    return GyroLag(tau, 0, (0.0, float(fc)), math.nan)

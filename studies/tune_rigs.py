@@ -60,9 +60,11 @@ def rms(method, log, params, ident):
     return error_metrics(run_method(method, log, params, ident.sensor).theta_deg, log.encoder_deg, w).rms_deg
 
 
-def study(duration_s: float) -> list[dict]:
+def study(duration_s: float, only: str = "") -> list[dict]:
     rows = []
     for name, opts in RIGS.items():
+        if only and only not in name:
+            continue
         tune_log = make_log("swing", 1, duration_s, opts)
         held = [make_log("swing", 2, duration_s, opts), make_log("one-direction", 3, duration_s, opts)]
         ident = Identified.from_identification(identify(tune_log))
@@ -91,8 +93,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--only", default="", help="run only the rigs whose name contains this text")
     args = ap.parse_args()
-    rows = study(args.duration)
+    rows = study(args.duration, args.only)
     if args.json:
         print(json.dumps(rows, indent=1))
         return

@@ -322,3 +322,65 @@ def ref_updates(d, F, Q, H, R, P_first, gaps):
         P = 0.5 * (P + P.T)
         out[j] = e
     return out
+
+
+def ref_repair_clipped(gyro, dt, rail, m):
+    """The clipped-gyro repair, one sample at a time: each output reads only the samples so far."""
+    n = len(gyro)
+    level = rail * (1 - 1e-9)
+    out = np.empty(n)
+
+    def cap(tau, s1, s2, d):
+        if not (d > 0) or (s1 <= 0 and s2 <= 0):
+            return 0.0
+        x = min(max(tau / d, 0.0), 1.0)
+        return max(d * (s1 * (x**3 - 2 * x**2 + x) - s2 * (x**3 - x**2)), 0.0)
+
+    def crossing(below, slope):
+        return min(dt, below / slope) if slope > 0 else dt / 2
+
+    state = {}
+    for sign in (1.0, -1.0):
+        state[sign] = dict(on=False, skip=False, a=0, s1=0.0, t_in=0.0, taus=[], used=[], d_prev=math.nan,
+                           wait=False, b=0)
+    hist = []                                      # the samples seen so far
+    for k in range(n):
+        hist.append(float(gyro[k]))
+        value = hist[k]
+        extra = 0.0
+        for sign in (1.0, -1.0):
+            st = state[sign]
+            xk = sign * hist[k]
+            clipped = xk >= level
+            if st["wait"]:                          # waiting for the exit slope of the last stretch
+                s1, t_in, b = st["s1"], st["t_in"], st["b"]
+                s2 = None
+                if clipped:
+                    s2 = s1
+                elif k == b + m:
+                    s2 = max(0.0, (sign * hist[b] - sign * hist[k]) / (m * dt))
+                if s2 is not None:
+                    d = (b - st["a"] + 1) * dt - t_in - crossing(rail - sign * hist[b], s2)
+                    extra += sign * sum(cap(t, s1, s2, d) - u for t, u in zip(st["taus"], st["used"]))
+                    st["d_prev"] = d
+                    st["wait"] = False
+            if clipped:
+                if not st["on"]:
+                    st.update(on=True, a=k, skip=(k == 0), taus=[], used=[])
+                    if k > 0:
+                        win = [sign * hist[i] for i in range(k - 1 - m, k)] if k - 1 - m >= 0 else None
+                        ok = win is not None and all(v < level for v in win)
+                        st["s1"] = max(0.0, (win[-1] - win[0]) / (m * dt)) if ok else 0.0
+                        st["t_in"] = crossing(rail - sign * hist[k - 1], st["s1"])
+                if not st["skip"]:
+                    tau = (k - st["a"] + 1) * dt - st["t_in"]
+                    u = cap(tau, st["s1"], st["s1"], st["d_prev"])
+                    st["taus"].append(tau)
+                    st["used"].append(u)
+                    value = sign * (rail + u)
+            elif st["on"]:
+                st["on"] = False
+                if not st["skip"]:
+                    st.update(wait=True, b=k)
+        out[k] = value + extra
+    return out

@@ -78,6 +78,12 @@ class Identified:
         v = self.figures.get("gyro_lag_s")
         return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else 0.0
 
+    @property
+    def gyro_range_dps(self) -> float:
+        """The gyro's identified clipping level in deg/s (inf when it never clipped)."""
+        v = self.figures.get("gyro_saturation_dps")
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else math.inf
+
     def delay_samples(self, sample_rate_hz: float) -> int:
         """Pure delay N in samples of ``sample_rate_hz``."""
         return int(round(self.delay_s * sample_rate_hz))
@@ -177,8 +183,9 @@ def resolve_params(
 
     The delay-only methods get the identified *group* delay in samples of the log's rate as their
     ``delay_samples`` default; ``model`` uses the sensor model's pure delay itself, and also
-    compensates the identified gyro lag (``gyro_lag_s``; the paper's methods do not model it, so
-    their default stays 0).
+    compensates the identified gyro lag (``gyro_lag_s``) and rebuilds the peaks where the gyro
+    clipped at its identified saturation (``gyro_range_dps``); the paper's methods model neither,
+    so their defaults stay 0 and inf.
     """
     delay = identified.group_delay_samples(log.sample_rate_hz) if identified is not None else None
     sensor = identified.sensor if identified is not None else None
@@ -186,6 +193,7 @@ def resolve_params(
     merged = base.to_dict()
     if method == "model" and identified is not None:
         merged["gyro_lag_s"] = identified.gyro_lag_s
+        merged["gyro_range_dps"] = identified.gyro_range_dps
     if paramset is not None and method in paramset.methods:
         merged.update(paramset.methods[method])
     if overrides:

@@ -97,7 +97,7 @@ class TuneResult:
 
 def _table(p: FilterParams, method: str) -> dict:
     d = p.to_dict()
-    keep = set(SEARCH_SPACE.get(method, ())) | {"delay_samples", "A2_deg2", "p0_bias_dps2", "gyro_lag_s"}
+    keep = set(SEARCH_SPACE.get(method, ())) | {"delay_samples", "A2_deg2", "p0_bias_dps2", "gyro_lag_s", "gyro_range_dps"}
     if method in ("cf", "paper"):
         keep.add("beta_rad_s")
     return {k: v for k, v in d.items() if k in keep}
@@ -184,11 +184,13 @@ def tune_method(
 def _method_start(start: StartingValues, method: str, log: Log, identified: Identified) -> FilterParams:
     """``start`` plus what ``method`` runs with by default beyond the shared values.
 
-    That is the gyro lag: :func:`~tiltlog.paramset.resolve_params` gives ``model`` the identified
-    one and the paper's methods none, and a search that started without it would tune ``model``
-    around a 10 ms-late gyro (A1 and q_angle pushed to trusting the tilt).
+    That is the gyro's lag and clipping level: :func:`~tiltlog.paramset.resolve_params` gives
+    ``model`` the identified ones and the paper's methods none. A search that started without them
+    would tune ``model`` around a 10 ms-late (or clipped) gyro, with A1 and q_angle pushed to
+    trusting the tilt.
     """
-    return replace(start.params, gyro_lag_s=resolve_params(method, log, identified).gyro_lag_s)
+    r = resolve_params(method, log, identified)
+    return replace(start.params, gyro_lag_s=r.gyro_lag_s, gyro_range_dps=r.gyro_range_dps)
 
 
 def _simplex(x0: np.ndarray) -> np.ndarray:

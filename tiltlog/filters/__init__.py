@@ -26,7 +26,7 @@ import math
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import Estimate, FilterParams
 from tiltlog.filters.complementary import complementary
-from tiltlog.filters.gyro_lag import compensate_gyro_lag, remove_dynamic_acceleration
+from tiltlog.filters.gyro_lag import compensate_gyro_lag, remove_dynamic_acceleration, repair_clipped_gyro
 from tiltlog.filters.horizon import delayed_horizon
 from tiltlog.filters.kalman import kalman
 from tiltlog.filters.lagmodel import model_kalman
@@ -38,16 +38,17 @@ from tiltlog.sysid.model import SensorModel
 __all__ = [
     "METHODS", "FilterParams", "Estimate", "run_method", "default_params", "params_used",
     "complementary", "kalman", "modified_kalman", "paper_scheme", "delayed_horizon", "model_kalman",
-    "gyro_integral", "tilt_only", "compensate_gyro_lag",
+    "gyro_integral", "tilt_only", "compensate_gyro_lag", "repair_clipped_gyro",
 ]
 
 METHODS: tuple[str, ...] = ("tilt", "gyro", "cf", "kf", "mkf", "paper", "horizon", "model")
 
-_KF = ("A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s")
+_GYRO = ("gyro_lag_s", "gyro_range_dps")
+_KF = ("A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2") + _GYRO
 _USED = {
     "tilt": (),
-    "gyro": ("gyro_lag_s",),
-    "cf": ("beta_rad_s", "delay_samples", "gyro_lag_s"),
+    "gyro": _GYRO,
+    "cf": ("beta_rad_s", "delay_samples") + _GYRO,
     "kf": _KF,
     "mkf": _KF + ("A2_deg2", "delay_samples"),
     "paper": ("beta_rad_s",) + _KF + ("A2_deg2", "delay_samples"),
@@ -104,7 +105,9 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     params : FilterParams
         Parameters; the delay-only methods (cf, mkf, paper, horizon) use
         ``params.delay_samples``; ``kf`` ignores the delay. Every method but ``tilt``
-        first compensates a gyro lag of ``params.gyro_lag_s`` (default 0).
+        first reconstructs the stretches where the gyro sits on a rail of
+        ``params.gyro_range_dps`` (default inf: none), then compensates a gyro lag of
+        ``params.gyro_lag_s`` (default 0).
     sensor : SensorModel or None
         The identified sensor (required by ``model``, which takes its pure delay and
         lag from it and ignores ``params.delay_samples``).
@@ -124,8 +127,12 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     p = params
     dt = log.dt_s
     tilt, gyro, new = log.tilt_deg, log.gyro_dps, log.tilt_new
-    if p.gyro_lag_s > 0 and name != "tilt":
-        gyro = compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
+    if name != "tilt":
+        # the rail clips the gyro's (lagged) output, so the clipped peaks are rebuilt first
+        if math.isfinite(p.gyro_range_dps):
+            gyro = repair_clipped_gyro(gyro, dt, p.gyro_range_dps)
+        if p.gyro_lag_s > 0:
+            gyro = compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
     bias = None
     if name == "tilt":
         theta = tilt_only(tilt)

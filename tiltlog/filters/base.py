@@ -72,6 +72,11 @@ class FilterParams:
         compensated before the gyro is used (:func:`tiltlog.filters.gyro_lag.compensate_gyro_lag`).
         Default 0 (no compensation; the paper's filters do not model it). ``tiltlog`` sets
         it from the identification for the ``model`` method.
+    gyro_range_dps : float
+        The gyro's clipping level (its rail, both signs), deg/s: stretches on the rail are
+        reconstructed before the gyro is used (:func:`tiltlog.filters.gyro_lag.repair_clipped_gyro`).
+        Default ``inf`` (no clipping; the paper's filters do not model it). ``tiltlog`` sets it
+        from the identified saturation for the ``model`` method.
     """
 
     beta_rad_s: float = 1.0
@@ -82,9 +87,11 @@ class FilterParams:
     delay_samples: int = 0
     p0_bias_dps2: float = 1.0
     gyro_lag_s: float = 0.0
+    gyro_range_dps: float = math.inf
 
     def __post_init__(self) -> None:
-        for name in ("beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s"):
+        for name in ("beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s",
+                     "gyro_range_dps"):
             v = getattr(self, name)
             if not isinstance(v, (int, float, np.floating, np.integer)) or isinstance(v, bool):
                 raise ParamsError(f"{name} must be a number, got {v!r}")
@@ -94,6 +101,8 @@ class FilterParams:
             raise ParamsError(f"beta_rad_s and A1_deg2 must be > 0, got {self.beta_rad_s!r}, {self.A1_deg2!r}")
         if self.A2_deg2 <= 0:
             raise ParamsError(f"A2_deg2 must be > 0 (inf for none), got {self.A2_deg2!r}")
+        if self.gyro_range_dps <= 0:
+            raise ParamsError(f"gyro_range_dps must be > 0 (inf for none), got {self.gyro_range_dps!r}")
         for name in ("beta_rad_s", "A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s"):
             if math.isinf(getattr(self, name)):
                 raise ParamsError(f"{name} must be finite")

@@ -34,9 +34,14 @@ RIGS = {
                                                  gyro_rate_hz=200.0, encoder_rate_hz=200.0, truth_rate_hz=200.0),
     "1st order 0.5 Hz, 0.4 s, noisy": dict(tilt_filter="first_order", tilt_bandwidth_hz=0.5, tilt_delay_s=0.4,
                                            tilt_noise_deg=0.3, gyro_noise_dps=0.4),
+    "no lag, pure delay 0.25 s, tilt 20 Hz": dict(tilt_filter="none", tilt_delay_s=0.25, tilt_rate_hz=20.0),
+    "MA 1.0 s, 0.1 s, lever arm 0.2 m, 1 kHz": dict(tilt_window_s=1.0, tilt_delay_s=0.1, lever_arm_m=0.2,
+                                                   gyro_rate_hz=1000.0, encoder_rate_hz=1000.0, truth_rate_hz=1000.0,
+                                                   sim_rate_hz=4000.0),
     "flaw: jittered timestamps (2 ms)": dict(jitter_s=0.002),
     "flaw: held gyro samples (every 2nd)": dict(_hold_gyro=2),
     "flaw: gyro saturation (range 40 deg/s)": dict(gyro_range_dps=40.0),
+    "flaw: gyro saturation (range 30 deg/s)": dict(gyro_range_dps=30.0),
 }
 
 

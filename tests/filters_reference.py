@@ -324,7 +324,7 @@ def ref_updates(d, F, Q, H, R, P_first, gaps):
     return out
 
 
-def ref_repair_clipped(gyro, dt, rail, m):
+def ref_repair_clipped(gyro, dt, rail, m, min_stretch=2):
     """The clipped-gyro repair, one sample at a time: each output reads only the samples so far."""
     n = len(gyro)
     level = rail * (1 - 1e-9)
@@ -336,35 +336,56 @@ def ref_repair_clipped(gyro, dt, rail, m):
         x = min(max(tau / d, 0.0), 1.0)
         return max(d * (s1 * (x**3 - 2 * x**2 + x) - s2 * (x**3 - x**2)), 0.0)
 
+    def harmonic(tau, s1, w):
+        if not (s1 > 0 and w > 0):
+            return 0.0
+        wt = min(max(w * tau, 0.0), 2 * math.atan2(s1, rail * w))
+        return max(rail * math.cos(wt) + s1 / w * math.sin(wt) - rail, 0.0)
+
+    def omega_of(slope, d):
+        # bisection on cot(w d / 2) = rail w / slope, w in (0, pi / d)
+        if not (slope > 0 and d > 0):
+            return math.nan
+        lo, hi = 1e-9 * math.pi / d, (1 - 1e-9) * math.pi / d
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if 1 / math.tan(mid * d / 2) - rail * mid / slope > 0:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
     def crossing(below, slope):
         return min(dt, below / slope) if slope > 0 else dt / 2
 
-    state = {}
-    for sign in (1.0, -1.0):
-        state[sign] = dict(on=False, skip=False, a=0, s1=0.0, t_in=0.0, taus=[], used=[], d_prev=math.nan,
-                           wait=False, b=0)
+    state = {sign: dict(on=False, skip=False, a=0, s1=0.0, t_in=0.0, taus=[], used=[], wait=False, b=0)
+             for sign in (1.0, -1.0)}
+    omega = math.nan
     hist = []                                      # the samples seen so far
     for k in range(n):
         hist.append(float(gyro[k]))
         value = hist[k]
         extra = 0.0
-        for sign in (1.0, -1.0):
+        for sign in (1.0, -1.0):                   # first: stretches waiting for their exit slope
             st = state[sign]
-            xk = sign * hist[k]
-            clipped = xk >= level
-            if st["wait"]:                          # waiting for the exit slope of the last stretch
-                s1, t_in, b = st["s1"], st["t_in"], st["b"]
-                s2 = None
-                if clipped:
-                    s2 = s1
-                elif k == b + m:
-                    s2 = max(0.0, (sign * hist[b] - sign * hist[k]) / (m * dt))
-                if s2 is not None:
-                    d = (b - st["a"] + 1) * dt - t_in - crossing(rail - sign * hist[b], s2)
-                    extra += sign * sum(cap(t, s1, s2, d) - u for t, u in zip(st["taus"], st["used"]))
-                    st["d_prev"] = d
-                    st["wait"] = False
-            if clipped:
+            if not st["wait"]:
+                continue
+            s1, b = st["s1"], st["b"]
+            s2 = None
+            if sign * hist[k] >= level:
+                s2 = s1
+            elif k == b + m:
+                s2 = max(0.0, (sign * hist[b] - sign * hist[k]) / (m * dt))
+            if s2 is not None:
+                d = (b - st["a"] + 1) * dt - st["t_in"] - crossing(rail - sign * hist[b], s2)
+                extra += sign * sum(cap(t, s1, s2, d) - u for t, u in zip(st["taus"], st["used"]))
+                w = omega_of(0.5 * (s1 + s2), d)
+                if math.isfinite(w) and d >= min_stretch * m * dt:
+                    omega = w
+                st["wait"] = False
+        for sign in (1.0, -1.0):                   # then: the rails
+            st = state[sign]
+            if sign * hist[k] >= level:
                 if not st["on"]:
                     st.update(on=True, a=k, skip=(k == 0), taus=[], used=[])
                     if k > 0:
@@ -372,9 +393,10 @@ def ref_repair_clipped(gyro, dt, rail, m):
                         ok = win is not None and all(v < level for v in win)
                         st["s1"] = max(0.0, (win[-1] - win[0]) / (m * dt)) if ok else 0.0
                         st["t_in"] = crossing(rail - sign * hist[k - 1], st["s1"])
+                        st["omega"] = omega
                 if not st["skip"]:
                     tau = (k - st["a"] + 1) * dt - st["t_in"]
-                    u = cap(tau, st["s1"], st["s1"], st["d_prev"])
+                    u = harmonic(tau, st["s1"], st["omega"])
                     st["taus"].append(tau)
                     st["used"].append(u)
                     value = sign * (rail + u)

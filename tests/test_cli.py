@@ -230,3 +230,15 @@ def test_one_answer_through_csv_and_ros2_mcap(name):
     assert a["max_deg"] == pytest.approx(b["max_deg"], rel=1e-6)
     for k, v in a["params"].items():
         assert (b["params"][k] == pytest.approx(v, rel=1e-6)) if isinstance(v, float) else b["params"][k] == v
+
+
+def test_fuse_model_rebuilds_clipped_peaks_and_the_flag_overrides_it():
+    fast = SAMPLES / "fast.csv"               # its gyro clips at ~75 deg/s in ~1 % of the samples
+    auto = json.loads(run("fuse", fast, "--method", "model", "--json").stdout)
+    assert auto["params"]["gyro_range_dps"] == pytest.approx(75.06, abs=0.05)
+    off = json.loads(run("fuse", fast, "--method", "model", "--gyro-range", "1e6", "--json").stdout)
+    assert off["params"]["gyro_range_dps"] == 1e6
+    assert auto["rms_deg"] < off["rms_deg"]
+    paper = json.loads(run("fuse", fast, "--method", "paper", "--json").stdout)
+    assert paper["params"]["gyro_range_dps"] is None    # inf: the paper's filters do not rebuild
+    assert run("fuse", fast, "--gyro-range", "-1", ok=False).exit_code == 2

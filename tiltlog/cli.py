@@ -225,6 +225,9 @@ def _delay_option(value: str | None):
               help="Process-noise variance of the bias per sample, (deg/s)^2 (default: (0.003 deg/s/sqrt(s))^2 x Ts, a rate random walk over one sample).")
 @click.option("--gyro-lag", "gyro_lag_s", type=float, default=None,
               help="Gyro low-pass time constant to compensate, s (default: the identified one for model, 0 otherwise).")
+@click.option("--gyro-range", "gyro_range_dps", type=float, default=None,
+              help="Gyro clipping level, deg/s: peaks on the rail are rebuilt (default: the identified saturation "
+                   "for model, none (inf) otherwise).")
 @click.option("--delay", "delay", default="auto", show_default=True,
               help="Delay N in samples, or 'auto' = the identified group delay (pure delay + lag) of the tilt sensor.")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
@@ -234,7 +237,8 @@ def _delay_option(value: str | None):
 @click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
-def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, delay, params_path,
+def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps, delay,
+         params_path,
          out_path, skip_s, as_json, load) -> None:
     """Replay one fusion filter on LOG, causally, as it would have run live.
 
@@ -255,7 +259,7 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     log = load(log_path)
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
                  "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
-                 "delay_samples": None if delay == "auto" else delay}
+                 "gyro_range_dps": gyro_range_dps, "delay_samples": None if delay == "auto" else delay}
     result = fuse_log(log, method=method, paramset=paramset, overrides=overrides, skip_s=skip_s)
     if out_path:
         from tiltlog.io.writers import write_estimate
@@ -301,22 +305,14 @@ def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
     The error tables have the form of the paper's Tables II-IV (RMS and max error against the
     encoder, before = raw tilt, after = each method), with the bandwidth before and after.
     """
-    from tiltlog.analysis import analyse
-    from tiltlog.report.write import write_report
+    from tiltlog.reporting import LogPrefetch, run_report
 
-    methods = _methods_option(methods)
-    paramset = _read_paramset(params_path)
-    analyses = []
-    for i, path in enumerate(log_paths, 1):
-        _progress(f"[{i}/{len(log_paths)}] loading {path}")
-        log = load(path)
-        _progress(f"[{i}/{len(log_paths)}] identifying and running {len(methods)} methods on {log.n_samples} samples")
-        analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s)
-        if analysis.identified is None:
-            warn(f"{path}: not identified ({analysis.identify_error}); model skipped, delay-based methods ran "
-                 "with N = 0 -- pass --params from a longer log of the same rig")
-        analyses.append(analysis)
-    metrics = write_report(analyses, list(log_paths), out_dir, progress=_progress)
+    # the first log is read in a child process while the analysis stack (scipy, matplotlib) imports here
+    with LogPrefetch(log_paths, functools.partial(load, quiet=True)) as logs:
+        methods = _methods_option(methods)
+        paramset = _read_paramset(params_path)
+        metrics = run_report(logs, out_dir, paramset=paramset, methods=methods, skip_s=skip_s,
+                             progress=_progress, warn=warn)
     for entry in metrics["logs"]:
         rec = entry["recommended"]
         m = entry["methods"].get(rec, {})

@@ -333,7 +333,7 @@ def align_channels(
     frac, level = gyro_saturation(data["gyro"][1], rate_hz=g_rate)
     if level is not None:
         out_warnings.append(f"gyro: saturates at about {level:.4g} deg/s; {100 * frac:.2g} % of its samples are "
-                            "on the plateau (rates beyond it are lost)")
+                            "on the plateau (the rates beyond it are lost; `model` rebuilds the clipped peaks)")
     return Log(
         t_s=grid, tilt_deg=v_tilt[idx], gyro_dps=interp("gyro"), encoder_deg=interp("encoder"),
         truth_deg=interp("truth"), tilt_new=tilt_new, sample_rate_hz=rate, source=source,

@@ -22,9 +22,8 @@ __all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration", "repair_clipped
 
 #: Span of the secant that measures the rate's slope as it reaches a rail, s.
 CLIP_SLOPE_WINDOW_S = 0.03
-#: The frequency that extrapolates a peak on the rail is the median over this many past stretches.
-_OMEGA_MEMORY = 1
-_OMEGA_MIN_STRETCH = 6
+#: Stretches shorter than this many secant spans are too short to tell the motion's frequency.
+_OMEGA_MIN_STRETCH = 2
 
 
 def compensate_gyro_lag(gyro_dps: np.ndarray, dt_s: float, lag_s: float) -> np.ndarray:

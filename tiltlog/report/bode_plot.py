@@ -60,8 +60,8 @@ def plot_bode(ident, ax=None) -> Figure:
         keep = np.unique(np.searchsorted(f, np.geomspace(f[0], f[-1], 300)).clip(0, f.size - 1))
         f, H, coh = f[keep], H[keep], coh[keep]
     fm = np.geomspace(f.min(), f.max(), 400)
-    Hm = fit.predicted(fm)
-    Hm_at = fit.predicted(f)
+    Hm = fit.predicted(fm, ident.model)        # the identified model (refined in the time domain, if it was)
+    Hm_at = fit.predicted(f, ident.model)
     # the measured phase drawn as the model's unwrapped phase plus the wrapped difference: no 360° jumps
     ph_model = np.degrees(np.unwrap(np.angle(Hm)))
     ph_model_at = np.interp(f, fm, ph_model)

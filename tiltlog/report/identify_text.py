@@ -25,6 +25,9 @@ def format_identification(d: dict, label: str = "") -> str:
         ("pure delay", f"{_g(d, 'delay_s', '.1f', 1e3, ' ms')}  = N {d.get('delay_samples', '-')} samples"),
         ("group delay (low freq.)", f"{_g(d, 'group_delay_s', '.1f', 1e3, ' ms')}  = {d.get('group_delay_samples', '-')} samples"),
         ("tilt bandwidth (-3 dB)", _g(d, "bandwidth_hz", ".3g", unit=" Hz")),
+        ("fitted", "Bode fit, refined in the time domain (residual "
+         f"{_g(d, 'time_domain_residual_deg', '.3g')} deg rms)" if d.get("time_domain_residual_deg") is not None
+         else "Bode fit (frequency domain)"),
         ("dynamic acceleration", f"accelerometer ~{100 * accel * 9.80665:.1f} cm from the pivot (r/g = {accel:.3g} s^2)"
          if accel > 0 else "not seen"),
         ("gyro lag", _g(d, "gyro_lag_s", ".1f", 1e3, " ms")),

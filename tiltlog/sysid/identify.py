@@ -8,8 +8,10 @@ Pipeline (each step its own module):
    against the reference rate (encoder, else gyro).
 3. :func:`~tiltlog.sysid.frequency.measure_response` -- Welch H1 and coherence.
 4. :func:`~tiltlog.sysid.fit.fit_sensor_model` -- "lag + pure delay" families, chosen by BIC.
-5. :func:`~tiltlog.sysid.gyro.check_gyro` -- bias, saturation, sign, unit.
-6. :func:`~tiltlog.sysid.gyro_lag.estimate_gyro_lag` -- the gyro's own first-order lag
+5. :func:`~tiltlog.sysid.refine.refine_in_time_domain` -- against an encoder, the families'
+   parameters refined on the tilt predicted sample by sample (short logs, narrow-band motion).
+6. :func:`~tiltlog.sysid.gyro.check_gyro` -- bias, saturation, sign, unit.
+7. :func:`~tiltlog.sysid.gyro_lag.estimate_gyro_lag` -- the gyro's own first-order lag
    against the encoder (``gyro_lag_s``; the ``model`` filter compensates it).
 
 Two delays, never to be confused: ``delay_s`` is the model's *pure* delay (what the
@@ -40,6 +42,7 @@ from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band
 from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measure_response
 from tiltlog.sysid.gyro import GyroCheck, check_gyro
 from tiltlog.sysid.gyro_lag import GyroLag, estimate_gyro_lag
+from tiltlog.sysid.refine import TimeDomainFit, refine_in_time_domain
 from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.signals import prepare
 
@@ -161,6 +164,11 @@ class Identification(_Figures):
         Identification and gyro warnings, one sentence each.
     reference : str
         ``"encoder"`` or ``"gyro"``.
+    gyro_lag : GyroLag or None
+        The gyro's own lag (against the encoder).
+    refined : TimeDomainFit or None
+        The Bode fit refined in the time domain against the encoder; when present, its model is
+        the identified one.
     """
 
     sample_rate_hz: float
@@ -170,6 +178,7 @@ class Identification(_Figures):
     warnings: tuple[str, ...] = ()
     reference: str = "encoder"
     gyro_lag: GyroLag | None = None
+    refined: TimeDomainFit | None = None
 
     @property
     def gyro_lag_s(self) -> float:
@@ -179,6 +188,8 @@ class Identification(_Figures):
     @property
     def model(self) -> SensorModel:
         """The identified sensor model (``delay_s`` is the pure delay)."""
+        if self.refined is not None:
+            return self.refined.model
         if self.fit is not None:
             return self.fit.model
         return SensorModel("none", delay_s=self.delay.delay_s)
@@ -224,6 +235,7 @@ class Identification(_Figures):
                 "gyro_sign_ok": bool(self.gyro.sign_ok),
                 "gyro_unit_ratio": _finite_or_none(self.gyro.unit_ratio),
                 "gyro_lag_s": _finite_or_none(self.gyro_lag_s),
+                "time_domain_residual_deg": None if self.refined is None else _finite_or_none(self.refined.rms_residual_deg),
             }
         )
         return d
@@ -270,9 +282,10 @@ def _check_inputs(log: Log) -> None:
         raise NotIdentifiable(f"the {ref} is constant: the log holds no motion to identify against")
 
 
-def _fit_warnings(fit: BodeFit, reference: str, correlation_delay_s: float) -> list[str]:
+def _fit_warnings(fit: BodeFit, reference: str, correlation_delay_s: float,
+                  refined: TimeDomainFit | None = None) -> list[str]:
     out = []
-    m, hi = fit.model, fit.band_hz[1]
+    m, hi = (fit.model if refined is None else refined.model), fit.band_hz[1]
     if m.kind == "none":
         out.append(f"no lag seen up to {hi:.3g} Hz: the sensor's bandwidth is above the excited band (unknown)")
     elif m.bandwidth_hz > hi:
@@ -349,8 +362,12 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
             f"no frequency response against the saturated gyro ({exc}); the model is a pure delay equal to "
             f"the correlation delay, bandwidth unknown"
         )
+    refined = None
+    if fit is not None and reference == "encoder":
+        refined = refine_in_time_domain(prep, fit.candidates, fit.model.kind, band_hi_hz=fit.band_hz[1],
+                                        hold_s=hold_s)
     if fit is not None:
-        warnings.extend(_fit_warnings(fit, reference, delay.delay_s))
+        warnings.extend(_fit_warnings(fit, reference, delay.delay_s, refined))
     gyro = check_gyro(
         prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=delay.sign
     )
@@ -362,4 +379,5 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
         warnings=tuple(warnings) + gyro.warnings,
         reference=reference,
         gyro_lag=estimate_gyro_lag(prep) if reference == "encoder" else None,
+        refined=refined,
     )

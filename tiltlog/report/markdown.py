@@ -33,6 +33,7 @@ _PARAM_COLUMNS = [
     ("q_angle_deg2", "q_angle [deg^2]", ".3g"),
     ("q_bias_dps2", "q_bias [(deg/s)^2]", ".3g"),
     ("gyro_lag_s", "gyro lag [s]", ".3g"),
+    ("gyro_range_dps", "gyro range [deg/s]", ".4g"),
 ]
 
 def _f(x, spec=".3g", none="-") -> str:
@@ -168,6 +169,8 @@ def _identification(analysis) -> list[str]:
            "`model` takes it out with the gyro |" if sm.accel_s2 > 0 else "not seen |"),
         f"| gyro lag | {1e3 * ident.gyro_lag_s:.1f} ms (`model` compensates it) |",
     ]
+    if math.isfinite(ident.gyro_range_dps):
+        lines.append(f"| gyro clipping | at ±{ident.gyro_range_dps:.4g} °/s (`model` rebuilds the clipped peaks) |")
     d = identify_dict(analysis)
     if "gyro_bias_dps" in d and d["gyro_bias_dps"] is not None:
         lines.append(f"| gyro bias | {d['gyro_bias_dps']:+.3f} °/s |")

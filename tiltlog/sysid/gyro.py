@@ -185,7 +185,7 @@ def check_gyro(prep: Prepared, tilt_gain: float | None = None, tilt_sign: int = 
         level = "its clipping level" if prep.saturation_dps is None else f"{prep.saturation_dps:.4g} deg/s"
         warnings.append(
             f"gyro saturates at {level} in {100 * prep.saturation_fraction:.2g} % "
-            f"of the samples; those stretches are left out of the gyro's use here"
+            f"of the samples; identification leaves those stretches out (`model` rebuilds them when it fuses)"
         )
     return GyroCheck(
         bias_dps=float(bias),

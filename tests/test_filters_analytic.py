@@ -97,10 +97,17 @@ def test_model_compensates_lag_and_delay_exactly_noise_free(sensor):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_causal_future_perturbation_leaves_past_unchanged(method):
-    sensor = SensorModel("first_order", delay_s=0.1, tau_s=0.3)
+@pytest.mark.parametrize("corrections", [False, True], ids=["plain", "gyro-corrections"])
+def test_causal_future_perturbation_leaves_past_unchanged(method, corrections):
+    sensor = SensorModel("first_order", delay_s=0.1, tau_s=0.3, accel_s2=0.005 if corrections else 0.0)
     log, _ = simulate(seed=10, fs=100, duration_s=20, sensor=sensor, update_hz=75)
     p = default_params(log, sensor=sensor)
+    if corrections:  # a clipping, lagging gyro: the repair and the lag compensation must stay causal too
+        from dataclasses import replace as _replace
+
+        rail = float(np.quantile(np.abs(log.gyro_dps), 0.8))
+        log = _replace(log, gyro_dps=np.clip(log.gyro_dps, -rail, rail))
+        p = _replace(p, gyro_range_dps=rail, gyro_lag_s=0.01)
     k = 1234
     a = run_method(method, log, p, sensor=sensor).theta_deg
     rng = np.random.default_rng(0)

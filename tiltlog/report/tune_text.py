@@ -52,6 +52,10 @@ def format_tuning(result, log_label: str, validate_labels: list[str]) -> str:
         shown = ", ".join(f"{k}={p[k]:.3g}" for k in SEARCH_SPACE[m])
         if m in ("cf", "mkf", "paper", "horizon"):
             shown += f", N={p['delay_samples']}"
+        if p["gyro_lag_s"] > 0:        # not searched: identified, and what the method runs with
+            shown += f", gyro lag {1e3 * p['gyro_lag_s']:.1f} ms"
+        if math.isfinite(p["gyro_range_dps"]):
+            shown += f", gyro rail ±{p['gyro_range_dps']:.4g} deg/s"
         mark = " <- recommended" if m == result.recommended else ""
         lines.append(f"{m:<8} {t.rms_start_deg:>10.3f} {t.rms_tuned_deg:>10.3f} {held:>10}  {shown}{mark}")
     pd = result.paper_default_rms_deg

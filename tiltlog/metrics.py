@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from tiltlog.sysid.spectra import auto_density, cross_density, segment_fft
+
 __all__ = [
     "Window", "ErrorMetrics", "BandwidthEstimate", "BandwidthMeter", "evaluation_window", "error_metrics",
     "estimate_bandwidth",
@@ -139,8 +141,9 @@ class BandwidthMeter:
         self.coherence_min = coherence_min
         self._valid = x.size >= 32 and self.nperseg >= 16
         if self._valid:
-            self._x = signal.detrend(x)
-            self.f, self._pxx = signal.welch(self._x, fs=self.fs, nperseg=self.nperseg)
+            # the reference's segment transforms, once for every estimate measured against it
+            self._X = segment_fft(signal.detrend(x), self.fs, self.nperseg)
+            self.f, self._pxx = self._X.f_hz, auto_density(self._X)
             # An encoder's counts are quantisation noise, and where the motion is only a few counts
             # it is correlated with the signal (H1 then reads low however high the coherence):
             # bins must carry 100x the white-noise floor of one count, step^2 / 12 over fs / 2.
@@ -162,10 +165,9 @@ class BandwidthMeter:
         y = self._decimate(np.asarray(theta_deg, dtype=float)[self._sl])[self._ok]
         if not np.all(np.isfinite(y)):
             return BandwidthEstimate(math.nan, False, math.nan)
-        y = signal.detrend(y)
+        Y = segment_fft(signal.detrend(y), self.fs, self.nperseg)
         f, pxx = self.f, self._pxx
-        _, pxy = signal.csd(self._x, y, fs=self.fs, nperseg=self.nperseg)
-        _, pyy = signal.welch(y, fs=self.fs, nperseg=self.nperseg)
+        pxy, pyy = cross_density(self._X, Y), auto_density(Y)
         with np.errstate(divide="ignore", invalid="ignore"):
             mag = np.abs(pxy / pxx)
             coh = np.abs(pxy) ** 2 / (pxx * pyy)

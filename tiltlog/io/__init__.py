@@ -12,8 +12,6 @@ from pathlib import Path
 
 from tiltlog.errors import LogFormatError, UnitError
 from tiltlog.io.align import align_channels
-from tiltlog.io.csv import read_csv_channels
-from tiltlog.io.mcap import is_mcap, read_mcap_channels
 from tiltlog.io.spec import ChannelSpec, parse_spec
 from tiltlog.log import Log, RawChannel
 
@@ -48,6 +46,11 @@ def read_channels(
     ChannelNotFound, UnitError
         See the readers.
     """
+    # the readers (pandas, the mcap packages) are imported when a file is read, not with the package:
+    # ``report`` parses its options and starts reading in a child process before they are needed
+    from tiltlog.io.csv import read_csv_channels
+    from tiltlog.io.mcap import is_mcap, read_mcap_channels
+
     p = Path(path)
     if not p.exists():
         raise LogFormatError(f"{path}: no such file")

@@ -88,7 +88,8 @@ def plot_bode(ident, ax=None) -> Figure:
     ax_ph.set_xlabel("frequency (Hz)")
     ax_mag.set_title(
         f"Tilt sensor frequency characteristic -- bandwidth {bw:.3g} Hz, "
-        f"group delay {1e3 * ident.group_delay_s:.0f} ms"
+        f"group delay {1e3 * ident.group_delay_s:.0f} ms",
+        y=1.0 if ax is None else None,  # our layout: where it goes anyway, without measuring the tick labels
     )
     ax_mag.legend(loc="lower left", fontsize="small")
     if ax is None:

@@ -84,9 +84,16 @@ def _new_fig(nrows: int = 1, height: float = 4.0, sharex: bool = True) -> tuple[
     return fig, list(axes)
 
 
+def _title(ax, text: str, own: bool) -> None:
+    # On our own layouts (nothing above the axes) the title goes where matplotlib would put it, y = 1,
+    # given: found automatically it costs measuring every tick label (0.1 s a figure).
+    ax.set_title(text, y=1.0 if own else None)
+
+
 def plot_delay(analysis, ax=None) -> Figure:
     """Paper Fig. 3: encoder and raw tilt sensor, zoomed where the lag shows, the group delay annotated."""
     log = analysis.log
+    own = ax is None
     fig, (ax,) = _new_fig() if ax is None else (ax.figure, [ax])
     sl = zoom_window(analysis)
     t = log.t_s[sl]
@@ -104,13 +111,15 @@ def plot_delay(analysis, ax=None) -> Figure:
             ok = idx + n < log.n_samples
             ax.plot(t[ok], log.tilt_deg[idx[ok] + n], color=_COLORS["tilt"], lw=1.0, ls="--", alpha=0.7,
                     label=f"tilt moved back by the group delay ({1e3 * ident.group_delay_s:.0f} ms)")
-        ax.set_title(
+        _title(
+            ax,
             f"Tilt sensor vs reference: pure delay {1e3 * ident.delay_s:.0f} ms, "
             f"group delay {1e3 * ident.group_delay_s:.0f} ms "
-            f"({ident.group_delay_samples(log.sample_rate_hz)} samples at {log.sample_rate_hz:g} Hz)"
+            f"({ident.group_delay_samples(log.sample_rate_hz)} samples at {log.sample_rate_hz:g} Hz)",
+            own,
         )
     else:
-        ax.set_title("Tilt sensor vs reference (delay not identified)")
+        _title(ax, "Tilt sensor vs reference (delay not identified)", own)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("angle [deg]")
     ax.grid(True, alpha=0.3)
@@ -121,6 +130,7 @@ def plot_delay(analysis, ax=None) -> Figure:
 def plot_gyro_drift(analysis, ax=None) -> Figure:
     """Paper Fig. 4: the integrated gyro drifts away from the reference over the whole log."""
     log = analysis.log
+    own = ax is None
     fig, (ax,) = _new_fig() if ax is None else (ax.figure, [ax])
     gyro = analysis.results["gyro"].estimate.theta_deg
     if log.encoder_deg is not None:
@@ -129,7 +139,7 @@ def plot_gyro_drift(analysis, ax=None) -> Figure:
         ax.lines[-1].set_label("integrated gyro - encoder (drift)")
     _line(ax, log.t_s, gyro, "gyro", lw=1.0)
     ax.lines[-1].set_label("integrated gyro")
-    ax.set_title("Integrated gyro (started from the tilt sensor): bias makes it drift")
+    _title(ax, "Integrated gyro (started from the tilt sensor): bias makes it drift", own)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("angle [deg]")
     ax.grid(True, alpha=0.3)
@@ -141,6 +151,7 @@ def plot_comparison(analysis, methods=None, ax=None) -> Figure:
     """Paper Figs. 11-13: encoder, tilt, integrated gyro and the estimates; whole log and a zoom."""
     log = analysis.log
     methods = list(methods) if methods is not None else _shown_methods(analysis)
+    own = ax is None
     if ax is None:
         fig, axes = _new_fig(2, height=3.6, sharex=False)
     else:
@@ -156,7 +167,7 @@ def plot_comparison(analysis, methods=None, ax=None) -> Figure:
         _line(a, t, gyro, "gyro", lw=0.8, alpha=0.7)
         for m in methods:
             _line(a, t, analysis.results[m].estimate.theta_deg[sl], m, lw=1.1)
-        a.set_title(title)
+        _title(a, title, own)
         a.set_ylabel("angle [deg]")
         a.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
@@ -188,7 +199,7 @@ def plot_errors(analysis, methods=None, ax=None) -> Figure:
         lim = float(np.nanmax(np.abs(err[analysis.window.slice])))
         if np.isfinite(lim) and lim > 0:
             a.set_ylim(-1.15 * lim, 1.15 * lim)
-    axes[0].set_title("Error against the encoder, each panel its own scale (grey: warm-up, not evaluated)")
+    _title(axes[0], "Error against the encoder, each panel its own scale (grey: warm-up, not evaluated)", True)
     axes[-1].set_xlabel("time [s]")
     return fig
 

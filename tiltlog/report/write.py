@@ -7,13 +7,16 @@ import json
 import os
 import re
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 from tiltlog.io.atomic import atomic_write
 from tiltlog.report.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_drift
 from tiltlog.report.markdown import metrics_dict, render_markdown
 
-__all__ = ["write_report", "write_json", "write_figure", "slug"]
+__all__ = [
+    "write_report", "write_json", "write_figure", "render_png", "render_figures", "figure_makers", "EARLY_FIGURES",
+    "slug",
+]
 
 
 def slug(label: str) -> str:
@@ -22,13 +25,19 @@ def slug(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", stem).strip("_") or "log"
 
 
-def write_figure(fig, path: str | os.PathLike, dpi: int = 110) -> None:
-    """Save a matplotlib figure as PNG atomically."""
+def render_png(fig, dpi: int = 110) -> bytes:
+    """A matplotlib figure as PNG bytes."""
     buf = io.BytesIO()
     # zlib level 1: a quarter faster than the default 6 for ~15 % larger files
     fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
+    return buf.getvalue()
+
+
+def write_figure(fig, path: str | os.PathLike, dpi: int = 110) -> None:
+    """Save a matplotlib figure as PNG atomically."""
+    png = render_png(fig, dpi)
     with atomic_write(path, "wb") as f:
-        f.write(buf.getvalue())
+        f.write(png)
 
 
 def write_json(obj, path: str | os.PathLike) -> None:
@@ -38,19 +47,41 @@ def write_json(obj, path: str | os.PathLike) -> None:
         f.write(text + "\n")
 
 
-def _figures_for(analysis, out_dir: Path, prefix: str) -> dict[str, str]:
+#: Figures drawn from the identification and the "before" references alone (a partial analysis,
+#: see :func:`tiltlog.analysis.analyse`); the others need every method.
+EARLY_FIGURES = ("delay", "gyro_drift", "bode")
+
+
+def figure_makers(analysis) -> dict[str, Callable[[], object]]:
+    """The report's figures of one analysis, by key, in the order ``report.md`` shows them.
+
+    Each value draws its figure when called (``bode`` only with a Bode fit, ``errors`` only with an
+    encoder). Of a partial analysis only the :data:`EARLY_FIGURES` can be drawn.
+    """
     from tiltlog.report.bode_plot import plot_bode
 
-    makers = [("delay", plot_delay), ("gyro_drift", plot_gyro_drift)]
+    makers = {"delay": lambda: plot_delay(analysis), "gyro_drift": lambda: plot_gyro_drift(analysis)}
     if analysis.identification is not None and getattr(analysis.identification, "fit", None) is not None:
-        makers.append(("bode", lambda a: plot_bode(a.identification)))
-    makers.append(("comparison", plot_comparison))
+        makers["bode"] = lambda: plot_bode(analysis.identification)
+    makers["comparison"] = lambda: plot_comparison(analysis)
     if analysis.log.has_encoder:
-        makers.append(("errors", plot_errors))
+        makers["errors"] = lambda: plot_errors(analysis)
+    return makers
+
+
+def render_figures(analysis, keys: Sequence[str] | None = None) -> dict[str, bytes]:
+    """PNG bytes of the figures ``keys`` (default all) of ``analysis`` that it has (see :func:`figure_makers`)."""
+    makers = figure_makers(analysis)
+    return {k: render_png(makers[k]()) for k in (makers if keys is None else keys) if k in makers}
+
+
+def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, bytes]) -> dict[str, str]:
     out = {}
-    for key, make in makers:
+    for key, make in figure_makers(analysis).items():
         name = f"{prefix}{key}.png"
-        write_figure(make(analysis), out_dir / name)
+        png = rendered.get(key)
+        with atomic_write(out_dir / name, "wb") as f:
+            f.write(png if png is not None else render_png(make()))
         out[key] = name
     return out
 
@@ -60,17 +91,21 @@ def write_report(
     labels: Sequence[str],
     out_dir: str | os.PathLike,
     progress: Callable[[str], None] | None = None,
+    rendered: Sequence[Mapping[str, bytes]] | None = None,
 ) -> dict:
     """Write the report of ``analyses`` (one per log, labelled by ``labels``) into ``out_dir``.
 
     Returns the ``metrics.json`` object. Figures are named ``<log>_<figure>.png`` (no prefix for a
-    single log) and linked relatively from ``report.md``.
+    single log) and linked relatively from ``report.md``. ``rendered`` (one mapping per analysis,
+    figure key -> PNG bytes, see :func:`render_figures`) holds figures already drawn elsewhere;
+    the others are drawn here. Every file is written atomically, ``report.md`` last.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures = []
     used: set[str] = set()
-    for a, lab in zip(analyses, labels):
+    rendered = list(rendered) if rendered is not None else [{} for _ in analyses]
+    for a, lab, pngs in zip(analyses, labels, rendered):
         if len(analyses) == 1:
             prefix = ""
         else:
@@ -82,7 +117,7 @@ def write_report(
             prefix += "_"
         if progress:
             progress(f"drawing figures for {lab}")
-        figures.append(_figures_for(a, out, prefix))
+        figures.append(_figures_for(a, out, prefix, pngs))
     metrics = metrics_dict(analyses, labels)
     write_json(metrics, out / "metrics.json")
     with atomic_write(out / "report.md") as f:

@@ -180,10 +180,61 @@ def _hann_kernel(segment_s: float) -> tuple[np.ndarray, np.ndarray]:
     return x / segment_s, k / k.sum()
 
 
-def _fit_kind(kind, f, H, w, hold_s, delay_grid, segment_s, shift_s, with_accel=True):
-    """Grid start then least squares for one family. Returns (lag params, delay, accel, gain, rss).
+@dataclass(frozen=True, eq=False)
+class _Expectation:
+    """Welch's expectation of a model at the fit's bins, as weights over the Hann kernel's offsets.
 
-    ``with_accel=False`` holds the acceleration term at 0.
+    The measured H1 at ``f_i`` is ``back_i sum_j weight_ij model(f_i - nu_j)``: the true response
+    smoothed by the kernel, the pre-shift undone around it and the hold's magnitude applied. Built
+    once per fit (it does not depend on the family or the parameters).
+    """
+
+    f: np.ndarray  # (F,) bin frequencies
+    nu: np.ndarray  # (K,) kernel offsets, Hz
+    fg: np.ndarray  # (F, K) the frequencies f_i - nu_j the model is evaluated at
+    om2g: np.ndarray  # (F, K) (2 pi fg)^2
+    weight: np.ndarray  # (F, K) complex: kernel * hold magnitude * exp(2j pi fg shift)
+    back: np.ndarray  # (F,) exp(-2j pi f shift)
+
+
+def _expectation(f: np.ndarray, segment_s: float, shift_s: float, hold_s: float) -> _Expectation:
+    nu, kern = _hann_kernel(segment_s) if np.isfinite(segment_s) else (np.zeros(1), np.ones(1))
+    fg = f[:, None] - nu[None, :]
+    weight = np.exp(2j * np.pi * fg * shift_s) * kern[None, :] * _hold_gain(fg, hold_s)
+    return _Expectation(f, nu, fg, (2 * np.pi * fg) ** 2, weight, np.exp(-2j * np.pi * f * shift_s))
+
+
+def _lag_and_delay(kind: str, p: np.ndarray, fg: np.ndarray) -> tuple[np.ndarray | float, float]:
+    """The lag at ``fg`` (shape (F, K)) split into a part and a pure delay (s) that factorises over the kernel.
+
+    A moving average is ``sinc(f w)`` and a delay of ``w / 2``; the other families have no delay part.
+    """
+    if kind == "none":
+        return 1.0, 0.0
+    if kind == "moving_average":
+        w = float(np.exp(p[0]))
+        return np.sinc(fg * w), 0.5 * w
+    return _lag(kind, p[None, :], fg.ravel())[0].reshape(fg.shape), 0.0
+
+
+def _predict(kind: str, x: np.ndarray, n_lag: int, ex: _Expectation) -> np.ndarray:
+    """Welch's expectation of the model ``x = (lag params, delay, accel, gain)`` at the bins, complex (F,).
+
+    The delay's ``exp(-2j pi (f_i - nu_j) D)`` is ``exp(-2j pi f_i D) exp(2j pi nu_j D)``: the kernel sum
+    becomes one matrix-vector product and no exponential is taken over the (F, K) grid.
+    """
+    lag, lag_delay = _lag_and_delay(kind, x[:n_lag], ex.fg)
+    delay = x[n_lag] + lag_delay
+    a = (lag * (1.0 - x[n_lag + 1] * ex.om2g)) * ex.weight
+    smoothed = a @ np.exp(2j * np.pi * ex.nu * delay)
+    return x[-1] * smoothed * (ex.back * np.exp(-2j * np.pi * ex.f * delay))
+
+
+def _grid_starts(kind, f, H, w, hold_s, delay_grid):
+    """Best grid points of one family, without and with the acceleration term: two start vectors.
+
+    Each start is ``(lag params, delay, accel, gain)``; the gain (and ``gain * accel``) are solved in
+    closed form at every grid point.
     """
     hold = _hold_gain(f, hold_s)
     P = _grid(kind)
@@ -202,31 +253,31 @@ def _fit_kind(kind, f, H, w, hold_s, delay_grid, segment_s, shift_s, with_accel=
     with np.errstate(divide="ignore", invalid="ignore"):
         a2 = (g22 * c1 - g12 * c2) / det
         b2 = (g11 * c2 - g12 * c1) / det
-    two = np.isfinite(a2) & np.isfinite(b2) & (b2 * np.sign(a2) >= 0) & with_accel  # accel_s2 = b / a >= 0
-    explained = np.where(two, a2 * c1 + b2 * c2, c1**2 / g11)
-    rss = (w2 * np.abs(H) ** 2).sum() - explained
-    ip, idl = np.unravel_index(int(np.argmin(rss)), rss.shape)
-    if two[ip, idl]:
-        gain0, accel0 = a2[ip, idl], b2[ip, idl] / a2[ip, idl]
-    else:
-        gain0, accel0 = c1[ip, idl] / g11[ip, 0], 0.0
-    x0 = np.concatenate([P[ip], [delay_grid[idl], accel0, gain0]])
-    n_lag = P.shape[1]
+    can_two = np.isfinite(a2) & np.isfinite(b2) & (b2 * np.sign(a2) >= 0)  # accel_s2 = b / a >= 0
+    total = (w2 * np.abs(H) ** 2).sum()
+    one = c1**2 / g11
+    starts = {}
+    for with_accel in (False, True):
+        two = can_two & with_accel
+        rss = total - np.where(two, a2 * c1 + b2 * c2, one)
+        ip, idl = np.unravel_index(int(np.argmin(rss)), rss.shape)
+        if two[ip, idl]:
+            gain0, accel0 = a2[ip, idl], b2[ip, idl] / a2[ip, idl]
+        else:
+            gain0, accel0 = c1[ip, idl] / g11[ip, 0], 0.0
+        starts[with_accel] = np.concatenate([P[ip], [delay_grid[idl], accel0, gain0]])
+    return starts
 
-    # Welch's expectation: the true response smoothed by the window's kernel (shift undone around it)
-    nu, kern = _hann_kernel(segment_s) if np.isfinite(segment_s) else (np.zeros(1), np.ones(1))
-    fg = (f[:, None] - nu[None, :]).ravel()
-    turn = np.exp(2j * np.pi * fg * shift_s) * np.tile(kern, f.size)
-    back = np.exp(-2j * np.pi * f * shift_s)
-    hold_g = _hold_gain(fg, hold_s)
 
-    om2g = (2 * np.pi * fg) ** 2
+def _fit_kind(kind, x0, H, w, ex: _Expectation, with_accel=True):
+    """Least squares for one family from ``x0``. Returns (lag params, delay, accel, gain, rss).
+
+    ``with_accel=False`` holds the acceleration term at 0.
+    """
+    n_lag = x0.size - 3
 
     def resid(x):
-        accel = 1.0 - x[n_lag + 1] * om2g
-        mg = _lag(kind, x[None, :n_lag], fg)[0] * accel * hold_g * np.exp(-2j * np.pi * fg * x[n_lag]) * turn
-        m = x[-1] * mg.reshape(f.size, nu.size).sum(axis=1) * back
-        r = w * (H - m)
+        r = w * (H - _predict(kind, x, n_lag, ex))
         return np.concatenate([r.real, r.imag])
 
     lo, hi = _LAG_BOUNDS[kind]
@@ -308,11 +359,12 @@ def fit_sensor_model(
     delay_grid = np.arange(0.0, d_hi, 0.08 / f.max())
     n = 2 * f.size
     candidates = {}
+    ex = _expectation(f, resp.segment_s, resp.shift_s, hold_s)
     for kind in kinds:
+        starts = _grid_starts(kind, f, H, w, hold_s, delay_grid)
         # each family with and without the acceleration term; the term must earn its own penalty
         for with_accel in (False, True):
-            p, d, acc, g, rss = _fit_kind(kind, f, H, w, hold_s, delay_grid, resp.segment_s, resp.shift_s,
-                                          with_accel=with_accel)
+            p, d, acc, g, rss = _fit_kind(kind, starts[with_accel], H, w, ex, with_accel=with_accel)
             k = p.size + 2 + int(with_accel)
             score = n * np.log(max(rss, 1e-300) / n) + k * np.log(n)
             if kind not in candidates or score < candidates[kind][2]:

@@ -2,8 +2,9 @@
 
 ``H = Pxy / Pxx`` with ``x`` the reference rate and ``y`` the tilt sensor's rate (both
 from :func:`tiltlog.sysid.delay.reference_rates`): the ratio of rates equals the ratio
-of angles, ``tilt / angle``. Spectra come from :func:`scipy.signal.welch` and
-:func:`scipy.signal.csd` (Hann window, 50 % overlap, linear detrend per segment), summed
+of angles, ``tilt / angle``. Spectra are :func:`scipy.signal.welch` and :func:`scipy.signal.csd`
+as :mod:`tiltlog.sysid.spectra` computes them (Hann window, 50 % overlap, linear detrend per segment,
+one FFT per signal), summed
 over the runs of the log where the reference is usable (a saturated gyro is left out).
 
 Two known operators are undone so that ``H`` is the sensor's own response:
@@ -20,11 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
-
 from tiltlog.errors import NotIdentifiable
 from tiltlog.sysid.delay import reference_rates
 from tiltlog.sysid.signals import Prepared, central_rate_gain, good_runs
+from tiltlog.sysid.spectra import auto_density, cross_density, segment_fft
 
 __all__ = ["FrequencyResponse", "measure_response", "default_segment_s"]
 
@@ -131,15 +131,15 @@ def measure_response(
             f"too little usable log for a frequency response: {usable:.0f} s usable, need three "
             f"{nperseg / fs:.0f} s segments, each within one stretch free of gyro saturation"
         )
-    kw = dict(fs=fs, window="hann", nperseg=nperseg, noverlap=nperseg - step, detrend="linear")
     pxx = pyy = pxy = 0.0
     n_seg = 0
     for a, b in runs:
         k = 1 + (b - a - nperseg) // step
-        f, p = signal.welch(x[a:b], **kw)
-        pxx = pxx + k * p
-        pyy = pyy + k * signal.welch(y[a:b], **kw)[1]
-        pxy = pxy + k * signal.csd(x[a:b], y[a:b], **kw)[1]
+        X, Y = segment_fft(x[a:b], fs, nperseg, detrend="linear"), segment_fft(y[a:b], fs, nperseg, detrend="linear")
+        f = X.f_hz
+        pxx = pxx + k * auto_density(X)
+        pyy = pyy + k * auto_density(Y)
+        pxy = pxy + k * cross_density(X, Y)
         n_seg += k
     pxx, pyy, pxy = pxx / n_seg, pyy / n_seg, pxy / n_seg
     f, pxx, pyy, pxy = f[1:], pxx[1:], pyy[1:], pxy[1:]

@@ -23,6 +23,7 @@ import numpy as np
 from scipy import optimize, signal
 
 from tiltlog.sysid.signals import Prepared, central_rate, good_runs
+from tiltlog.sysid.spectra import auto_density, cross_density, segment_fft
 
 __all__ = ["GyroLag", "estimate_gyro_lag"]
 
@@ -66,10 +67,8 @@ def estimate_gyro_lag(prep: Prepared, coherence_min: float = 0.9) -> GyroLag:
     rate = central_rate(prep.encoder_deg, fs)
     pxy = pxx = pyy = None
     for a, b in good_runs(prep.gyro_bad, nper):
-        x, y = rate[a:b], prep.gyro_dps[a:b]
-        f, sxy = signal.csd(x, y, fs=fs, nperseg=nper)
-        _, sxx = signal.welch(x, fs=fs, nperseg=nper)
-        _, syy = signal.welch(y, fs=fs, nperseg=nper)
+        X, Y = segment_fft(rate[a:b], fs, nper), segment_fft(prep.gyro_dps[a:b], fs, nper)
+        f, sxy, sxx, syy = X.f_hz, cross_density(X, Y), auto_density(X), auto_density(Y)
         w = b - a
         pxy = w * sxy if pxy is None else pxy + w * sxy
         pxx = w * sxx if pxx is None else pxx + w * sxx

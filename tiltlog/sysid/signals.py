@@ -9,10 +9,11 @@ unchanged, so the decimation is lossless for the band and 10x cheaper for a 1 kH
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage, signal
+from scipy import signal
 
 from tiltlog.log import Log
 
@@ -28,6 +29,7 @@ __all__ = [
 
 #: Rate the spectral work runs at (the decimation factor is the integer nearest below rate / this).
 TARGET_RATE_HZ = 100.0
+_THREADED_SAMPLES = 1_000_000  # decimate in threads from this many samples (all channels) on
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,8 +108,36 @@ def detect_saturation(
     return np.abs(g) >= level * (1 - 1e-9), float(level)
 
 
+def _touched(mask: np.ndarray, reach: int, q: int, m: int) -> np.ndarray:
+    """``mask`` dilated by ``reach`` samples each way, at every ``q``-th sample (the first ``m``).
+
+    The same as ``binary_dilation(mask, ones(2 * reach + 1))[::q][:m]``, by counts of a cumulative sum
+    evaluated only where it is kept (a 1 kHz hour: 10 ms, not 0.6 s).
+    """
+    n = mask.size
+    count = np.concatenate([[0], np.cumsum(mask, dtype=np.int64)])  # count[j] = mask[:j].sum()
+    pos = np.arange(m, dtype=np.int64) * q
+    return count[np.minimum(pos + reach + 1, n)] > count[np.maximum(pos - reach, 0)]
+
+
 def _decimate(x: np.ndarray, q: int) -> np.ndarray:
     return signal.resample_poly(x, 1, q, padtype="line") if q > 1 else np.asarray(x, dtype=float).copy()
+
+
+def _decimate_all(channels: list[np.ndarray | None], q: int) -> list[np.ndarray | None]:
+    """Each channel (None stays None) decimated by ``q``.
+
+    A long log's channels are filtered in threads: the filter runs without the GIL, so they share
+    the cores (a 1 kHz hour: 0.24 s -> 0.13 s on two) and the results are the same.
+    """
+    todo = [c for c in channels if c is not None]
+    if q == 1 or sum(c.size for c in todo) < _THREADED_SAMPLES or len(todo) < 2:
+        done = [_decimate(c, q) for c in todo]
+    else:
+        with ThreadPoolExecutor(max_workers=len(todo)) as pool:  # joined on exit: no thread outlives the call
+            done = list(pool.map(lambda c: _decimate(c, q), todo))
+    it = iter(done)
+    return [None if c is None else next(it) for c in channels]
 
 
 def prepare(log: Log, target_hz: float = TARGET_RATE_HZ) -> Prepared:
@@ -129,16 +159,17 @@ def prepare(log: Log, target_hz: float = TARGET_RATE_HZ) -> Prepared:
     m = -(-log.n_samples // q)
     if sat.any():
         reach = 10 * q + 1  # resample_poly's default half-length is 10 * q taps
-        bad = ndimage.binary_dilation(sat, structure=np.ones(2 * reach + 1, dtype=bool))[::q][:m]
+        bad = _touched(sat, reach, q, m)
     else:
         bad = np.zeros(m, dtype=bool)
     n_new = int(np.count_nonzero(log.tilt_new))
+    tilt, gyro, encoder = _decimate_all([log.tilt_deg, log.gyro_dps, log.encoder_deg], q)
     return Prepared(
         rate_hz=log.sample_rate_hz / q,
         factor=q,
-        tilt_deg=_decimate(log.tilt_deg, q),
-        gyro_dps=_decimate(log.gyro_dps, q),
-        encoder_deg=None if log.encoder_deg is None else _decimate(log.encoder_deg, q),
+        tilt_deg=tilt,
+        gyro_dps=gyro,
+        encoder_deg=encoder,
         gyro_bad=bad,
         saturation_fraction=max(float(sat.mean()) if sat.size else 0.0, float(log.gyro_saturation_fraction)),
         saturation_dps=level,

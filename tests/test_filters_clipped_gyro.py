@@ -101,3 +101,28 @@ def test_model_repairs_the_identified_saturation_and_the_paper_methods_do_not():
         e = run_method("model", log, dataclasses.replace(p, gyro_range_dps=rng), ident.sensor).theta_deg - log.encoder_deg
         rms[rng] = np.sqrt(np.mean(e[200:] ** 2))
     assert rms[p.gyro_range_dps] < 0.85 * rms[math.inf]
+
+
+def test_the_lag_compensation_never_differentiates_the_integral_corrections():
+    # At 1 kHz a stretch's correction is a ~1000 deg/s one-sample impulse; through the lag's
+    # derivative it would be a 10 deg one-sample spike of the angle.
+    fs, lag = 1000.0, 0.01
+    t, rate, g = clipped_swing(fs=fs, rail=40.0, noise=0.05, seconds=12.0)
+    log = Log.from_arrays(np.cumsum(rate) / fs, g, fs, encoder_deg=np.cumsum(rate) / fs)
+    p = FilterParams(gyro_range_dps=40.0, gyro_lag_s=lag)
+    from tiltlog.filters import compensate_gyro_lag, rebuild_clipped_gyro
+
+    def spike(theta):  # a one-sample excursion that comes straight back
+        d = np.diff(theta)
+        return float(np.max(np.minimum(np.abs(d[:-1]), np.abs(d[1:])) * (np.sign(d[:-1]) != np.sign(d[1:]))))
+
+    theta = run_method("gyro", log, p).theta_deg
+    assert spike(theta) < 0.2                             # 60 deg/s at 1 kHz moves 0.06 deg per sample
+    naive = compensate_gyro_lag(repair_clipped_gyro(g, 1 / fs, 40.0), 1 / fs, lag)
+    assert spike(run_method("gyro", dataclasses.replace(log, gyro_dps=naive), FilterParams()).theta_deg) > 2.0
+
+    r, c = rebuild_clipped_gyro(g, 1 / fs, 40.0)
+    assert_allclose(r + c, repair_clipped_gyro(g, 1 / fs, 40.0), rtol=0, atol=0)
+    expect = run_method("gyro", dataclasses.replace(log, gyro_dps=compensate_gyro_lag(r, 1 / fs, lag) + c),
+                        FilterParams()).theta_deg
+    assert_allclose(theta, expect, rtol=0, atol=1e-12)

@@ -26,7 +26,8 @@ import math
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import Estimate, FilterParams
 from tiltlog.filters.complementary import complementary
-from tiltlog.filters.gyro_lag import compensate_gyro_lag, remove_dynamic_acceleration, repair_clipped_gyro
+from tiltlog.filters.gyro_lag import (compensate_gyro_lag, rebuild_clipped_gyro, remove_dynamic_acceleration,
+                                      repair_clipped_gyro)
 from tiltlog.filters.horizon import delayed_horizon
 from tiltlog.filters.kalman import kalman
 from tiltlog.filters.lagmodel import model_kalman
@@ -129,10 +130,13 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     tilt, gyro, new = log.tilt_deg, log.gyro_dps, log.tilt_new
     if name != "tilt":
         # the rail clips the gyro's (lagged) output, so the clipped peaks are rebuilt first
+        correction = None
         if math.isfinite(p.gyro_range_dps):
-            gyro = repair_clipped_gyro(gyro, dt, p.gyro_range_dps)
+            gyro, correction = rebuild_clipped_gyro(gyro, dt, p.gyro_range_dps)
         if p.gyro_lag_s > 0:
             gyro = compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
+        if correction is not None:  # integral corrections: after the lag's derivative, not through it
+            gyro = gyro + correction
     bias = None
     if name == "tilt":
         theta = tilt_only(tilt)

@@ -18,7 +18,8 @@ import math
 import numpy as np
 from scipy import optimize
 
-__all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration", "repair_clipped_gyro", "CLIP_SLOPE_WINDOW_S"]
+__all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration", "repair_clipped_gyro", "rebuild_clipped_gyro",
+           "CLIP_SLOPE_WINDOW_S"]
 
 #: Span of the secant that measures the rate's slope as it reaches a rail, s.
 CLIP_SLOPE_WINDOW_S = 0.03
@@ -70,6 +71,16 @@ def repair_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
                         slope_window_s: float = CLIP_SLOPE_WINDOW_S) -> np.ndarray:
     """Reconstruct the stretches where the gyro sat on its rail, causally.
 
+    The sum of the two parts :func:`rebuild_clipped_gyro` returns (see there).
+    """
+    rate, correction = rebuild_clipped_gyro(gyro_dps, dt_s, range_dps, slope_window_s)
+    return rate if correction is None else rate + correction
+
+
+def rebuild_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
+                         slope_window_s: float = CLIP_SLOPE_WINDOW_S) -> tuple[np.ndarray, np.ndarray | None]:
+    """Reconstruct the stretches where the gyro sat on its rail, causally: the rate and its correction.
+
     A clipped stretch (samples with ``|gyro| >= range_dps``, one sign) hides a smooth peak above
     the rail. It is modelled as the cubic (Hermite) over the rail that leaves the rail with the
     slope ``s1`` the rate had as it reached it and returns with the slope ``-s2`` it has as it
@@ -106,20 +117,27 @@ def repair_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
 
     Returns
     -------
-    numpy.ndarray
-        The repaired rate, shape (n,) (a new array; the input is not modified).
+    rate_dps : numpy.ndarray
+        The rate with the stretches on the rail extrapolated, shape (n,) (the input itself when
+        nothing is to be done; else a new array -- the input is never modified).
+    correction_dps : numpy.ndarray or None
+        The end-of-stretch corrections (one sample each), shape (n,); None when nothing is to be
+        done. They are kept apart because they are corrections of the *integral*: a gyro-lag
+        compensation (a derivative) must see ``rate_dps`` only, or each correction ``I`` would
+        come out as a one-sample angle spike of ``lag_s * I`` (10 deg at 1 kHz).
     """
     g = np.asarray(gyro_dps, dtype=float)
     if not math.isfinite(range_dps) or g.size < 3:
-        return g
+        return g, None
     n = g.size
     out = g.copy()
     extra = np.zeros(n)
     m = max(2, int(round(slope_window_s / dt_s)))
     level = range_dps * (1 - 1e-9)
-    runs, on_rail = [], {}
+    runs, on_rail, signed = [], {}, {}
     for sign in (1.0, -1.0):
-        on_rail[sign] = sign * g >= level
+        signed[sign] = sign * g
+        on_rail[sign] = signed[sign] >= level
         edges = np.diff(np.concatenate(([0], on_rail[sign].astype(np.int8), [0])))
         runs += [(a, b, sign) for a, b in zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist())]
     omega, pending = math.nan, []  # the motion's angular frequency (last stretch), and those not yet known
@@ -128,7 +146,7 @@ def repair_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
             omega = pending.pop(0)[1]
         if a == 0:
             continue
-        x, clipped = sign * g, on_rail[sign]
+        x, clipped = signed[sign], on_rail[sign]
         s1 = 0.0
         if a - 1 - m >= 0 and not clipped[a - 1 - m:a].any():
             s1 = max(0.0, (x[a - 1] - x[a - 1 - m]) / (m * dt_s))
@@ -151,7 +169,7 @@ def repair_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
         w = _omega_of_cap(0.5 * (s1 + s2), range_dps, d)
         if math.isfinite(w) and d >= _OMEGA_MIN_STRETCH * m * dt_s:
             pending.append((q, w))
-    return out + extra
+    return out, extra
 
 
 def _harmonic_cap(tau: np.ndarray, s1: float, rail: float, omega: float) -> np.ndarray:

@@ -208,7 +208,10 @@ def refine_in_time_domain(prep: Prepared, candidates: dict, chosen: str, band_hi
         start = cand[0]
         if kind not in _LAG_KEYS:
             continue
-        fitted[kind] = _refine(kind, start, pred, ys, use)
+        try:
+            fitted[kind] = _refine(kind, start, pred, ys, use)
+        except (ValueError, np.linalg.LinAlgError):  # a degenerate start (non-finite residuals): that family is out
+            continue
     if not fitted:
         return None
     best_kind = min(fitted, key=lambda k: float(np.sum(fitted[k][1] ** 2)))

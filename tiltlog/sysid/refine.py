@@ -20,10 +20,10 @@ one fits them a little better. Among clearly better families the lowest BIC wins
 residuals' *effective* samples (``n / (1 + 2 sum rho_k)``, at most ``2 B T`` for an excited band
 ``B``). The fit runs decimated to 10x the sensor's (frequency-domain) bandwidth, at least 20 Hz.
 
-A moving average that stays keeps its frequency-domain parameters: its response's notches pin the
-window there, while in the time domain the residual of a boxcar over samples taken at one rate and
-read at another is dominated by that sampling, and the refined window filters worse (60 s sample
-swing: ``model`` RMS 0.169 -> 0.193 deg; 180 s tuning study, CMPS10-like rig: 0.106 -> 0.126).
+Every family is refined alike. A moving average is where it matters least: its response's notches
+already pin the window in the frequency domain, and on the tuning study's seven moving-average
+rigs (60 s and 180 s logs) refining it lowered the tuned ``model``'s held-out error in 9 of the 14
+cases and raised it in 5 (sum 2.58 vs 2.75 deg).
 
 At most :data:`MAX_SPAN_S` of the log is used (the stretch where the encoder moves most): long
 logs are already fitted well in the frequency domain, and this keeps the cost bounded.
@@ -50,8 +50,6 @@ _SETTLE_S = 2.0
 _HISTORY_S = 20.0
 #: Another family replaces the frequency-domain choice only below this fraction of its residual.
 _SWITCH_SSE_RATIO = 0.8
-#: Families whose frequency-domain parameters are kept when that family stays (see the module text).
-_KEEP_FREQUENCY_FIT = ("moving_average",)
 _LAG_KEYS = {"none": (), "first_order": ("tau_s",), "moving_average": ("window_s",), "second_order": ("f0_hz", "zeta")}
 _BOUNDS = {"delay_s": (0.0, 5.0), "tau_s": (1e-3, 20.0), "window_s": (1e-3, 20.0), "f0_hz": (1e-3, 50.0),
            "zeta": (0.05, 3.0), "accel_s2": (0.0, 0.1)}
@@ -231,12 +229,6 @@ def refine_in_time_domain(prep: Prepared, candidates: dict, chosen: str, band_hi
     if rivals:
         kind = min(rivals, key=lambda k: scored[k][2])
     m, sse, _ = scored[kind]
-    if kind == chosen and kind in _KEEP_FREQUENCY_FIT:
-        m = candidates[kind][0]
-        r = pred(m)[use]
-        A = np.column_stack([r, np.ones(r.size)])
-        c, *_ = np.linalg.lstsq(A, ys[use], rcond=None)
-        sse = float(np.sum((ys[use] - A @ c) ** 2))
     return TimeDomainFit(
         model=m, candidates=scored, rms_residual_deg=math.sqrt(sse / n), n_effective=n_eff,
         span_s=(i0 / fs, i1 / fs),

@@ -126,3 +126,23 @@ def test_the_lag_compensation_never_differentiates_the_integral_corrections():
     expect = run_method("gyro", dataclasses.replace(log, gyro_dps=compensate_gyro_lag(r, 1 / fs, lag) + c),
                         FilterParams()).theta_deg
     assert_allclose(theta, expect, rtol=0, atol=1e-12)
+
+
+def test_the_acceleration_term_differentiates_the_rate_not_the_integral_corrections():
+    # theta'' for the tilt's dynamic-acceleration term is the gyro's derivative: a rebuilt peak's
+    # one-sample integral correction would put a doublet of +-I/dt into it
+    from tiltlog.filters import compensate_gyro_lag, rebuild_clipped_gyro
+    from tiltlog.filters.gyro_lag import remove_dynamic_acceleration
+    from tiltlog.filters.lagmodel import model_kalman
+
+    fs = 1000.0
+    t, rate, g = clipped_swing(fs=fs, rail=40.0, noise=0.05, seconds=12.0)
+    theta = np.cumsum(rate) / fs
+    sensor = SensorModel("moving_average", delay_s=0.2, window_s=0.6, accel_s2=0.005)
+    tilt = sensor.apply(theta + 0.005 * np.gradient(np.gradient(theta)) * fs * fs, fs)
+    log = Log.from_arrays(tilt, g, fs, encoder_deg=theta)
+    p = FilterParams(A1_deg2=0.05, q_angle_deg2=1e-6, q_bias_dps2=1e-10, gyro_range_dps=40.0, gyro_lag_s=0.01)
+    r, c = rebuild_clipped_gyro(g, 1 / fs, 40.0)
+    r = compensate_gyro_lag(r, 1 / fs, 0.01)
+    expect = model_kalman(remove_dynamic_acceleration(tilt, r, 1 / fs, sensor), r + c, 1 / fs, sensor, 0.05, 1e-6, 1e-10)[0]
+    assert_allclose(run_method("model", log, p, sensor).theta_deg, expect, rtol=0, atol=1e-12)

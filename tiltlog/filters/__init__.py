@@ -128,6 +128,7 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     p = params
     dt = log.dt_s
     tilt, gyro, new = log.tilt_deg, log.gyro_dps, log.tilt_new
+    rate = gyro  # the corrected rate without the rebuilt peaks' integral corrections (for derivatives)
     if name != "tilt":
         # the rail clips the gyro's (lagged) output, so the clipped peaks are rebuilt first
         correction = None
@@ -135,6 +136,7 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
             gyro, correction = rebuild_clipped_gyro(gyro, dt, p.gyro_range_dps)
         if p.gyro_lag_s > 0:
             gyro = compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
+        rate = gyro
         if correction is not None:  # integral corrections: after the lag's derivative, not through it
             gyro = gyro + correction
     bias = None
@@ -160,7 +162,7 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
         if sensor is None:
             raise ParamsError("method 'model' needs the identified sensor model (run identify first)")
         # the sensor's identified dynamic-acceleration term (lever arm), taken out with the gyro
-        tilt = remove_dynamic_acceleration(tilt, gyro, dt, sensor)
+        tilt = remove_dynamic_acceleration(tilt, rate, dt, sensor)  # theta'' from the rate, not its integral fixes
         theta, bias = model_kalman(tilt, gyro, dt, sensor, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2,
                                    tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
     used_params: dict = {k: getattr(p, k) for k in used}

@@ -101,7 +101,7 @@ def rebuild_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
 
     On simulated 60 deg/s swings and fast runs on 25-40 deg/s rails, the finished peak areas are
     within 7-11 % RMS of the truth, and the angle integrated over the output predictor's last
-    0.8 s is 2.6-4x closer to the truth than the clipped gyro's. A stretch at the start of the log,
+    0.8 s is 2.4-4x closer to the truth than the clipped gyro's. A stretch at the start of the log,
     or still on the rail at its end, keeps the rail value.
 
     Parameters

@@ -25,7 +25,8 @@ from tiltlog.metrics import (
 from tiltlog.parallel import ForkedCall
 from tiltlog.paramset import Identified, ParamSet, resolve_params
 
-__all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "FUSED_METHODS"]
+__all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "gyro_check",
+           "FUSED_METHODS"]
 
 #: Methods that fuse both sensors (candidates for the recommendation).
 FUSED_METHODS = tuple(m for m in METHODS if m not in ("tilt", "gyro"))
@@ -72,6 +73,14 @@ class LogAnalysis:
     identify_error: str | None = None
     paramset: ParamSet | None = None
     defaults: Mapping[str, FilterParams] = field(default_factory=dict)
+    gyro_check: object | None = None  # tiltlog.sysid.gyro.GyroCheck: sign / unit / scale, when it could be made
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The identification's warnings (gyro checks included), else the gyro check's alone."""
+        if self.identification is not None:
+            return tuple(self.identification.warnings)
+        return tuple(self.gyro_check.warnings) if self.gyro_check is not None else ()
 
 
 def run_one(
@@ -180,7 +189,8 @@ def analyse(
     if on_partial is not None:
         _call_partial(on_partial, log, ident, identified, window, results, ident_error, paramset)
 
-    recommended, reason = _recommend(log, results, paramset)
+    gyro = gyro_check(log, ident)
+    recommended, reason = _recommend(log, results, paramset, gyro)
     return LogAnalysis(
         log=log,
         identification=ident,
@@ -192,6 +202,7 @@ def analyse(
         identify_error=ident_error,
         paramset=paramset,
         defaults=defaults,
+        gyro_check=gyro,
     )
 
 
@@ -202,8 +213,29 @@ def _call_partial(on_partial, log, ident, identified, window, results, ident_err
     ))
 
 
-def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet | None) -> tuple[str, str]:
+def gyro_check(log: Log, identification=None):
+    """The gyro's sign / unit / scale check: the identification's, else one against the encoder (None without).
+
+    Cheap (a decimated regression on the encoder's rate); ``fuse`` and ``report`` make it even when
+    they take the identification from a params file, so that a gyro in the wrong unit always shows.
+    """
+    if identification is not None:
+        return identification.gyro
+    if not log.has_encoder:
+        return None
+    from tiltlog.sysid.gyro import check_gyro
+    from tiltlog.sysid.signals import prepare
+
+    return check_gyro(prepare(log))
+
+
+def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet | None,
+               gyro=None) -> tuple[str, str]:
     fused = [m for m in FUSED_METHODS if m in results]
+    problems = gyro.unit_problems if gyro is not None else ()
+    if fused and problems:
+        return "", ("the gyro unit check fails (" + "; ".join(problems)
+                    + "): every fused method would be wrong until the gyro is read in its unit")
     if paramset is not None and paramset.recommended in results:
         return paramset.recommended, f"recommended by the params file {paramset.source or ''} (lowest held-out RMS when tuned)".replace("  ", " ")
     if log.encoder_deg is not None and fused:
@@ -228,6 +260,7 @@ class FuseResult:
     window: Window
     identified: Identified | None
     delay_source: str
+    warnings: tuple[str, ...] = ()
 
     def to_dict(self, label: str = "") -> dict:
         """The ``fuse --json`` summary."""
@@ -292,10 +325,12 @@ def fuse_log(
     in_table = paramset is not None and "delay_samples" in paramset.methods.get(method, {})
     needs_ident = method == "model" or (method in ("cf", "mkf", "paper", "horizon") and not explicit_delay and not in_table)
     identified = paramset.identified if paramset is not None else None
+    ident = None
     if identified is not None:
         source = f"from {paramset.source} [identified]"
     elif needs_ident:
-        identified = Identified.from_identification(identify(log))
+        ident = identify(log)
+        identified = Identified.from_identification(ident)
         source = "identified on this log"
     else:
         source = "given"
@@ -305,5 +340,7 @@ def fuse_log(
         source = f"from {paramset.source} [{method}]"
     elif method == "model":
         source += "; model uses the pure delay plus the identified lag"
+    gyro = gyro_check(log, ident) if method != "tilt" else None
+    warnings = tuple(ident.warnings) if ident is not None else (tuple(gyro.warnings) if gyro is not None else ())
     result = run_one(method, log, identified, paramset, overrides, window=window)
-    return FuseResult(result, window, identified, source)
+    return FuseResult(result, window, identified, source, warnings)

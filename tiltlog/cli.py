@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import re
 import sys
 import traceback
 
@@ -21,19 +22,35 @@ __all__ = ["main", "cli"]
 
 
 class _Group(click.Group):
-    """A click group that turns a TiltlogError into one line on stderr and exit status 2."""
+    """A click group that turns a TiltlogError into one line on stderr and exit status 2.
+
+    So do usage errors (a bad option value names the option), unreadable or unwritable files
+    (``OSError``) and running out of memory (``--rate`` too high for the log): none of these is a bug.
+    """
 
     def invoke(self, ctx: click.Context):
+        _STATE.reset()
         try:
             return super().invoke(ctx)
         except TiltlogError as exc:
-            click.echo(f"tiltlog: error: {exc}", err=True)
+            click.echo(f"tiltlog: error: {_error_text(str(exc))}", err=True)
+            ctx.exit(2)
+        except click.UsageError as exc:
+            where = exc.ctx.command_path if exc.ctx is not None else "tiltlog"
+            click.echo(f"tiltlog: error: {clean_message(exc.format_message())} (see '{where} -h')", err=True)
             ctx.exit(2)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
         except KeyboardInterrupt:
             click.echo("tiltlog: interrupted", err=True)
             ctx.exit(130)
+        except OSError as exc:  # a file that cannot be read or written after the checks (disk full, vanished)
+            what = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"tiltlog: error: {what}{(exc.strerror or str(exc)).lower()}", err=True)
+            ctx.exit(2)
+        except MemoryError:
+            click.echo("tiltlog: error: out of memory (a --rate too high for the log's length?)", err=True)
+            ctx.exit(2)
         except Exception as exc:  # a bug: still one line, traceback on request
             if os.environ.get("TILTLOG_DEBUG"):
                 traceback.print_exc()
@@ -44,13 +61,103 @@ class _Group(click.Group):
             ctx.exit(3)
 
 
+class _State:
+    """Per-invocation message state: the file being worked on, the warnings already printed."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.current: str | None = None
+        self.printed: set[str] = set()
+
+
+_STATE = _State()
+_NP_REPR = re.compile(r"np\.(?:float|int|uint|complex)\d*\(([^()]*)\)|np\.(True|False)_")
+
+
+def clean_message(text: str) -> str:
+    """A message without library reprs (``np.float64(29.99)`` -> ``29.99``) or line breaks."""
+    text = _NP_REPR.sub(lambda m: m.group(1) if m.group(1) is not None else m.group(2), text)
+    return " ".join(text.split())
+
+
+def name_once(path: str | None, message: str) -> str:
+    """``path: message``, unless the message names the file already (then once, as it is)."""
+    message = clean_message(message)
+    if not path:
+        return message
+    base = os.path.basename(path)
+    if path in message or (base and message.startswith(base + ":")):
+        return message
+    return f"{path}: {message}"
+
+
+def _error_text(message: str) -> str:
+    return name_once(_STATE.current, message)
+
+
 def warn(message: str) -> None:
-    """Print one warning line on stderr."""
-    click.echo(f"tiltlog: warning: {message}", err=True)
+    """Print one warning line on stderr (each distinct warning once per command)."""
+    text = clean_message(message)
+    if text in _STATE.printed:
+        return
+    _STATE.printed.add(text)
+    click.echo(f"tiltlog: warning: {text}", err=True)
 
 
-def log_options(func):
-    """The channel-spec options every command that reads a log takes."""
+class Number(click.ParamType):
+    """A float option with a range: NaN is refused, inf only where it means something.
+
+    Parameters
+    ----------
+    low : float
+        Lower bound.
+    open_low : bool
+        ``value > low`` (else ``>=``).
+    allow_inf : bool
+        Accept ``inf`` (e.g. ``--A2 inf``, ``--gyro-range inf``).
+    high : float
+        Upper bound (inclusive).
+    """
+
+    name = "number"
+
+    def __init__(self, low: float = 0.0, open_low: bool = True, allow_inf: bool = False,
+                 high: float = float("inf")) -> None:
+        self.low, self.open_low, self.allow_inf, self.high = low, open_low, allow_inf, high
+
+    def convert(self, value, param, ctx):
+        import math
+
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            x = float(value)
+        else:
+            try:
+                x = float(str(value).strip())
+            except ValueError:
+                self.fail(f"{value!r} is not a number", param, ctx)
+        if math.isnan(x):
+            self.fail("must be a number, not nan", param, ctx)
+        if math.isinf(x) and not (self.allow_inf and x > 0):
+            self.fail(f"must be finite, not {value}", param, ctx)
+        if (x <= self.low) if self.open_low else (x < self.low):
+            self.fail(f"must be {'>' if self.open_low else '>='} {self.low:g}, not {value}", param, ctx)
+        if x > self.high:
+            self.fail(f"must be <= {self.high:g}, not {value}", param, ctx)
+        return x
+
+
+#: The highest ``--rate``: far above any tilt rig, low enough that a grid cannot exhaust memory
+#: on an hour-long log by accident.
+MAX_RATE_HZ = 100_000.0
+POSITIVE = Number(0.0, open_low=True)
+NONNEGATIVE = Number(0.0, open_low=False)
+POSITIVE_OR_INF = Number(0.0, open_low=True, allow_inf=True)
+
+
+def channel_options(func):
+    """The channel-spec options (``--map``, ``--unit``, ``--rate``, ``--time-source``), passed raw as ``channels``."""
 
     @click.option(
         "--map",
@@ -68,7 +175,8 @@ def log_options(func):
         help="Unit of a channel in the file: deg, rad, deg/s, rad/s, s, ms, us, ns; "
         "a leading '-' flips the sign (gyro=-rad/s). Repeatable.",
     )
-    @click.option("--rate", "rate_hz", type=float, default=None, help="Base rate in Hz (default: the gyro's rate).")
+    @click.option("--rate", "rate_hz", type=Number(0.0, high=MAX_RATE_HZ), default=None,
+                  help=f"Base rate in Hz, > 0 and <= {MAX_RATE_HZ:g} (default: the gyro's rate).")
     @click.option(
         "--time-source",
         type=click.Choice(["header", "log", "publish"]),
@@ -77,10 +185,24 @@ def log_options(func):
     )
     @functools.wraps(func)
     def wrapper(*args, map_items, unit_items, rate_hz, time_source, **kwargs):
+        kwargs["channels"] = {"map": list(map_items), "unit": list(unit_items), "rate_hz": rate_hz,
+                              "time_source": time_source}
+        return func(*args, **kwargs)
+
+    return wrapper
+
+
+def log_options(func):
+    """The channel-spec options every command that reads a log takes; the command gets ``load(path)``."""
+
+    @channel_options
+    @functools.wraps(func)
+    def wrapper(*args, channels, **kwargs):
         from tiltlog.io.spec import parse_spec
 
-        spec = parse_spec(map_items, unit_items)
-        kwargs["load"] = functools.partial(_load, spec=spec, rate_hz=rate_hz, time_source=time_source)
+        spec = parse_spec(channels["map"], channels["unit"])
+        kwargs["load"] = functools.partial(_load, spec=spec, rate_hz=channels["rate_hz"],
+                                           time_source=channels["time_source"])
         return func(*args, **kwargs)
 
     return wrapper
@@ -89,11 +211,37 @@ def log_options(func):
 def _load(path: str, *, spec, rate_hz, time_source, quiet: bool = False):
     from tiltlog.io import load_log
 
+    _STATE.current = str(path)  # errors without a file name get this one
     log = load_log(path, spec, rate_hz=rate_hz, time_source=time_source)
     if not quiet:
         for w in log.warnings:
-            warn(f"{path}: {w}")
+            warn(name_once(str(path), w))
     return log
+
+
+def _outputs(inputs, *outputs) -> None:
+    """Check every output of a command against its inputs before any work (see :mod:`tiltlog.io.outputs`)."""
+    from tiltlog.io.outputs import check_outputs
+
+    check_outputs(inputs, [o for o in outputs if o is not None and o.path is not None])
+
+
+def _out(path, option="-o", **kw):
+    from tiltlog.io.outputs import Output
+
+    return None if path is None else Output(str(path), option, **kw)
+
+
+def _check_against_log(log, log_path: str, *, delay=None, skip_s=None, gyro_lag_s=None) -> None:
+    """Options that only make sense within the log's length (checked after reading, before any work)."""
+    dur = log.duration_s
+    if isinstance(delay, int) and delay >= log.n_samples:
+        raise TiltlogError(f"{log_path}: --delay {delay} samples is longer than the log "
+                           f"({log.n_samples} samples, {dur:.3g} s at {log.sample_rate_hz:g} Hz)")
+    if skip_s is not None and skip_s >= dur:
+        raise TiltlogError(f"{log_path}: --skip {skip_s:g} s leaves no samples to evaluate (the log lasts {dur:.3g} s)")
+    if gyro_lag_s is not None and gyro_lag_s >= dur:
+        raise TiltlogError(f"{log_path}: --gyro-lag {gyro_lag_s:g} s is longer than the log ({dur:.3g} s)")
 
 
 def _print_json(obj) -> None:
@@ -131,7 +279,7 @@ def info(log_path: str, as_json: bool, load) -> None:
     summary = log_summary(log)
     if as_json:
         for w in log.warnings:
-            warn(f"{log_path}: {w}")
+            warn(name_once(log_path, w))
         _print_json(summary)
     else:
         click.echo(format_summary(summary))
@@ -169,6 +317,7 @@ def identify(log_path: str, as_json: bool, params_out: str | None, plot_path: st
     from tiltlog.report.identify_text import format_identification
     from tiltlog.sysid.identify import identify as run_identify
 
+    _outputs([log_path], _out(params_out), _out(plot_path, "--plot"))
     log = load(log_path)
     ident = run_identify(log)
     d = ident.to_dict()
@@ -183,7 +332,7 @@ def identify(log_path: str, as_json: bool, params_out: str | None, plot_path: st
 
         write_figure(plot_bode(ident), plot_path)
     for w in ident.warnings:
-        warn(f"{log_path}: {w}")
+        warn(name_once(log_path, w))
     if as_json:
         _print_json(d)
     else:
@@ -201,9 +350,10 @@ def _delay_option(value: str | None):
     try:
         n = int(value)
     except ValueError:
-        raise click.BadParameter("must be a whole number of samples >= 0 or 'auto'") from None
+        raise click.BadParameter(f"must be a whole number of samples >= 0 or 'auto', not {value!r}",
+                                 param_hint="--delay") from None
     if n < 0:
-        raise click.BadParameter("must be >= 0")
+        raise click.BadParameter(f"must be >= 0, not {n}", param_hint="--delay")
     return n
 
 
@@ -213,19 +363,19 @@ def _delay_option(value: str | None):
 @click.option("--method", "method", default=None,
               help="tilt, gyro, cf, kf, mkf, paper, horizon or model. Default: the params file's "
                    "'recommended', else paper.")
-@click.option("--beta", "beta_rad_s", type=float, default=None,
+@click.option("--beta", "beta_rad_s", type=POSITIVE, default=None,
               help="Complementary-filter crossover in rad/s (default 1, the paper's).")
-@click.option("--A1", "A1_deg2", type=float, default=None,
+@click.option("--A1", "A1_deg2", type=POSITIVE, default=None,
               help="Tilt measurement variance at update instants, deg^2 (default 0.5).")
-@click.option("--A2", "A2_deg2", type=float, default=None,
+@click.option("--A2", "A2_deg2", type=POSITIVE_OR_INF, default=None,
               help="mkf measurement variance between updates, deg^2 (default inf: M = F^(N-1), eq. 33).")
-@click.option("--q-angle", "q_angle_deg2", type=float, default=None,
+@click.option("--q-angle", "q_angle_deg2", type=NONNEGATIVE, default=None,
               help="Process-noise variance of the angle per sample, deg^2 (default: (0.03 deg/s/sqrt(Hz))^2 x Ts, a gyro's white noise over one sample).")
-@click.option("--q-bias", "q_bias_dps2", type=float, default=None,
+@click.option("--q-bias", "q_bias_dps2", type=NONNEGATIVE, default=None,
               help="Process-noise variance of the bias per sample, (deg/s)^2 (default: (0.003 deg/s/sqrt(s))^2 x Ts, a rate random walk over one sample).")
-@click.option("--gyro-lag", "gyro_lag_s", type=float, default=None,
+@click.option("--gyro-lag", "gyro_lag_s", type=NONNEGATIVE, default=None,
               help="Gyro low-pass time constant to compensate, s (default: the identified one for model, 0 otherwise).")
-@click.option("--gyro-range", "gyro_range_dps", type=float, default=None,
+@click.option("--gyro-range", "gyro_range_dps", type=POSITIVE_OR_INF, default=None,
               help="Gyro clipping level, deg/s: peaks on the rail are rebuilt (default: the identified saturation "
                    "for model, none (inf) otherwise).")
 @click.option("--delay", "delay", default="auto", show_default=True,
@@ -234,7 +384,7 @@ def _delay_option(value: str | None):
               help="params.toml from identify / tune; flags override it.")
 @click.option("-o", "--output", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Write the estimate: .csv (t, theta_deg, bias_dps) or .mcap (topic /estimate).")
-@click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
+@click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
 def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps, delay,
@@ -255,12 +405,16 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     from tiltlog.analysis import fuse_log
 
     delay = _delay_option(delay)
+    _outputs([log_path, params_path], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)
+    _check_against_log(log, log_path, delay=delay, skip_s=skip_s, gyro_lag_s=gyro_lag_s)
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
                  "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
                  "gyro_range_dps": gyro_range_dps, "delay_samples": None if delay == "auto" else delay}
     result = fuse_log(log, method=method, paramset=paramset, overrides=overrides, skip_s=skip_s)
+    for w in result.warnings:
+        warn(name_once(log_path, w))
     if out_path:
         from tiltlog.io.writers import write_estimate
 
@@ -297,7 +451,7 @@ def _methods_option(text: str | None):
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
               help="params.toml from identify / tune (default: identify each log, default parameters).")
 @click.option("--methods", "methods", default=None, help="Comma-separated methods (default: all).")
-@click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
+@click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
               help="Seconds of filter warm-up left out of every error figure.")
 def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
     """Identify each LOG, run every method, write report.md + metrics.json + figures into DIR.
@@ -305,8 +459,10 @@ def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
     The error tables have the form of the paper's Tables II-IV (RMS and max error against the
     encoder, before = raw tilt, after = each method), with the bandwidth before and after.
     """
+    from tiltlog.report.write import report_members
     from tiltlog.reporting import LogPrefetch, run_report
 
+    _outputs([*log_paths, params_path], _out(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
     # the first log is read in a child process while the analysis stack (scipy, matplotlib) imports here
     with LogPrefetch(log_paths, functools.partial(load, quiet=True)) as logs:
         methods = _methods_option(methods)
@@ -317,12 +473,18 @@ def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
         rec = entry["recommended"]
         m = entry["methods"].get(rec, {})
         before = entry["methods"].get("tilt", {})
-        if m.get("rms_deg") is not None and before.get("rms_deg") is not None:
+        if not rec:
+            click.echo(f"{entry['log']}: nothing recommended: {entry['recommended_reason']}")
+        elif m.get("rms_deg") is not None and before.get("rms_deg") is not None:
             click.echo(f"{entry['log']}: recommended {rec}: RMS {before['rms_deg']:.2f} -> {m['rms_deg']:.2f} deg, "
                        f"max {before['max_deg']:.2f} -> {m['max_deg']:.2f} deg")
         else:
             click.echo(f"{entry['log']}: recommended {rec} (no encoder: errors unavailable)")
     click.echo(f"wrote {os.path.join(out_dir, 'report.md')}")
+    failed = metrics.get("failed", [])
+    if failed:
+        raise TiltlogError(f"{len(failed)} of {len(log_paths)} logs could not be reported ("
+                           + ", ".join(f["log"] for f in failed) + "); their errors are in report.md")
 
 
 # ---------------------------------------------------------------------------------------------- check
@@ -330,12 +492,19 @@ def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
 @click.argument("log_paths", metavar="[LOG...]", nargs=-1, type=click.Path(dir_okay=False))
 @click.option("--expected", "expected_path", required=True, type=click.Path(dir_okay=False),
               help="Golden metrics (e.g. sample_logs/expected.json).")
-@click.option("--update", is_flag=True, help="Rewrite the expected file with the fresh metrics (deliberately).")
-def check(log_paths, expected_path, update) -> None:
-    """Re-run the analysis of the logs in --expected (or LOG...) and fail (exit 1) on any regression."""
+@click.option("--update", is_flag=True, help="Rewrite the expected file with the fresh metrics (deliberately); "
+              "refused when a log's channels fail the sanity checks.")
+@channel_options
+def check(log_paths, expected_path, update, channels) -> None:
+    """Re-run the analysis of the logs in --expected (or LOG...) and fail (exit 1) on any regression.
+
+    Gates each log's error metrics (RMS / max) and its identification (pure and group delay,
+    bandwidth, model family). Each log is read with the channel options recorded for it; --map /
+    --unit / --rate / --time-source given here apply to the LOGs named and are recorded by --update.
+    """
     from tiltlog.regression import run_check
 
-    outcome = run_check(expected_path, log_paths, update=update, progress=_progress)
+    outcome = run_check(expected_path, log_paths, update=update, channels=channels, progress=_progress)
     for line in outcome.lines:
         click.echo(line)
     if not outcome.ok:
@@ -354,7 +523,7 @@ def check(log_paths, expected_path, update) -> None:
               help="Take [identified] from this params.toml instead of identifying LOG.")
 @click.option("-o", "--output", "out_path", required=True, type=click.Path(dir_okay=False),
               help="params.toml to write ([identified], one table per method, recommended).")
-@click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
+@click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print the tuning table as JSON.")
 def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_json, load) -> None:
@@ -366,11 +535,14 @@ def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_js
     from tiltlog.tune import SEARCH_SPACE, tune as run_tune
 
     names = tuple(SEARCH_SPACE) if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
+    _outputs([log_path, params_path, *validate_paths], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)
+    _check_against_log(log, log_path, skip_s=skip_s)
     if log.encoder_deg is None:
         raise TiltlogError(f"{log_path}: tuning needs an encoder in the log to measure errors against")
     validate = [load(p) for p in validate_paths]
+    _STATE.current = log_path
     if paramset is not None and paramset.identified is not None:
         identified = paramset.identified
     else:
@@ -427,6 +599,7 @@ def simulate(profile, out_path, ros2, **options) -> None:
         fmt = "ros2" if ros2 else "mcap"
     else:
         raise click.BadParameter("the output must end in .csv or .mcap", param_hint="-o")
+    _outputs([], _out(out_path))
     config = RigConfig(profile=profile, **{k: v for k, v in options.items() if v is not None})
     rec = run_simulate(config)
     rec.write(out_path, fmt)

@@ -32,6 +32,19 @@ if TYPE_CHECKING:  # not at run time: scipy and matplotlib must not be imported 
 __all__ = ["LogPrefetch", "run_report"]
 
 
+def _name_once(path: str, message: str) -> str:
+    base = os.path.basename(path)
+    return message if (path in message or message.startswith(base + ":")) else f"{path}: {message}"
+
+
+def _without_name(path: str, message: str) -> str:
+    """The message without a leading ``path:`` (the report names the log already)."""
+    for name in (path, os.path.basename(path)):
+        if message.startswith(name + ": "):
+            return message[len(name) + 2:]
+    return message
+
+
 class LogPrefetch:
     """Logs read ahead in child processes: the first at once, each next one when its predecessor is taken.
 
@@ -102,6 +115,10 @@ class _BackgroundFigures:
             out.update(call.result())
         return out
 
+    def cancel_log(self, index: int) -> None:
+        for call in self._calls.pop(index, []):
+            call.cancel()
+
     def cancel(self) -> None:
         for calls in self._calls.values():
             for call in calls:
@@ -134,8 +151,22 @@ def run_report(
     skip_s : float
         Warm-up left out of the errors, seconds.
     progress, warn : callable
-        Receive progress lines and warnings (a log's own warnings, an identification failure).
+        Receive progress lines and warnings (a log's own warnings, the identification's and the
+        gyro checks', an identification failure).
+
+    Returns
+    -------
+    dict
+        The ``metrics.json`` object. A log that cannot be read or analysed (a
+        :class:`~tiltlog.errors.TiltlogError`) does not stop the batch: its error goes into
+        ``report.md`` and ``metrics.json``'s ``failed`` list, and the others are reported.
+
+    Raises
+    ------
+    TiltlogError
+        When no log at all could be reported (then nothing is written).
     """
+    from tiltlog.errors import TiltlogError
     from tiltlog.analysis import analyse
     from tiltlog.filters import METHODS
     from tiltlog.report.write import EARLY_FIGURES, figure_makers, write_report
@@ -143,13 +174,19 @@ def run_report(
     methods = tuple(METHODS if methods is None else methods)
     figures = _BackgroundFigures()
     try:
-        analyses = []
+        analyses, labels, failed = [], [], {}
         n = len(logs.paths)
         for i, path in enumerate(logs.paths):
             progress(f"[{i + 1}/{n}] loading {path}")
-            log = logs.get(i)
+            try:
+                log = logs.get(i)
+            except TiltlogError as exc:
+                failed[path] = _without_name(path, str(exc))
+                if n > 1:  # a single log's error is the command's error
+                    warn(f"{_name_once(path, str(exc))} -- left out of the report")
+                continue
             for w in log.warnings:
-                warn(f"{path}: {w}")
+                warn(_name_once(path, w))
             progress(f"[{i + 1}/{n}] identifying and running {len(methods)} methods on {log.n_samples} samples")
             started: set[str] = set()
 
@@ -159,8 +196,19 @@ def run_report(
                         figures.start(i, partial, (key,))
                         started.add(key)
 
-            analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s, on_partial=draw_early,
-                               background=("model",))
+            try:
+                analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s, on_partial=draw_early,
+                                   background=("model",))
+            except TiltlogError as exc:
+                figures.cancel_log(i)
+                failed[path] = _without_name(path, str(exc))
+                if n > 1:  # a single log's error is the command's error
+                    warn(f"{_name_once(path, str(exc))} -- left out of the report")
+                continue
+            for w in analysis.warnings:
+                warn(_name_once(path, w))
+            if not analysis.recommended and analysis.results:
+                warn(_name_once(path, "nothing recommended: " + analysis.reason))
             if analysis.identified is None:
                 warn(f"{path}: not identified ({analysis.identify_error}); model skipped, delay-based methods ran "
                      "with N = 0 -- pass --params from a longer log of the same rig")
@@ -168,7 +216,13 @@ def run_report(
                 if key not in started:
                     figures.start(i, analysis, (key,))
             analyses.append(analysis)
-        rendered = [figures.collect(i) for i in range(n)]
-        return write_report(analyses, logs.paths, out_dir, progress=progress, rendered=rendered)
+            labels.append((i, path))
+        if not analyses:
+            raise TiltlogError(_name_once(*next(iter(failed.items()))) if len(failed) == 1 else
+                               f"none of the {n} logs could be reported: "
+                               + "; ".join(_name_once(p, m) for p, m in failed.items()))
+        rendered = [figures.collect(i) for i, _ in labels]
+        return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
+                            failed=failed, order=logs.paths)
     finally:
         figures.cancel()

@@ -1,19 +1,32 @@
 """``tiltlog check``: compare fresh metrics of sample logs with golden ones (a CI regression gate).
 
-``expected.json``::
+``expected.json`` (format 2)::
 
     {
-      "tolerance": {"rel": 0.05, "abs_deg": 0.02},
+      "format": 2,
+      "tolerance": {"rel": 0.05, "abs_deg": 0.02, "delay_abs_s": 0.01, "delay_rel": 0.05,
+                    "bandwidth_rel": 0.1, "bandwidth_abs_hz": 0.01},
       "logs": {
         "swing.csv": {"skip_s": 2.0, "params": null,
+                      "channels": {"map": {"gyro": "/imu/data.angular_velocity.y"}, "unit": {},
+                                   "rate_hz": null, "time_source": null},
+                      "identified": {"delay_s": 0.2, "group_delay_s": 0.5, "bandwidth_hz": 0.74,
+                                     "family": "moving_average"},
                       "methods": {"paper": {"rms_deg": 1.23, "max_deg": 4.56}, ...}},
         ...
       }
     }
 
-Log paths (and ``params``) are relative to the expected file's directory. A metric regresses when
-``fresh > expected * (1 + rel) + abs_deg``; per-log or per-method ``"tolerance"`` objects override
-the file's. Improvements pass (and are listed, so ``--update`` can record them).
+Log paths (and ``params``) are relative to the expected file's directory. ``channels`` holds the
+channel options the log is read with (``--map``, ``--unit``, ``--rate``, ``--time-source``); a file
+without it (format 1) reads every log with the defaults. An error metric regresses when
+``fresh > expected * (1 + rel) + abs_deg`` (improvements pass, and are listed so ``--update`` can
+record them). The identification is gated both ways -- a delay or bandwidth that moved is a change
+of the identification, not an improvement: ``|fresh - expected| <= delay_abs_s + delay_rel * expected``
+for the pure and group delay, ``<= bandwidth_abs_hz + bandwidth_rel * expected`` for the bandwidth,
+and the model family must be the same. An entry without ``identified`` (format 1, or a log whose
+identification comes from its ``params`` file) gates the error metrics only. Per-log or per-method
+``"tolerance"`` objects override the file's.
 """
 
 from __future__ import annotations
@@ -27,10 +40,22 @@ from typing import Mapping
 
 from tiltlog.errors import ParamsError
 
-__all__ = ["CheckResult", "Finding", "read_expected", "compare", "expected_entry", "DEFAULT_TOLERANCE"]
+__all__ = [
+    "CheckResult", "Finding", "IdentFinding", "read_expected", "compare", "expected_entry", "channel_entry",
+    "identified_entry", "DEFAULT_TOLERANCE", "FORMAT",
+]
 
-DEFAULT_TOLERANCE = {"rel": 0.05, "abs_deg": 0.02}
+FORMAT = 2
+DEFAULT_TOLERANCE = {"rel": 0.05, "abs_deg": 0.02, "delay_abs_s": 0.01, "delay_rel": 0.05,
+                     "bandwidth_rel": 0.1, "bandwidth_abs_hz": 0.01}
 METRICS = ("rms_deg", "max_deg")
+#: The gated figures of the identification: name -> (unit, tolerance keys (abs, rel)).
+IDENT_FIGURES = {
+    "delay_s": ("s", "delay_abs_s", "delay_rel"),
+    "group_delay_s": ("s", "delay_abs_s", "delay_rel"),
+    "bandwidth_hz": ("Hz", "bandwidth_abs_hz", "bandwidth_rel"),
+}
+_NO_CHANNELS = {"map": {}, "unit": {}, "rate_hz": None, "time_source": None}
 
 
 @dataclass(frozen=True)
@@ -58,10 +83,43 @@ class Finding:
 
 
 @dataclass(frozen=True)
+class IdentFinding:
+    """One figure of one log's identification compared with its expectation (two-sided)."""
+
+    log: str
+    quantity: str
+    expected: float | str | None
+    fresh: float | str | None
+    tolerance: float = 0.0
+    unit: str = ""
+
+    @property
+    def regressed(self) -> bool:
+        if isinstance(self.expected, str) or isinstance(self.fresh, str):
+            return self.expected != self.fresh
+        if self.expected is None or self.fresh is None:
+            return (self.expected is None) != (self.fresh is None)
+        if not math.isfinite(self.fresh):
+            return True
+        return abs(self.fresh - self.expected) > self.tolerance
+
+    @property
+    def improved(self) -> bool:
+        return False
+
+    def describe(self) -> str:
+        def show(v):
+            return "none" if v is None else (v if isinstance(v, str) else f"{v:.4g} {self.unit}")
+
+        tol = "" if isinstance(self.expected, str) or self.expected is None else f" (tolerance +-{self.tolerance:.3g} {self.unit})"
+        return f"{self.log}: identified {self.quantity} = {show(self.fresh)}, expected {show(self.expected)}{tol}"
+
+
+@dataclass(frozen=True)
 class CheckResult:
     """All findings; ``ok`` when none regressed."""
 
-    findings: tuple[Finding, ...]
+    findings: tuple[Finding | IdentFinding, ...]
 
     @property
     def regressions(self) -> list[Finding]:
@@ -90,6 +148,16 @@ def read_expected(path: str | os.PathLike) -> dict:
     for name, entry in data["logs"].items():
         if not isinstance(entry, dict) or not isinstance(entry.get("methods"), dict):
             raise ParamsError(f"{path}: log {name!r} needs a 'methods' object")
+        ch = entry.get("channels")
+        if ch is None:  # format 1: the default channels
+            entry["channels"] = {k: (dict(v) if isinstance(v, dict) else v) for k, v in _NO_CHANNELS.items()}
+        elif not (isinstance(ch, dict) and isinstance(ch.get("map", {}), dict) and isinstance(ch.get("unit", {}), dict)):
+            raise ParamsError(f"{path}: log {name!r}: 'channels' must be an object with 'map' and 'unit' objects")
+        else:
+            entry["channels"] = {**_NO_CHANNELS, **ch}
+        ident = entry.get("identified")
+        if ident is not None and not isinstance(ident, dict):
+            raise ParamsError(f"{path}: log {name!r}: 'identified' must be an object or null")
     return data
 
 
@@ -101,8 +169,12 @@ def _tol(*levels: Mapping | None) -> dict:
     return tol
 
 
-def compare(expected: dict, fresh: Mapping[str, Mapping[str, Mapping[str, float | None]]]) -> CheckResult:
-    """Compare ``fresh[log][method][metric]`` with the expectations.
+def compare(
+    expected: dict,
+    fresh: Mapping[str, Mapping[str, Mapping[str, float | None]]],
+    fresh_identified: Mapping[str, Mapping[str, float | str | None] | None] | None = None,
+) -> CheckResult:
+    """Compare ``fresh[log][method][metric]`` (and the identification) with the expectations.
 
     Parameters
     ----------
@@ -110,9 +182,25 @@ def compare(expected: dict, fresh: Mapping[str, Mapping[str, Mapping[str, float 
         As returned by :func:`read_expected`.
     fresh : Mapping
         Fresh metrics per log name (as in the file), per method, per metric.
+    fresh_identified : Mapping, optional
+        Per log name, the fresh :func:`identified_entry` (None when the log could not be
+        identified). Logs whose entry has an ``identified`` object are gated on it.
     """
-    findings = []
+    findings: list[Finding | IdentFinding] = []
     for log, entry in expected["logs"].items():
+        exp_id = entry.get("identified")
+        if isinstance(exp_id, dict) and fresh_identified is not None:
+            got_id = fresh_identified.get(log) or {}
+            tol = _tol(expected, entry)
+            if "family" in exp_id:
+                findings.append(IdentFinding(log, "model family", exp_id["family"], got_id.get("family")))
+            for q, (unit, abs_key, rel_key) in IDENT_FIGURES.items():
+                if q not in exp_id:
+                    continue
+                e = exp_id[q]
+                e = None if e is None else float(e)
+                allowed = float(tol[abs_key]) + float(tol[rel_key]) * abs(e or 0.0)
+                findings.append(IdentFinding(log, q, e, got_id.get(q), allowed, unit))
         got = fresh.get(log, {})
         for method, metrics in entry["methods"].items():
             tol = _tol(expected, entry, metrics)
@@ -126,11 +214,35 @@ def compare(expected: dict, fresh: Mapping[str, Mapping[str, Mapping[str, float 
     return CheckResult(tuple(findings))
 
 
-def expected_entry(methods: Mapping[str, Mapping[str, float | None]], skip_s: float, params: str | None) -> dict:
+def channel_entry(map_items=(), unit_items=(), rate_hz: float | None = None, time_source: str | None = None) -> dict:
+    """The ``channels`` object of an entry from the raw ``--map`` / ``--unit`` items and options."""
+
+    def pairs(items):
+        return {k.strip(): v.strip() for k, v in (i.split("=", 1) for i in items if "=" in i)}
+
+    return {"map": pairs(map_items), "unit": pairs(unit_items),
+            "rate_hz": None if rate_hz is None else float(rate_hz), "time_source": time_source}
+
+
+def identified_entry(identified) -> dict | None:
+    """The ``identified`` object of an entry from a :class:`tiltlog.paramset.Identified` (None: none)."""
+    if identified is None:
+        return None
+    s = identified.sensor
+    bw = float(s.bandwidth_hz)
+    return {"delay_s": round(float(s.delay_s), 6), "group_delay_s": round(float(s.group_delay_s), 6),
+            "bandwidth_hz": round(bw, 6) if math.isfinite(bw) else None, "family": s.kind}
+
+
+def expected_entry(methods: Mapping[str, Mapping[str, float | None]], skip_s: float, params: str | None,
+                   channels: Mapping | None = None, identified: Mapping | None = None) -> dict:
     """An ``expected.json`` log entry from fresh metrics (for ``--update``)."""
     return {
         "skip_s": skip_s,
         "params": params,
+        "channels": dict(channels) if channels is not None else {k: (dict(v) if isinstance(v, dict) else v)
+                                                                  for k, v in _NO_CHANNELS.items()},
+        "identified": dict(identified) if identified is not None else None,
         "methods": {
             m: {k: round(float(v[k]), 6) for k in METRICS if v.get(k) is not None} for m, v in methods.items()
         },

@@ -195,9 +195,14 @@ def _figure_links(figs: Mapping[str, str]) -> list[str]:
     return out
 
 
-def render_markdown(analyses: Sequence, labels: Sequence[str], figures: Sequence[Mapping[str, str]]) -> str:
-    """The whole ``report.md``."""
+def render_markdown(analyses: Sequence, labels: Sequence[str], figures: Sequence[Mapping[str, str]],
+                    failed: Mapping[str, str] | None = None, order: Sequence[str] | None = None) -> str:
+    """The whole ``report.md``; ``failed`` (label -> error) are logs that could not be reported."""
+    failed = dict(failed or {})
     out = ["# tiltlog report", ""]
+    if failed:
+        out += [f"**{len(failed)} of {len(analyses) + len(failed)} logs could not be reported** "
+                "(see [Logs not reported](#logs-not-reported)).", ""]
     if len(analyses) > 1:
         out += ["## Summary across logs", "",
                 "| log | recommended | RMS before → after [deg] | max before → after [deg] | bandwidth before → after [Hz] |",
@@ -210,6 +215,8 @@ def render_markdown(analyses: Sequence, labels: Sequence[str], figures: Sequence
                     f"| {lab} | {a.recommended} | {b.errors.rms_deg:.2f} → {f.errors.rms_deg:.2f} | "
                     f"{b.errors.max_deg:.2f} → {f.errors.max_deg:.2f} | {_bw(b.bandwidth)} → {_bw(f.bandwidth)} |"
                 )
+            elif not a.recommended:
+                out.append(f"| {lab} | none (gyro unit check failed) | n/a | n/a | n/a |")
             else:
                 out.append(f"| {lab} | {a.recommended} | n/a (no encoder) | n/a | n/a |")
         out.append("")
@@ -222,6 +229,13 @@ def render_markdown(analyses: Sequence, labels: Sequence[str], figures: Sequence
             out += _error_table(a)
         else:
             out.append("Unavailable: the log has no encoder to measure against.")
-        out += ["", f"### Recommendation: `{a.recommended}`", "", f"Because: {a.reason}.", ""]
+        if a.recommended:
+            out += ["", f"### Recommendation: `{a.recommended}`", "", f"Because: {a.reason}.", ""]
+        else:
+            out += ["", "### Recommendation: none", "", f"Because: {a.reason}.", ""]
         out += ["### Figures", "", *_figure_links(figs)]
+    if failed:
+        out += ["", "## Logs not reported", ""]
+        for lab in [x for x in (order or failed) if x in failed]:
+            out.append(f"- `{lab}`: {failed[lab]}")
     return "\n".join(out).rstrip() + "\n"

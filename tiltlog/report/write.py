@@ -14,7 +14,7 @@ from tiltlog.report.figures import plot_comparison, plot_delay, plot_errors, plo
 from tiltlog.report.markdown import metrics_dict, render_markdown
 
 __all__ = [
-    "write_report", "write_json", "write_figure", "render_png", "render_figures", "figure_makers", "EARLY_FIGURES",
+    "write_report", "report_members", "FIGURE_KEYS", "write_json", "write_figure", "render_png", "render_figures", "figure_makers", "EARLY_FIGURES",
     "slug",
 ]
 
@@ -46,6 +46,9 @@ def write_json(obj, path: str | os.PathLike) -> None:
     with atomic_write(path) as f:
         f.write(text + "\n")
 
+
+#: Every figure a report can hold, in the order ``report.md`` shows them.
+FIGURE_KEYS = ("delay", "gyro_drift", "bode", "comparison", "errors")
 
 #: Figures drawn from the identification and the "before" references alone (a partial analysis,
 #: see :func:`tiltlog.analysis.analyse`); the others need every method.
@@ -86,40 +89,103 @@ def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, by
     return out
 
 
+def _prefixes(labels: Sequence[str]) -> list[str]:
+    """The figure-name prefix of each log: none for a single log, else its slug (made unique) and ``_``."""
+    if len(labels) == 1:
+        return [""]
+    out, used = [], set()
+    for lab in labels:
+        base = slug(lab)
+        prefix, k = base, 2
+        while prefix in used:
+            prefix, k = f"{base}_{k}", k + 1
+        used.add(prefix)
+        out.append(prefix + "_")
+    return out
+
+
+def _written_before(out: Path) -> set[str]:
+    """The files an earlier ``tiltlog report`` wrote into ``out`` (from its ``metrics.json``).
+
+    Reports since the ``files`` key list them; for older ones the names are rebuilt from the logs
+    they list (``<prefix><figure>.png``). Only plain names of tiltlog's own kinds come back.
+    """
+    try:
+        old = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return set()
+    if not isinstance(old, dict):
+        return set()
+    names: set[str] = set()
+    if isinstance(old.get("files"), list):
+        names = {f for f in old["files"] if isinstance(f, str)}
+    elif isinstance(old.get("logs"), list):
+        labels = [e.get("log") for e in old["logs"] if isinstance(e, dict) and isinstance(e.get("log"), str)]
+        if labels:
+            names = {f"{p}{k}.png" for p in _prefixes(labels) for k in FIGURE_KEYS}
+    return {n for n in names if n == os.path.basename(n) and (n.endswith(".png") or n in ("report.md", "metrics.json"))}
+
+
+def report_members(out_dir: str | os.PathLike, labels: Sequence[str]) -> tuple[str, ...]:
+    """Every file name a report of ``labels`` into ``out_dir`` may write, replace or remove (as stale).
+
+    For the check that no input is among them (:func:`tiltlog.io.outputs.check_outputs`) before any work.
+    """
+    mine = {"report.md", "metrics.json", *(f"{k}.png" for k in FIGURE_KEYS)}  # a single log: no prefix
+    for lab in labels:  # several: slug_figure.png, or slug_2_figure.png for a repeated slug
+        for j in ["", *(f"_{j}" for j in range(2, len(labels) + 1))]:
+            mine |= {f"{slug(lab)}{j}_{k}.png" for k in FIGURE_KEYS}
+    return tuple(sorted(mine | _written_before(Path(out_dir))))
+
+
+def _remove_stale(out: Path, before: set[str], now: set[str]) -> None:
+    """Remove what an earlier report wrote and this one did not (only plain files; nothing else is touched)."""
+    for name in sorted(before - now):
+        p = out / name
+        if p.is_symlink() or p.is_file():
+            try:
+                p.unlink()
+            except FileNotFoundError:
+                pass
+
+
 def write_report(
     analyses: Sequence,
     labels: Sequence[str],
     out_dir: str | os.PathLike,
     progress: Callable[[str], None] | None = None,
     rendered: Sequence[Mapping[str, bytes]] | None = None,
+    failed: Mapping[str, str] | None = None,
+    order: Sequence[str] | None = None,
 ) -> dict:
     """Write the report of ``analyses`` (one per log, labelled by ``labels``) into ``out_dir``.
 
     Returns the ``metrics.json`` object. Figures are named ``<log>_<figure>.png`` (no prefix for a
     single log) and linked relatively from ``report.md``. ``rendered`` (one mapping per analysis,
     figure key -> PNG bytes, see :func:`render_figures`) holds figures already drawn elsewhere;
-    the others are drawn here. Every file is written atomically, ``report.md`` last.
+    the others are drawn here. ``failed`` (label -> one-line error) are the logs that could not be
+    reported: they get their error in ``report.md`` and in ``metrics.json``'s ``failed`` list
+    (``order``: every label in command-line order, for the summary). Every file is written
+    atomically, ``report.md`` last; then the files an earlier report wrote here and this one did not
+    (listed in the old ``metrics.json``) are removed -- nothing else in the directory is touched.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    before = _written_before(out)
+    failed = dict(failed or {})
     figures = []
-    used: set[str] = set()
     rendered = list(rendered) if rendered is not None else [{} for _ in analyses]
-    for a, lab, pngs in zip(analyses, labels, rendered):
-        if len(analyses) == 1:
-            prefix = ""
-        else:
-            base = slug(lab)
-            prefix, k = base, 2
-            while prefix in used:
-                prefix, k = f"{base}_{k}", k + 1
-            used.add(prefix)
-            prefix += "_"
+    for a, lab, pngs, prefix in zip(analyses, labels, rendered, _prefixes(labels)):
         if progress:
             progress(f"drawing figures for {lab}")
         figures.append(_figures_for(a, out, prefix, pngs))
     metrics = metrics_dict(analyses, labels)
+    if failed:
+        metrics["failed"] = [{"log": lab, "error": msg} for lab, msg in failed.items()]
+    written = sorted({name for figs in figures for name in figs.values()} | {"metrics.json", "report.md"})
+    metrics["files"] = written
     write_json(metrics, out / "metrics.json")
     with atomic_write(out / "report.md") as f:
-        f.write(render_markdown(analyses, labels, figures))
+        f.write(render_markdown(analyses, labels, figures, failed=failed, order=order))
+    _remove_stale(out, before, set(written))
     return metrics

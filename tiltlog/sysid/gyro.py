@@ -61,6 +61,19 @@ class GyroCheck:
     warnings: tuple[str, ...] = ()
     bias_source: str = "none"
 
+    @property
+    def unit_problems(self) -> tuple[str, ...]:
+        """The sign / unit / scale warnings: while any holds, no fused result can be trusted."""
+        reference = "encoder" if self.bias_source == "encoder" else "tilt"
+        out = []
+        if not self.sign_ok:
+            out.append(f"gyro is anti-correlated with d({reference})/dt: its sign looks flipped; "
+                       f"read it with --unit gyro=-deg/s (or -rad/s)")
+        w = unit_warning(self.unit_ratio, self.sign_ok, reference)
+        if w:
+            out.append(w)
+        return tuple(out)
+
 
 def find_rest(prep: Prepared) -> np.ndarray:
     """Rest blocks (1 s) of a decimated log: encoder (or tilt) still and gyro quiet.

@@ -1,0 +1,290 @@
+"""The new-user trial: malformed and awkward inputs through the whole CLI.
+
+Every case asserts: no traceback, no exit 3 (``internal error``), every input byte-for-byte
+unchanged, no partial output (a failed command leaves no output file, no temp file), and the
+exit status and message it should give. ``python tests/test_cli_trial.py`` prints the table of
+what each case gave (the one in the report of issue 11).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from tiltlog.cli import cli
+
+SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
+
+
+@dataclass(frozen=True)
+class Case:
+    """One trial: ``setup(dir)`` makes the inputs and returns the arguments."""
+
+    name: str
+    setup: Callable[[Path], list]
+    exit_codes: tuple[int, ...] = (2,)
+    message: str = ""  # a piece of the stderr expected (case-insensitive)
+    outputs: tuple[str, ...] = ()  # relative paths that must not appear when the command fails
+    partial_ok: bool = False  # a batch whose good logs are reported although it fails
+    extra: Callable[[Path, object], None] | None = field(default=None)
+
+
+def _base(d: Path) -> Path:
+    """A 35 s simulated swing (just long enough to identify) beside the case's other files."""
+    src = _BASE_LOG[0]
+    dst = d / "run.csv"
+    shutil.copy(src, dst)
+    return dst
+
+
+_BASE_LOG: list[Path] = []
+
+
+def _csv(d: Path, name: str, frame: pd.DataFrame) -> Path:
+    p = d / name
+    frame.to_csv(p, index=False)
+    return p
+
+
+def _swing_frame(n: int = 3500, rate: float = 100.0) -> pd.DataFrame:
+    t = np.arange(n) / rate
+    th = 20 * np.sin(2 * np.pi * 0.4 * t)
+    rng = np.random.default_rng(7)
+    return pd.DataFrame({"time_s": t, "tilt_deg": np.roll(th, 30) + rng.normal(0, 0.1, n),
+                         "gyro_dps": 20 * 2 * np.pi * 0.4 * np.cos(2 * np.pi * 0.4 * t), "encoder_deg": th})
+
+
+def _text(d, name, content, binary=False):
+    p = d / name
+    (p.write_bytes if binary else p.write_text)(content)
+    return p
+
+
+def _readonly_dir(d: Path) -> Path:
+    ro = d / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o555)
+    return ro
+
+
+def _truncated_mcap(d: Path) -> Path:
+    data = (SAMPLES / "swing.mcap").read_bytes()
+    return _text(d, "cut.mcap", data[: len(data) // 3], binary=True)
+
+
+def _nan_gyro(d):
+    f = _swing_frame()
+    f["gyro_dps"] = np.nan
+    return _csv(d, "nan.csv", f)
+
+
+def _inf_tilt(d):
+    f = _swing_frame()
+    f.loc[100:120, "tilt_deg"] = np.inf
+    return _csv(d, "inf.csv", f)
+
+
+def _dup_times(d):
+    f = _swing_frame()
+    f.loc[200:260, "time_s"] = f.loc[200, "time_s"]
+    return _csv(d, "dup.csv", f)
+
+
+def _backward(d):
+    f = _swing_frame()
+    f["time_s"] = f["time_s"].to_numpy()[::-1]
+    return _csv(d, "back.csv", f)
+
+
+def _constant_gyro(d):
+    f = _swing_frame()
+    f["gyro_dps"] = 0.0
+    return _csv(d, "zero_gyro.csv", f)
+
+
+def _expected_file(d):
+    log = _base(d)
+    exp = d / "expected.json"
+    exp.write_text(json.dumps({"logs": {"run.csv": {"skip_s": 2.0, "params": None,
+                                                    "methods": {"tilt": {"rms_deg": 1.0, "max_deg": 2.0}}}}}))
+    return log, exp
+
+
+def _links(d, kind):
+    log = _base(d)
+    link = d / "link.csv"
+    (os.symlink if kind == "sym" else os.link)(log, link)
+    return ["fuse", log, "--method", "cf", "--delay", "30", "-o", link]
+
+
+CASES = [
+    Case("empty file", lambda d: ["info", _text(d, "empty.csv", "")], message="empty"),
+    Case("header-only CSV", lambda d: ["fuse", _text(d, "h.csv", "time_s,tilt_deg,gyro_dps\n"), "-o", d / "e.csv"],
+         message="header", outputs=("e.csv",)),
+    Case("binary junk .csv", lambda d: ["info", _text(d, "junk.csv", bytes(range(256)) * 40, binary=True)]),
+    Case("binary junk .mcap", lambda d: ["identify", _text(d, "junk.mcap", b"\x00\xffjunk" * 500, binary=True)],
+         message="mcap"),
+    Case("all-NaN gyro column", lambda d: ["fuse", _nan_gyro(d), "--method", "cf", "-o", d / "e.csv"],
+         message="gyro", outputs=("e.csv",)),
+    Case("inf in the tilt column", lambda d: ["info", _inf_tilt(d)], exit_codes=(0, 2)),
+    Case("duplicate timestamps", lambda d: ["info", _dup_times(d)], exit_codes=(0, 2)),
+    Case("time runs backwards", lambda d: ["info", _backward(d)], message="back"),
+    Case("all-zero gyro", lambda d: ["identify", _constant_gyro(d)], exit_codes=(0, 2)),
+    Case("--rate 0", lambda d: ["fuse", _base(d), "--rate", "0"], message="--rate"),
+    Case("--rate -5", lambda d: ["info", _base(d), "--rate", "-5"], message="--rate"),
+    Case("--rate nan", lambda d: ["info", _base(d), "--rate", "nan"], message="--rate"),
+    Case("--rate 1e9", lambda d: ["info", _base(d), "--rate", "1e9"], message="--rate"),
+    Case("--delay 100000 (longer than the log)", lambda d: ["fuse", _base(d), "--method", "cf", "--delay", "100000",
+                                                           "-o", d / "e.csv"], message="--delay", outputs=("e.csv",)),
+    Case("--delay -3", lambda d: ["fuse", _base(d), "--method", "cf", "--delay", "-3"], message="--delay"),
+    Case("--delay abc", lambda d: ["fuse", _base(d), "--method", "cf", "--delay", "abc"], message="--delay"),
+    Case("--skip longer than the log", lambda d: ["fuse", _base(d), "--method", "tilt", "--skip", "1e6"],
+         message="--skip"),
+    Case("--skip -1", lambda d: ["report", _base(d), "--skip", "-1", "-o", d / "rep"], message="--skip",
+         outputs=("rep",)),
+    Case("--beta 0", lambda d: ["fuse", _base(d), "--method", "cf", "--beta", "0"], message="--beta"),
+    Case("--A2 nan", lambda d: ["fuse", _base(d), "--method", "mkf", "--A2", "nan"], message="--A2"),
+    Case("fuse -o the input", lambda d: ["fuse", _base(d), "--method", "cf", "-o", d / "run.csv"], message="input"),
+    Case("fuse -o a symlink to the input", lambda d: _links(d, "sym"), message="input"),
+    Case("fuse -o a hard link to the input", lambda d: _links(d, "hard"), message="input"),
+    Case("fuse -o sub/../input", lambda d: (d.joinpath("sub").mkdir(), ["fuse", _base(d), "--method", "cf", "-o",
+                                                                         f"{d}/sub/../run.csv"])[1], message="input"),
+    Case("identify -o the input", lambda d: ["identify", _base(d), "-o", d / "run.csv"], message="input"),
+    Case("identify -o and --plot one file", lambda d: ["identify", _base(d), "-o", d / "x.png", "--plot", d / "x.png"],
+         message="same file", outputs=("x.png",)),
+    Case("tune --params p -o p", lambda d: (_text(d, "p.toml", "recommended = \"cf\"\n"),
+                                           ["tune", _base(d), "--params", d / "p.toml", "-o", d / "p.toml"])[1],
+         message="input"),
+    Case("report -o a file", lambda d: ["report", _base(d), "-o", _text(d, "taken", "mine\n")], message="is a file"),
+    Case("report -o DIR holding an input named like a figure", lambda d: (
+        d.joinpath("rep").mkdir(), shutil.copy(_base(d), d / "rep" / "delay.png"),
+        ["report", d / "rep" / "delay.png", "-o", d / "rep"])[2], message="input"),
+    Case("fuse -o into a missing directory", lambda d: ["fuse", _base(d), "--method", "cf", "-o", d / "no" / "e.csv"],
+         message="does not exist"),
+    Case("fuse -o under a regular file", lambda d: ["fuse", _base(d), "--method", "tilt", "-o", d / "run.csv" / "e.csv"],
+         message="not a directory"),
+    Case("report -o under a regular file", lambda d: ["report", _base(d), "-o", d / "run.csv" / "rep"],
+         message="not a directory"),
+    Case("simulate -o into a missing directory", lambda d: ["simulate", "swing", "-o", d / "no" / "s.csv"],
+         message="does not exist"),
+    Case("fuse -o an unwritable directory", lambda d: ["fuse", _base(d), "--method", "tilt", "-o",
+                                                      _readonly_dir(d) / "e.csv"],
+         exit_codes=(0,) if os.geteuid() == 0 else (2,), message="" if os.geteuid() == 0 else "cannot write"),
+    Case("truncated MCAP", lambda d: ["info", _truncated_mcap(d), "--json"], exit_codes=(0, 2), message="truncated"),
+    Case("wrong topic", lambda d: ["info", SAMPLES / "swing.mcap", "--map", "gyro=/nope.angular_velocity.y"],
+         message="/nope"),
+    Case("--time-source on a CSV", lambda d: ["info", _base(d), "--time-source", "header"], message="--time-source"),
+    Case("unknown --map channel", lambda d: ["info", _base(d), "--map", "foo=bar"], message="foo"),
+    Case("unknown --unit", lambda d: ["info", _base(d), "--unit", "gyro=furlongs"], message="furlongs"),
+    Case("a directory as LOG", lambda d: ["info", d]),
+    Case("a missing LOG", lambda d: ["fuse", d / "nothere.csv", "--method", "cf"], message="nothere.csv"),
+    Case("three rows only", lambda d: ["identify", _csv(d, "short.csv", _swing_frame(3))], message="short"),
+    Case("check --update --expected = the log", lambda d: ["check", _base(d), "--expected", d / "run.csv", "--update"]),
+    Case("check: expected file not JSON", lambda d: ["check", "--expected", _text(d, "e.json", "{oops")],
+         message="json"),
+    Case("check: --map without LOG", lambda d: ["check", "--expected", _expected_file(d)[1], "--map", "gyro=gyro_dps"],
+         message="LOG"),
+    Case("report: one bad log of two", lambda d: ["report", _base(d), _text(d, "h.csv", "time_s,tilt_deg,gyro_dps\n"),
+                                                  "-o", d / "rep"],
+         message="could not be reported", partial_ok=True,
+         extra=lambda d, res: _assert_batch(d)),
+]
+
+
+def _assert_batch(d: Path) -> None:
+    md = (d / "rep" / "report.md").read_text()
+    assert f"## {d / 'run.csv'}" in md and "Logs not reported" in md and "h.csv" in md and "header" in md
+    metrics = json.loads((d / "rep" / "metrics.json").read_text())
+    assert [e["log"] for e in metrics["failed"]] == [str(d / "h.csv")]
+
+
+def _snapshot(d: Path) -> dict[str, str]:
+    out = {}
+    for p in sorted(d.rglob("*")):
+        if p.is_file() and not p.is_symlink():
+            out[str(p.relative_to(d))] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+@pytest.fixture(scope="module")
+def base_log(tmp_path_factory):
+    d = tmp_path_factory.mktemp("base")
+    res = CliRunner().invoke(cli, ["simulate", "swing", "--duration-s", "35", "--seed", "11", "-o",
+                                   str(d / "run.csv")], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    _BASE_LOG[:] = [d / "run.csv"]
+    return d / "run.csv"
+
+
+def run_case(case: Case, d: Path):
+    args = [str(a) for a in case.setup(d)]
+    before = _snapshot(d)
+    os.environ.pop("TILTLOG_DEBUG", None)
+    res = CliRunner().invoke(cli, args, catch_exceptions=True)
+    after = _snapshot(d)
+    return args, before, after, res
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_trial(case, base_log, tmp_path):
+    d = tmp_path / "case"
+    d.mkdir()
+    try:
+        args, before, after, res = run_case(case, d)
+        err = res.stderr
+        assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
+        assert "Traceback" not in res.output + err and "internal error" not in err
+        assert res.exit_code in case.exit_codes, (res.exit_code, err)
+        assert case.message.lower() in err.lower(), err
+        for name, digest in before.items():  # every input as it was
+            assert after.get(name) == digest, f"{name} changed"
+        assert not [n for n in after if n.endswith(".tmp") or ".tiltlog-probe" in n]
+        if res.exit_code != 0 and not case.partial_ok:
+            assert set(after) == set(before), f"partial output: {set(after) - set(before)}"
+            for out in case.outputs:
+                assert not (d / out).exists()
+            lines = [ln for ln in err.splitlines() if ln.startswith("tiltlog: error:")]
+            assert len(lines) == 1, err  # one error line
+            assert "np.float" not in err and "np.int" not in err
+        if case.extra is not None:
+            case.extra(d, res)
+    finally:
+        ro = d / "ro"
+        if ro.exists():
+            os.chmod(ro, 0o755)
+
+
+def main() -> None:  # pragma: no cover - prints the report's table
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        base.mkdir()
+        CliRunner().invoke(cli, ["simulate", "swing", "--duration-s", "35", "--seed", "11", "-o", str(base / "run.csv")])
+        _BASE_LOG[:] = [base / "run.csv"]
+        print("| # | input | command | exit | what it said |")
+        print("|---|---|---|---|---|")
+        for i, case in enumerate(CASES, 1):
+            d = Path(tmp) / f"c{i}"
+            d.mkdir()
+            args, _, _, res = run_case(case, d)
+            if (d / "ro").exists():
+                os.chmod(d / "ro", 0o755)
+            lines = [ln for ln in res.stderr.splitlines() if "error" in ln or "warning" in ln] or [res.stdout.splitlines()[0] if res.stdout else ""]
+            said = lines[0].replace(str(d) + "/", "").replace(str(SAMPLES) + "/", "").replace("|", "\\|")
+            print(f"| {i} | {case.name} | `{args[0]}` | {res.exit_code} | {said[:160]} |")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -405,6 +405,12 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     from tiltlog.analysis import fuse_log
 
     delay = _delay_option(delay)
+    if method is not None:
+        from tiltlog.filters import METHODS
+
+        if method not in METHODS:
+            raise click.BadParameter(f"unknown method {method!r}; choose from {', '.join(METHODS)}",
+                                     param_hint="--method")
     _outputs([log_path, params_path], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)
@@ -438,7 +444,7 @@ def _methods_option(text: str | None):
     names = [m.strip() for m in text.split(",") if m.strip()]
     bad = [m for m in names if m not in METHODS]
     if bad or not names:
-        raise click.BadParameter(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}")
+        raise click.BadParameter(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}", param_hint="--methods")
     # tilt and gyro are the "before" references every table and figure needs.
     return tuple(dict.fromkeys(["tilt", "gyro", *names]))
 
@@ -535,6 +541,11 @@ def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_js
     from tiltlog.tune import SEARCH_SPACE, tune as run_tune
 
     names = tuple(SEARCH_SPACE) if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
+    from tiltlog.filters import METHODS
+
+    if not names or not set(names) <= set(METHODS):
+        raise click.BadParameter(f"methods are {', '.join(METHODS)}; got {', '.join(names) or 'none'}",
+                                 param_hint="--methods")
     _outputs([log_path, params_path, *validate_paths], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)

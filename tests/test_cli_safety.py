@@ -17,7 +17,8 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from tiltlog.cli import clean_message, cli, name_once
+from tiltlog.cli import cli
+from tiltlog.messages import clean_message, name_once
 from tiltlog.io.outputs import Output, OutputError, check_outputs, same_file
 from tiltlog.report.check import compare, read_expected
 

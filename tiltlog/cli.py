@@ -10,13 +10,14 @@ from __future__ import annotations
 import functools
 import json
 import os
-import re
 import sys
 import traceback
 
 import click
 
+from tiltlog.cli_options import MAX_RATE_HZ, NONNEGATIVE, POSITIVE, POSITIVE_OR_INF, Number, check_against_log
 from tiltlog.errors import TiltlogError
+from tiltlog.messages import clean_message, name_once
 
 __all__ = ["main", "cli"]
 
@@ -73,24 +74,6 @@ class _State:
 
 
 _STATE = _State()
-_NP_REPR = re.compile(r"np\.(?:float|int|uint|complex)\d*\(([^()]*)\)|np\.(True|False)_")
-
-
-def clean_message(text: str) -> str:
-    """A message without library reprs (``np.float64(29.99)`` -> ``29.99``) or line breaks."""
-    text = _NP_REPR.sub(lambda m: m.group(1) if m.group(1) is not None else m.group(2), text)
-    return " ".join(text.split())
-
-
-def name_once(path: str | None, message: str) -> str:
-    """``path: message``, unless the message names the file already (then once, as it is)."""
-    message = clean_message(message)
-    if not path:
-        return message
-    base = os.path.basename(path)
-    if path in message or (base and message.startswith(base + ":")):
-        return message
-    return f"{path}: {message}"
 
 
 def _error_text(message: str) -> str:
@@ -104,56 +87,6 @@ def warn(message: str) -> None:
         return
     _STATE.printed.add(text)
     click.echo(f"tiltlog: warning: {text}", err=True)
-
-
-class Number(click.ParamType):
-    """A float option with a range: NaN is refused, inf only where it means something.
-
-    Parameters
-    ----------
-    low : float
-        Lower bound.
-    open_low : bool
-        ``value > low`` (else ``>=``).
-    allow_inf : bool
-        Accept ``inf`` (e.g. ``--A2 inf``, ``--gyro-range inf``).
-    high : float
-        Upper bound (inclusive).
-    """
-
-    name = "number"
-
-    def __init__(self, low: float = 0.0, open_low: bool = True, allow_inf: bool = False,
-                 high: float = float("inf")) -> None:
-        self.low, self.open_low, self.allow_inf, self.high = low, open_low, allow_inf, high
-
-    def convert(self, value, param, ctx):
-        import math
-
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            x = float(value)
-        else:
-            try:
-                x = float(str(value).strip())
-            except ValueError:
-                self.fail(f"{value!r} is not a number", param, ctx)
-        if math.isnan(x):
-            self.fail("must be a number, not nan", param, ctx)
-        if math.isinf(x) and not (self.allow_inf and x > 0):
-            self.fail(f"must be finite, not {value}", param, ctx)
-        if (x <= self.low) if self.open_low else (x < self.low):
-            self.fail(f"must be {'>' if self.open_low else '>='} {self.low:g}, not {value}", param, ctx)
-        if x > self.high:
-            self.fail(f"must be <= {self.high:g}, not {value}", param, ctx)
-        return x
-
-
-#: The highest ``--rate``: far above any tilt rig, low enough that a grid cannot exhaust memory
-#: on an hour-long log by accident.
-MAX_RATE_HZ = 100_000.0
-POSITIVE = Number(0.0, open_low=True)
-NONNEGATIVE = Number(0.0, open_low=False)
-POSITIVE_OR_INF = Number(0.0, open_low=True, allow_inf=True)
 
 
 def channel_options(func):
@@ -230,18 +163,6 @@ def _out(path, option="-o", **kw):
     from tiltlog.io.outputs import Output
 
     return None if path is None else Output(str(path), option, **kw)
-
-
-def _check_against_log(log, log_path: str, *, delay=None, skip_s=None, gyro_lag_s=None) -> None:
-    """Options that only make sense within the log's length (checked after reading, before any work)."""
-    dur = log.duration_s
-    if isinstance(delay, int) and delay >= log.n_samples:
-        raise TiltlogError(f"{log_path}: --delay {delay} samples is longer than the log "
-                           f"({log.n_samples} samples, {dur:.3g} s at {log.sample_rate_hz:g} Hz)")
-    if skip_s is not None and skip_s >= dur:
-        raise TiltlogError(f"{log_path}: --skip {skip_s:g} s leaves no samples to evaluate (the log lasts {dur:.3g} s)")
-    if gyro_lag_s is not None and gyro_lag_s >= dur:
-        raise TiltlogError(f"{log_path}: --gyro-lag {gyro_lag_s:g} s is longer than the log ({dur:.3g} s)")
 
 
 def _print_json(obj) -> None:
@@ -414,7 +335,7 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     _outputs([log_path, params_path], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)
-    _check_against_log(log, log_path, delay=delay, skip_s=skip_s, gyro_lag_s=gyro_lag_s)
+    check_against_log(log, log_path, delay=delay, skip_s=skip_s, gyro_lag_s=gyro_lag_s)
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
                  "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
                  "gyro_range_dps": gyro_range_dps, "delay_samples": None if delay == "auto" else delay}
@@ -549,7 +470,7 @@ def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_js
     _outputs([log_path, params_path, *validate_paths], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)
-    _check_against_log(log, log_path, skip_s=skip_s)
+    check_against_log(log, log_path, skip_s=skip_s)
     if log.encoder_deg is None:
         raise TiltlogError(f"{log_path}: tuning needs an encoder in the log to measure errors against")
     validate = [load(p) for p in validate_paths]

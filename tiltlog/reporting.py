@@ -23,6 +23,7 @@ from __future__ import annotations
 import os
 from typing import TYPE_CHECKING, Callable, Sequence
 
+from tiltlog.messages import name_once as _name_once, without_name as _without_name
 from tiltlog.parallel import ForkedCall
 
 if TYPE_CHECKING:  # not at run time: scipy and matplotlib must not be imported before the first fork
@@ -30,19 +31,6 @@ if TYPE_CHECKING:  # not at run time: scipy and matplotlib must not be imported 
     from tiltlog.paramset import ParamSet
 
 __all__ = ["LogPrefetch", "run_report"]
-
-
-def _name_once(path: str, message: str) -> str:
-    base = os.path.basename(path)
-    return message if (path in message or message.startswith(base + ":")) else f"{path}: {message}"
-
-
-def _without_name(path: str, message: str) -> str:
-    """The message without a leading ``path:`` (the report names the log already)."""
-    for name in (path, os.path.basename(path)):
-        if message.startswith(name + ": "):
-            return message[len(name) + 2:]
-    return message
 
 
 class LogPrefetch:

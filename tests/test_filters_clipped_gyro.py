@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from filters_reference import ref_repair_clipped
+from tiltlog.filters.reference_inputs import ref_repair_clipped
 from tiltlog.errors import ParamsError
 from tiltlog.filters import FilterParams, repair_clipped_gyro, run_method
 from tiltlog.filters.gyro_lag import CLIP_SLOPE_WINDOW_S

@@ -4,7 +4,7 @@ and the closed-form transient over a long periodic pattern against the literal t
 import numpy as np
 from numpy.testing import assert_allclose
 
-from filters_reference import ref_horizon, ref_mkf
+from tiltlog.filters.reference import ref_horizon, ref_mkf
 from filters_sim import simulate
 from tiltlog.filters import delayed_horizon, modified_kalman
 from tiltlog.filters._periodic import periodic_reference

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from filters_reference import ref_horizon, ref_kf, ref_model, ref_updates
+from filters_reference import ref_updates
+from tiltlog.filters.reference import ref_horizon, ref_kf, ref_model
 from filters_sim import simulate
 from tiltlog.filters import delayed_horizon, kalman, model_kalman
 from tiltlog.filters._engine import _period, kalman_updates

@@ -1,4 +1,4 @@
-"""Fast filters == their literal per-sample twins (tests/filters_reference.py), to 1e-9 deg."""
+"""Fast filters == their literal per-sample twins (tiltlog.filters.reference), to 1e-9 deg."""
 
 import math
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from filters_reference import (ref_augmented, ref_cf, ref_gyro, ref_horizon, ref_kf, ref_mkf, ref_model,
-                               ref_paper)
+from filters_reference import ref_augmented
+from tiltlog.filters.reference import ref_cf, ref_gyro, ref_horizon, ref_kf, ref_mkf, ref_model, ref_paper
 from filters_sim import simulate
 from tiltlog.filters import (complementary, delayed_horizon, gyro_integral, kalman, model_kalman,
                              modified_kalman, paper_scheme)

@@ -237,9 +237,12 @@ def _delay_option(value: str | None):
 @click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
+@click.option("--inputs", "with_inputs", is_flag=True,
+              help="With -o: also write the filter's exact inputs on the base-rate grid (gyro_dps, tilt_deg, tilt_new), "
+                   "to replay in a firmware test bench against `tiltlog export`.")
 def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps, delay,
          params_path,
-         out_path, skip_s, as_json, load) -> None:
+         out_path, skip_s, as_json, with_inputs, load) -> None:
     """Replay one fusion filter on LOG, causally, as it would have run live.
 
     \b
@@ -255,6 +258,8 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     from tiltlog.analysis import fuse_log
 
     delay = _delay_option(delay)
+    if with_inputs and not out_path:
+        raise click.UsageError("--inputs needs -o FILE")
     paramset = _read_paramset(params_path)
     log = load(log_path)
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
@@ -265,7 +270,8 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
         from tiltlog.io.writers import write_estimate
 
         est = result.result.estimate
-        write_estimate(out_path, est.t_s, est.theta_deg, est.bias_dps)
+        inputs = {"gyro_dps": log.gyro_dps, "tilt_deg": log.tilt_deg, "tilt_new": log.tilt_new} if with_inputs else None
+        write_estimate(out_path, est.t_s, est.theta_deg, est.bias_dps, inputs=inputs)
     summary = result.to_dict(log_path)
     if as_json:
         _print_json(summary)
@@ -383,6 +389,33 @@ def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_js
     else:
         click.echo(format_tuning(result, log_path, list(validate_paths)))
         click.echo(f"wrote {out_path}")
+
+
+# ---------------------------------------------------------------------------------------------- export
+@cli.command("export")
+@click.option("--params", "params_path", required=True, type=click.Path(dir_okay=False),
+              help="params.toml from identify / tune (its [identified] sample_rate_hz is baked in).")
+@click.option("--method", "method", default=None,
+              help="gyro, cf, kf, mkf, paper, horizon or model. Default: the params file's 'recommended', else paper.")
+@click.option("--float", "single", is_flag=True, help="Every type float (an MCU without a double FPU).")
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Directory for tiltlog_filter.h and tiltlog_filter.c.")
+def export(params_path, method, single, out_dir) -> None:
+    """The tuned filter as plain C99 for the microcontroller: tiltlog_filter.h / .c.
+
+    No heap, nothing of libc beyond <math.h>; the constants baked in, with where each came from.
+    Call tiltlog_filter_step once per base-rate sample; it equals `tiltlog fuse` on the same samples.
+    """
+    from tiltlog.export import export_filter, write_export
+
+    exported = export_filter(_read_paramset(params_path), method, single=single)
+    paths = write_export(exported, out_dir)
+    click.echo(f"exported {exported.method} ({exported.real}, {exported.sample_rate_hz:g} Hz): state "
+               f"{exported.state_bytes} bytes, about {exported.ops_per_step} floating-point operations per step")
+    for note in exported.ops_notes:
+        click.echo(f"  {note}")
+    for path in paths:
+        click.echo(f"wrote {path}")
 
 
 # ---------------------------------------------------------------------------------------------- simulate

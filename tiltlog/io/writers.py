@@ -176,21 +176,26 @@ def write_channels(path: str | os.PathLike, channels: Mapping[str, RawChannel], 
 
 
 def write_estimate(path: str | os.PathLike, t_s: np.ndarray, theta_deg: np.ndarray,
-                   bias_dps: np.ndarray | None = None) -> None:
+                   bias_dps: np.ndarray | None = None, inputs: Mapping[str, np.ndarray] | None = None) -> None:
     """Write a fused estimate, format by extension (atomically).
 
     ``.csv``: columns ``t,theta_deg[,bias_dps]`` (t in s). ``.mcap``: topic ``/estimate``,
-    JSON messages ``{"stamp": {...}, "theta_deg": ..., "bias_dps": ...}``.
+    JSON messages ``{"stamp": {...}, "theta_deg": ..., "bias_dps": ...}``. ``inputs`` (``fuse --inputs``)
+    adds columns / fields after those, e.g. ``gyro_dps, tilt_deg, tilt_new`` (boolean columns as 0/1).
+    Every number is written to round-trip exactly (shortest repr, at most 17 significant digits).
     """
     ext = Path(path).suffix.lower()
     t = np.asarray(t_s, dtype=np.float64)
     cols = {"theta_deg": np.asarray(theta_deg, dtype=np.float64)}
     if bias_dps is not None:
         cols["bias_dps"] = np.asarray(bias_dps, dtype=np.float64)
+    for k, v in (inputs or {}).items():
+        v = np.asarray(v)
+        cols[k] = v.astype(np.int64) if v.dtype == bool else v.astype(np.float64)
     if any(c.shape != t.shape for c in cols.values()):
-        raise ValueError("t_s, theta_deg and bias_dps must have the same shape")
+        raise ValueError("t_s, theta_deg, bias_dps and the inputs must have the same shape")
     if ext == ".csv":
-        body = [_fmt(t)] + [_fmt(c) for c in cols.values()]
+        body = [_fmt(t)] + [[str(x) for x in c.tolist()] if c.dtype == np.int64 else _fmt(c) for c in cols.values()]
         with atomic_write(path, "w") as f:
             f.write(",".join(["t", *cols]) + "\n")
             f.writelines(",".join(row) + "\n" for row in zip(*body))

@@ -1,0 +1,11 @@
+"""``tiltlog export``: the tuned filter as plain C99 for the microcontroller, equal to the replay.
+
+:mod:`~tiltlog.export.build` resolves the parameters and assembles the files;
+:mod:`~tiltlog.export.inputs` and :mod:`~tiltlog.export.core` hold the C of each stage, written
+from the per-sample references (:mod:`tiltlog.filters.reference`,
+:mod:`tiltlog.filters.reference_inputs`); :mod:`~tiltlog.export.cgen` the C text helpers.
+"""
+
+from tiltlog.export.build import EXPORTABLE, ExportedFilter, export_filter, write_export
+
+__all__ = ["EXPORTABLE", "ExportedFilter", "export_filter", "write_export"]

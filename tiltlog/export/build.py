@@ -1,0 +1,337 @@
+"""``tiltlog export``: a params file's tuned filter as plain C99, the same arithmetic as ``fuse``.
+
+:func:`export_filter` resolves the method's parameters as ``fuse`` would on a log of the params
+file's sample rate, picks the C blocks (input corrections, then the filter core) and assembles
+``tiltlog_filter.h`` and ``tiltlog_filter.c``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from tiltlog.errors import ParamsError
+from tiltlog.export import core, inputs
+from tiltlog.export.cgen import Block, Field, c_real, render, render_const, state_bytes, to_float
+from tiltlog.filters import METHODS, FilterParams, params_used
+from tiltlog.filters.kalman import angle_bias_model
+from tiltlog.filters.lagmodel import delay_in_samples, lag_state_model, window_length
+from tiltlog.paramset import ParamSet, resolve_params
+from tiltlog.sysid.model import SensorModel
+
+__all__ = ["ExportedFilter", "EXPORTABLE", "export_filter", "write_export"]
+
+#: Every method of ``fuse`` but the raw sensor.
+EXPORTABLE: tuple[str, ...] = tuple(m for m in METHODS if m != "tilt")
+
+
+@dataclass(frozen=True)
+class ExportedFilter:
+    """A generated filter: the two files' text and what they cost.
+
+    Attributes
+    ----------
+    method : str
+        The exported method.
+    header, source : str
+        ``tiltlog_filter.h`` and ``tiltlog_filter.c``.
+    real : str
+        ``"double"`` or ``"float"``.
+    state_bytes : int
+        ``sizeof(tiltlog_filter)`` (reals first, then 4-byte ints, padded).
+    ops_per_step : int
+        Floating-point operations per step (worst ordinary step; see ``ops_notes``).
+    ops_notes : tuple of str
+        Where they go, block by block.
+    sample_rate_hz : float
+        The rate the constants are baked for.
+    params : FilterParams
+        The resolved parameters.
+    sensor : SensorModel or None
+        The identified sensor (``model``).
+    """
+
+    method: str
+    header: str
+    source: str
+    real: str
+    state_bytes: int
+    ops_per_step: int
+    ops_notes: tuple[str, ...]
+    sample_rate_hz: float
+    params: FilterParams
+    sensor: SensorModel | None
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """What :func:`resolve_params` reads from a log: its rate (the params file's, here)."""
+
+    sample_rate_hz: float
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+
+def _rate(paramset: ParamSet, sample_rate_hz: float | None) -> float:
+    if sample_rate_hz is None and paramset.identified is not None:
+        sample_rate_hz = paramset.identified.figures.get("sample_rate_hz")
+    if not isinstance(sample_rate_hz, (int, float)) or not (math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise ParamsError(f"{paramset.source or 'params'}: no sample rate to bake in ([identified] sample_rate_hz); "
+                          "run `tiltlog identify LOG -o params.toml` first")
+    return float(sample_rate_hz)
+
+
+def _sources(method: str, paramset: ParamSet, rate_hz: float) -> dict[str, str]:
+    """Where each resolved parameter came from, in words."""
+    table = paramset.methods.get(method, {})
+    src = paramset.source or "params"
+    out = {}
+    for k in FilterParams.__dataclass_fields__:
+        if k in table:
+            out[k] = f"from {src} [{method}]"
+        elif k == "delay_samples" and paramset.identified is not None:
+            out[k] = f"[identified] group delay {paramset.identified.group_delay_s:.6g} s at {rate_hz:g} Hz"
+        elif k == "gyro_lag_s" and method == "model" and paramset.identified is not None:
+            out[k] = "from [identified] gyro_lag_s"
+        elif k == "gyro_range_dps" and method == "model" and paramset.identified is not None:
+            out[k] = "from [identified] gyro_saturation_dps"
+        else:
+            out[k] = f"default, tiltlog.filters.default_params at {rate_hz:g} Hz"
+    return out
+
+
+def _core_blocks(method: str, p: FilterParams, sensor: SensorModel | None, dt: float, src: dict) -> list[Block]:
+    kf_src = {"q_angle_deg2": f"q_angle_deg2, deg^2 per sample, {src['q_angle_deg2']}",
+              "q_bias_dps2": f"q_bias_dps2, (deg/s)^2 per sample, {src['q_bias_dps2']}",
+              "A1_deg2": f"A1_deg2, deg^2, {src['A1_deg2']}", "A2_deg2": f"A2_deg2, deg^2, {src['A2_deg2']}",
+              "R": f"tilt measurement variance: A1_deg2, {src['A1_deg2']}",
+              "P0": f"initial covariance: A1_deg2 on the angle, p0_bias_dps2 = {p.p0_bias_dps2!r} on the bias, "
+                    f"{src['p0_bias_dps2']}"}
+    F, Q, H = angle_bias_model(dt, p.q_angle_deg2, p.q_bias_dps2)
+    G = np.array([dt, 0.0])
+    P0 = np.diag([p.A1_deg2, p.p0_bias_dps2])
+    x0 = [1.0, 0.0]
+    N = p.delay_samples
+
+    def kf(nh, title, every=False, nh_src=None):
+        return core.horizon_block(F, G, Q, H, p.A1_deg2, P0, x0, nh, None, dt, title,
+                                  {**kf_src, "NH": nh_src or f"horizon delay, samples: delay_samples {src['delay_samples']}"},
+                                  every_sample=every)
+
+    if method == "gyro":
+        return [core.gyro_block()]
+    if method == "cf":
+        return [core.cf_block(p.beta_rad_s, dt, N, src["delay_samples"], final=True)]
+    if method == "kf":
+        return [kf(0, "standard Kalman filter, delay ignored (ref_kf)", nh_src="no horizon: the delay is ignored")]
+    if method == "horizon":
+        return [kf(N, "delayed-horizon Kalman filter + output predictor (ref_horizon)")]
+    if method in ("mkf", "paper"):
+        blocks = [core.cf_block(p.beta_rad_s, dt, N, src["delay_samples"], final=False)] if method == "paper" else []
+        if N == 0:
+            return blocks + [kf(0, "N = 0: the standard Kalman filter (ref_kf)", every=method == "paper",
+                                nh_src="N = 0")]
+        mk_src = {**kf_src, "N": f"delay N = update period, samples: delay_samples {src['delay_samples']}"}
+        return blocks + [core.mkf_block(F, Q, p.A1_deg2, p.A2_deg2, P0, N, mk_src)]
+    # model
+    Nd = delay_in_samples(sensor, dt)
+    nh_src = f"the sensor's pure delay {sensor.delay_s:.6g} s in samples ([identified.model] delay_s)"
+    title = f"Kalman filter with the identified {sensor.kind} lag and delay (ref_model)"
+    if sensor.kind in ("first_order", "second_order"):
+        Fl, Gl, Ql, Hl = lag_state_model(sensor, dt, p.q_angle_deg2, p.q_bias_dps2)
+        d = Fl.shape[0]
+        v = np.zeros(d)
+        v[0] = v[2] = 1.0
+        P0l = p.A1_deg2 * np.outer(v, v)
+        P0l[1, 1] = p.p0_bias_dps2
+        return [core.horizon_block(Fl, Gl, Ql, Hl, p.A1_deg2, P0l, v, Nd, None, dt, title,
+                                   {**kf_src, "P0": kf_src["P0"] + "; the lag states start on the angle", "NH": nh_src})]
+    L = window_length(sensor, dt) if sensor.kind == "moving_average" else 1
+    if L == 1:
+        return [core.horizon_block(F, G, Q, H, p.A1_deg2, P0, x0, Nd, None, dt, title, {**kf_src, "NH": nh_src})]
+    Hm = np.array([1.0, -dt * (L - 1) / 2.0])
+    R = p.A1_deg2 + p.q_angle_deg2 * (L - 1) * (2 * L - 1) / (6.0 * L)
+    return [core.horizon_block(F, G, Q, Hm, R, P0, x0, Nd + L - 1, L, dt, title,
+                               {**kf_src, "R": f"A1_deg2 + q_angle (L-1)(2L-1)/(6L): the gyro noise inside the window, "
+                                               f"{src['A1_deg2']}",
+                                "NH": f"horizon N + L - 1: {nh_src} plus the window"})]
+
+
+def export_filter(paramset: ParamSet, method: str | None = None, single: bool = False,
+                  sample_rate_hz: float | None = None, now: _dt.datetime | None = None) -> ExportedFilter:
+    """Generate the C filter for ``method`` of ``paramset``.
+
+    Parameters
+    ----------
+    paramset : ParamSet
+        The params file (``identify -o`` / ``tune -o``).
+    method : str or None
+        Any method but ``tilt``; default the file's ``recommended`` (else ``paper``, as ``fuse``).
+    single : bool
+        ``float`` instead of ``double`` everywhere.
+    sample_rate_hz : float or None
+        The base rate the firmware calls the filter at; default ``[identified] sample_rate_hz``.
+    now : datetime or None
+        The export date written in the header (default: now, UTC).
+
+    Raises
+    ------
+    ParamsError
+        ``tilt``, an unknown method, ``model`` without ``[identified]``, no sample rate.
+    """
+    if method is None:
+        method = paramset.recommended or "paper"
+    if method not in EXPORTABLE:
+        raise ParamsError(f"cannot export {method!r}; choose from {', '.join(EXPORTABLE)}"
+                          + (" (tilt is the raw sensor: nothing to run)" if method == "tilt" else ""))
+    identified = paramset.identified
+    if method == "model" and identified is None:
+        raise ParamsError("method 'model' needs the [identified] table (run `tiltlog identify LOG -o params.toml`)")
+    rate = _rate(paramset, sample_rate_hz)
+    dt = 1.0 / rate
+    p = resolve_params(method, _Grid(rate), identified, paramset)
+    sensor = identified.sensor if method == "model" else None
+    src = _sources(method, paramset, rate)
+    blocks = [b for b in (inputs.clip_block(p.gyro_range_dps, dt, src["gyro_range_dps"], single),
+                          inputs.gyro_lag_block(p.gyro_lag_s, dt, src["gyro_lag_s"])) if b is not None]
+    if method == "model":
+        b = inputs.dynamic_acceleration_block(sensor, dt)
+        blocks += [b] if b is not None else []
+    blocks += _core_blocks(method, p, sensor, dt, src)
+    real = "float" if single else "double"
+    fields = [f for b in blocks for f in b.fields if f.kind == "real"] + [f for b in blocks for f in b.fields if f.kind == "int"]
+    fields.append(Field("int", "started", (), 1, "0 until the first sample"))
+    nbytes = state_bytes(fields, 4 if single else 8)
+    ops = sum(b.ops for b in blocks) + 2
+    notes = tuple(b.ops_note or f"{b.name} ~{b.ops}" for b in blocks)
+    header = _header(method, p, sensor, paramset, rate, real, blocks, fields, nbytes, ops, notes, src, now)
+    source = _source(blocks, fields)
+    if single:
+        header, source = to_float(header), to_float(source)
+    header, source = render(header, real), render(source, real)
+    return ExportedFilter(method, header, source, real, nbytes, ops, notes, rate, p, sensor)
+
+
+def _comment_lines(method, p, sensor, paramset, rate, real, nbytes, ops, notes, src, now) -> list[str]:
+    now = now or _dt.datetime.now(_dt.timezone.utc)
+    path = paramset.source or "(no file)"
+    try:
+        mtime = _dt.datetime.fromtimestamp(os.path.getmtime(path), _dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    except OSError:
+        mtime = "unknown"
+    figures = paramset.identified.figures if paramset.identified is not None else {}
+    log = figures.get("log") or figures.get("log_path") or "not recorded in the params file"
+    used = params_used(method)
+    lines = [f"tiltlog export: method '{method}' ({real}), generated {now.strftime('%Y-%m-%d %H:%M UTC')}",
+             f"params file: {path} (written {mtime}); log: {log}",
+             f"sample rate: {rate:g} Hz (Ts = {c_real(1.0 / rate)} s) -- call tiltlog_filter_step once per sample at this rate",
+             f"state: {nbytes} bytes (sizeof(tiltlog_filter)); about {ops} floating-point operations per step",
+             *[f"  {n}" for n in notes], "parameters:"]
+    for k in used:
+        v = getattr(p, k)
+        lines.append(f"  {k} = {v!r}  ({src[k]})")
+    if sensor is not None:
+        lines.append(f"  sensor = {sensor.to_dict()}  (from [identified.model])")
+    lines += ["Equal to `tiltlog fuse LOG --method " + method + " --params " + os.path.basename(path) + "` on the",
+              "same samples (the tests check 1e-9 deg in double; see the README for float)."]
+    return lines
+
+
+def _header(method, p, sensor, paramset, rate, real, blocks, fields, nbytes, ops, notes, src, now) -> str:
+    com = "\n".join((" * " + ln).rstrip() for ln in _comment_lines(method, p, sensor, paramset, rate, real, nbytes, ops,
+                                                                   notes, src, now))
+    defines = [("TL_SAMPLE_RATE_HZ", c_real(rate), "the base rate the constants are baked for, Hz"),
+               ("TL_DT_S", c_real(1.0 / rate), "sample period, s")]
+    defines += [(n, str(v), c) for b in blocks for (n, v, c) in b.defines]
+    dtext = "\n".join(f"#define {n} {v}  /* {c} */" for n, v, c in defines)
+    ftext = "\n".join(f"    {'$T' if fl.kind == 'real' else 'int'} {fl.name}{''.join(f'[{d}]' for d in fl.dims)};"
+                      + (f"  /* {fl.comment} */" if fl.comment else "") for fl in fields)
+    return f"""/* tiltlog_filter.h -- generated by `tiltlog export`; do not edit (re-export instead).
+{com}
+ */
+#ifndef TILTLOG_FILTER_H
+#define TILTLOG_FILTER_H
+
+#define TILTLOG_METHOD "{method}"
+{dtext}
+
+/* The whole filter state: allocate it anywhere (stack, static), no heap. */
+typedef struct tiltlog_filter {{
+{ftext}
+}} tiltlog_filter;
+
+/* Reset to the start of a run (the first step then takes its initial angle from the tilt). */
+void tiltlog_filter_init(tiltlog_filter *f);
+
+/* One base-rate sample: gyro in deg/s, tilt in deg, tilt_new = 1 when the tilt sample is fresh.
+ * Returns the angle estimate for this sample, deg. */
+$T tiltlog_filter_step(tiltlog_filter *f, $T gyro_dps, $T tilt_deg, int tilt_new);
+
+#endif /* TILTLOG_FILTER_H */
+"""
+
+
+def _zero(fl) -> str:
+    if not fl.dims:
+        return f"    f->{fl.name} = 0;\n"
+    idx = "ijk"[: len(fl.dims)]
+    loops = "".join(f"for ({v} = 0; {v} < {d}; ++{v}) " for v, d in zip(idx, fl.dims))
+    return f"    {loops}f->{fl.name}{''.join(f'[{v}]' for v in idx)} = 0;\n"
+
+
+def _source(blocks, fields) -> str:
+    need_math = any(b.math for b in blocks)
+    consts = "\n".join(render_const(c) for b in blocks for c in b.consts)
+    helpers = "".join(b.helpers for b in blocks)
+    zero = "".join(_zero(fl) for fl in fields)
+    init = "".join(b.init for b in blocks)
+    inc = "#include <math.h>\n" if need_math else ""
+    return f"""/* tiltlog_filter.c -- generated by `tiltlog export`; see tiltlog_filter.h for where every constant came from. */
+{inc}#include "tiltlog_filter.h"
+
+{consts}
+{helpers}
+void tiltlog_filter_init(tiltlog_filter *f)
+{{
+    int i, j;
+    (void)i; (void)j;
+{zero}{init}}}
+
+$T tiltlog_filter_step(tiltlog_filter *f, $T gyro_dps, $T tilt_deg, int tilt_new)
+{{
+    int first = !f->started;
+    $T rate = gyro_dps, corr = 0.0, u, y = tilt_deg, out = 0.0;
+    (void)tilt_new;
+{_inputs_then_core(blocks)}
+    f->started = 1;
+    return out;
+}}
+"""
+
+
+def _inputs_then_core(blocks) -> str:
+    pre = [b for b in blocks if b.name in ("clip", "gyro_lag")]
+    post = [b for b in blocks if b.name not in ("clip", "gyro_lag")]
+    return "".join(b.step for b in pre) + "    u = rate + corr;\n" + "".join(b.step for b in post)
+
+
+def write_export(exported: ExportedFilter, out_dir: str | os.PathLike) -> tuple[Path, Path]:
+    """Write ``tiltlog_filter.h`` and ``tiltlog_filter.c`` into ``out_dir`` (created), atomically."""
+    from tiltlog.io.atomic import atomic_write
+
+    d = Path(out_dir)
+    if d.exists() and not d.is_dir():
+        raise ParamsError(f"{d}: not a directory")
+    d.mkdir(parents=True, exist_ok=True)
+    paths = (d / "tiltlog_filter.h", d / "tiltlog_filter.c")
+    for path, text in zip(paths, (exported.header, exported.source)):
+        with atomic_write(path, "w") as f:
+            f.write(text)
+    return paths

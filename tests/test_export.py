@@ -27,7 +27,9 @@ from tiltlog.sysid.model import SensorModel
 
 ROOT = Path(__file__).resolve().parents[1]
 REPLAY = ROOT / "tests" / "c" / "replay.c"
-CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
+          # beyond the flags: what a firmware build on a single-precision FPU would turn on
+          "-Wshadow", "-Wdouble-promotion", "-Wconversion", "-Wno-sign-conversion"]
 COMPILERS = [c for c in ("cc", "clang") if shutil.which(c)]
 DOUBLE_TOL_DEG = 1e-9
 #: Float export vs the double replay, measured (README "Put it on the microcontroller").

@@ -114,7 +114,7 @@ def horizon_block(F, G, Q, H, R, P0, x0_mask, NH: int, ma_L: int | None, dt_s: f
                 j = f->hz_head - TL_NH;               /* u_s: NH samples back */
                 if (j < 0) j += TL_UBUF;
                 for (i = 0; i <= TL_MA_L - 2; ++i) {
-                    wsum += (TL_MA_L - 1 - i) * f->hz_u[j];
+                    wsum += ($T)(TL_MA_L - 1 - i) * f->hz_u[j];
                     if (++j == TL_UBUF) j = 0;
                 }
                 ym = y - TL_MA_SCALE * wsum;

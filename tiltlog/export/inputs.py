@@ -76,17 +76,17 @@ _CLIP_STEP = r"""
             f->clip_since[si] += 1;
             if (sg * gk >= TL_LEVEL_DPS) { s2 = s1; known = 1; }
             else if (f->clip_since[si] == TL_CLIP_M) {
-                s2 = (f->clip_xb[si] - sg * gk) / (TL_CLIP_M * TL_DT_S);
+                s2 = (f->clip_xb[si] - sg * gk) / (($T)TL_CLIP_M * TL_DT_S);
                 if (s2 < 0.0) s2 = 0.0;
                 known = 1;
             }
             if (!known) continue;
-            d = (f->clip_len[si] + 1) * TL_DT_S - f->clip_tin[si] - tl_crossing(TL_RAIL_DPS - f->clip_xb[si], s2);
+            d = ($T)(f->clip_len[si] + 1) * TL_DT_S - f->clip_tin[si] - tl_crossing(TL_RAIL_DPS - f->clip_xb[si], s2);
             sum = 0.0;
-            for (j = 0; j < f->clip_len[si]; ++j) sum += tl_cap((j + 1) * TL_DT_S - f->clip_tin[si], s1, s2, d);
+            for (j = 0; j < f->clip_len[si]; ++j) sum += tl_cap(($T)(j + 1) * TL_DT_S - f->clip_tin[si], s1, s2, d);
             corr += sg * (sum - f->clip_used[si]);
             w = tl_omega_of(0.5 * (s1 + s2), d);
-            if (w > 0.0 && d >= TL_MIN_STRETCH * TL_CLIP_M * TL_DT_S) f->clip_omega = w;
+            if (w > 0.0 && d >= ($T)(TL_MIN_STRETCH * TL_CLIP_M) * TL_DT_S) f->clip_omega = w;
             f->clip_wait[si] = 0;
         }
         for (si = 0; si < 2; ++si) {            /* then: the rails */
@@ -105,7 +105,7 @@ _CLIP_STEP = r"""
                         f->clip_s1[si] = 0.0;
                         if (ok) {
                             $T s = (sg * f->clip_hist[(f->clip_pos + TL_CLIP_M) % (TL_CLIP_M + 1)]
-                                     - sg * f->clip_hist[f->clip_pos]) / (TL_CLIP_M * TL_DT_S);
+                                     - sg * f->clip_hist[f->clip_pos]) / (($T)TL_CLIP_M * TL_DT_S);
                             f->clip_s1[si] = s > 0.0 ? s : 0.0;
                         }
                         f->clip_tin[si] = tl_crossing(TL_RAIL_DPS - sg * f->clip_hist[(f->clip_pos + TL_CLIP_M) % (TL_CLIP_M + 1)],
@@ -115,7 +115,7 @@ _CLIP_STEP = r"""
                 }
                 f->clip_len[si] += 1;
                 if (!f->clip_skip[si]) {
-                    $T uh = tl_harmonic(f->clip_len[si] * TL_DT_S - f->clip_tin[si], f->clip_s1[si], f->clip_om[si]);
+                    $T uh = tl_harmonic(($T)f->clip_len[si] * TL_DT_S - f->clip_tin[si], f->clip_s1[si], f->clip_om[si]);
                     f->clip_used[si] += uh;
                     rate = sg * (TL_RAIL_DPS + uh);
                 }
@@ -219,7 +219,7 @@ def dynamic_acceleration_block(sensor, dt_s: float) -> Block | None:
         lines += ["        { int j; $T s = 0.0;",
                   "          f->acc_win[f->acc_wpos] = acc; f->acc_wpos = (f->acc_wpos + 1) % TL_ACC_L;",
                   "          for (j = 0; j < TL_ACC_L; ++j) s += f->acc_win[j];",
-                  "          lagged = s / TL_ACC_L; }"]
+                  "          lagged = s / ($T)TL_ACC_L; }"]
         ops += L + 1
     else:
         lines.append("        lagged = acc;")
@@ -227,9 +227,9 @@ def dynamic_acceleration_block(sensor, dt_s: float) -> Block | None:
         defines.append(("TL_ACC_ND", nd, "the sensor's pure delay, samples: round(delay_s / Ts)"))
         fields += [Field("real", "acc_delay", ("TL_ACC_ND",), nd, "lagged accelerations waiting out the delay (ring)"),
                    Field("int", "acc_dpos", (), 1, "")]
-        lines += ["        { $T out = f->acc_delay[f->acc_dpos];",
+        lines += ["        { $T held = f->acc_delay[f->acc_dpos];",
                   "          f->acc_delay[f->acc_dpos] = lagged; f->acc_dpos = (f->acc_dpos + 1) % TL_ACC_ND;",
-                  "          lagged = out; }"]
+                  "          lagged = held; }"]
     lines += ["        y = y - TL_ACCEL_S2 * lagged;", "    }", ""]
     return Block("dynamic_acceleration", tuple(fields), tuple(consts), "\n".join(lines) + "\n", defines=tuple(defines),
                  ops=ops + 2, ops_note=f"dynamic-acceleration removal ~{ops + 2}")

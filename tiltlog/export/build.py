@@ -239,6 +239,8 @@ def _comment_lines(method, p, sensor, paramset, rate, real, nbytes, ops, notes, 
         lines.append(f"  {k} = {v!r}  ({src[k]})")
     if sensor is not None:
         lines.append(f"  sensor = {sensor.to_dict()}  (from [identified.model])")
+    lines += ["initial state: the first call's tilt sample as the angle, zero bias (as fuse: nothing else is",
+              "taken from the data); the first call also starts every input correction at rest."]
     lines += ["Equal to `tiltlog fuse LOG --method " + method + " --params " + os.path.basename(path) + "` on the",
               "same samples (the tests check 1e-9 deg in double; see the README for float)."]
     return lines

@@ -30,42 +30,40 @@ def gyro_block() -> Block:
 
 
 def cf_block(beta_rad_s: float, dt_s: float, N: int, source: str, final: bool) -> Block:
-    """Complementary filter, eq. 34-35 (ref_cf): output in ``out`` (``final``) or ``y`` (paper's pre-filter)."""
+    """Complementary filter, eq. 34-35 (ref_cf): output in ``out`` (``final``) or ``y`` (paper's pre-filter).
+
+    ``ref_cf`` is ``gd + LP(y - gd)`` with ``gd`` the gyro integral delayed by N. Written as
+    ``LP(y) + (1 - LP)(gd)`` the same Tustin filter needs no integral: ``1 - LP`` has a zero at DC,
+    ``(1 - LP)(gd) = 1/(1+c) * 1/(1 + a1 z^-1)`` applied to the increments ``Ts u_{k-N-1}``, so every
+    state stays bounded (in float the growing integral would cost ~5e-3 deg after an hour).
+    """
     c = 0.5 * beta_rad_s * dt_s
     b0 = c / (1.0 + c)
     a1 = -(1.0 - c) / (1.0 + c)
     consts = (Const("TL_CF_B0", b0, f"Tustin low-pass beta/(s+beta): b0 = c/(1+c), c = beta Ts/2, beta_rad_s = {beta_rad_s!r} {source}"),
-              Const("TL_CF_A1", a1, "and a1 = -(1-c)/(1+c)"))
-    fields = [Field("real", "cf_sum", (), 1, "sum of the gyro samples so far, deg/s"),
-              Field("real", "cf_uprev", (), 1, "previous gyro sample, deg/s"),
-              Field("real", "cf_z", (), 1, "low-pass state")]
-    defines = ()
-    if N:
-        defines = (("TL_CF_N", N, f"gyro integral delay N, samples: delay_samples {source}"),)
-        fields += [Field("real", "cf_gbuf", ("TL_CF_N",), N, "last N gyro integrals, deg (ring)"),
-                   Field("int", "cf_pos", (), 1, ""), Field("int", "cf_count", (), 1, "")]
-        delay = r"""
-        if (f->cf_count >= TL_CF_N) gd = f->cf_gbuf[f->cf_pos]; else { gd = 0.0; f->cf_count += 1; }
-        f->cf_gbuf[f->cf_pos] = g;
-        f->cf_pos = (f->cf_pos + 1) % TL_CF_N;
-"""
-    else:
-        delay = "        gd = g;\n"
+              Const("TL_CF_A1", a1, "and a1 = -(1-c)/(1+c)"),
+              Const("TL_CF_HP", 1.0 / (1.0 + c), "the complementary high-pass on the gyro increments: 1/(1+c)"))
+    defines = (("TL_CF_N", N, f"gyro delay N, samples: delay_samples {source}"),)
+    fields = (Field("real", "cf_z", (), 1, "low-pass state (tilt branch)"),
+              Field("real", "cf_h", (), 1, "high-passed delayed gyro integral, deg"),
+              Field("real", "cf_ubuf", ("TL_CF_N + 1",), N + 1, "last N + 1 gyro samples, deg/s (ring)"),
+              Field("int", "cf_pos", (), 1, ""), Field("int", "cf_count", (), 1, "samples seen, up to N + 1"))
     step = r"""
-    /* --- complementary filter, eq. 34-35 (ref_cf) */
+    /* --- complementary filter, eq. 34-35 (ref_cf), as LP(tilt) + HP(delayed gyro integral) */
     {
-        $T g, gd, din, low;
-        if (first) f->cf_sum = 0.0; else f->cf_sum += f->cf_uprev;
-        g = TL_DT_S * f->cf_sum;                  /* gyro integral */
-""" + delay + r"""        din = y - gd;
-        if (first) f->cf_z = (1.0 - TL_CF_B0) * din;   /* low-pass in steady state on the first sample */
-        low = TL_CF_B0 * din + f->cf_z;
-        f->cf_z = TL_CF_B0 * din - TL_CF_A1 * low;
-        f->cf_uprev = u;
-        """ + ("out" if final else "y") + """ = gd + low;
+        $T delta = 0.0, low;
+        if (f->cf_count >= TL_CF_N + 1) delta = TL_DT_S * f->cf_ubuf[f->cf_pos];   /* Ts u_{k-N-1} */
+        else f->cf_count += 1;
+        f->cf_ubuf[f->cf_pos] = u;
+        f->cf_pos = (f->cf_pos + 1) % (TL_CF_N + 1);
+        if (first) { f->cf_z = (1.0 - TL_CF_B0) * y; f->cf_h = 0.0; }   /* low-pass in steady state on the first sample */
+        low = TL_CF_B0 * y + f->cf_z;
+        f->cf_z = TL_CF_B0 * y - TL_CF_A1 * low;
+        f->cf_h = -TL_CF_A1 * f->cf_h + TL_CF_HP * delta;
+        """ + ("out" if final else "y") + """ = low + f->cf_h;
     }
 """
-    return Block("cf", tuple(fields), consts, step, defines=defines, ops=8, ops_note="complementary filter ~8")
+    return Block("cf", fields, consts, step, defines=defines, ops=10, ops_note="complementary filter ~10")
 
 
 def _mat(a) -> list:

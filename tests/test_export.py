@@ -33,7 +33,7 @@ CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
 COMPILERS = [c for c in ("cc", "clang") if shutil.which(c)]
 DOUBLE_TOL_DEG = 1e-9
 #: Float export vs the double replay, measured (README "Put it on the microcontroller").
-FLOAT_BOUND_DEG = {"gyro": 2e-3, "cf": 5e-4, "paper": 5e-4, "kf": 5e-4, "mkf": 5e-4, "horizon": 5e-4, "model": 5e-4}
+FLOAT_BOUND_DEG = {m: 5e-4 for m in EXPORTABLE}
 
 pytestmark = pytest.mark.skipif(not COMPILERS, reason="no C compiler (cc); .ci/run installs gcc")
 

@@ -128,13 +128,13 @@ def _core_blocks(method: str, p: FilterParams, sensor: SensorModel | None, dt: f
     if method == "gyro":
         return [core.gyro_block()]
     if method == "cf":
-        return [core.cf_block(p.beta_rad_s, dt, N, src["delay_samples"], final=True)]
+        return [core.cf_block(p.beta_rad_s, dt, N, src, final=True)]
     if method == "kf":
         return [kf(0, "standard Kalman filter, delay ignored (ref_kf)", nh_src="no horizon: the delay is ignored")]
     if method == "horizon":
         return [kf(N, "delayed-horizon Kalman filter + output predictor (ref_horizon)")]
     if method in ("mkf", "paper"):
-        blocks = [core.cf_block(p.beta_rad_s, dt, N, src["delay_samples"], final=False)] if method == "paper" else []
+        blocks = [core.cf_block(p.beta_rad_s, dt, N, src, final=False)] if method == "paper" else []
         if N == 0:
             return blocks + [kf(0, "N = 0: the standard Kalman filter (ref_kf)", every=method == "paper",
                                 nh_src="N = 0")]

@@ -16,20 +16,26 @@ __all__ = ["gyro_block", "cf_block", "horizon_block", "mkf_block"]
 
 
 def gyro_block() -> Block:
-    """``tilt_0 + Ts sum_{i<k} u_i`` (ref_gyro)."""
+    """``tilt_0 + Ts sum_{i<k} u_i`` (ref_gyro), the sum compensated (Kahan) so float does not drift with it."""
     step = r"""
-    /* --- integrated gyro (ref_gyro) */
-    if (first) { f->gy_tilt0 = y; f->gy_sum = 0.0; } else f->gy_sum += f->gy_uprev;
+    /* --- integrated gyro (ref_gyro); compensated sum (do not build with -ffast-math) */
+    if (first) { f->gy_tilt0 = y; f->gy_sum = 0.0; f->gy_c = 0.0; }
+    else {
+        $T a = f->gy_uprev - f->gy_c, t = f->gy_sum + a;
+        f->gy_c = (t - f->gy_sum) - a;
+        f->gy_sum = t;
+    }
     out = f->gy_tilt0 + TL_DT_S * f->gy_sum;
     f->gy_uprev = u;
 """
     fields = (Field("real", "gy_tilt0", (), 1, "first tilt sample, deg"),
               Field("real", "gy_sum", (), 1, "sum of the gyro samples so far, deg/s"),
+              Field("real", "gy_c", (), 1, "its compensation term"),
               Field("real", "gy_uprev", (), 1, "previous gyro sample, deg/s"))
-    return Block("gyro", fields, (), step, ops=3, ops_note="gyro integral ~3")
+    return Block("gyro", fields, (), step, ops=7, ops_note="gyro integral ~7")
 
 
-def cf_block(beta_rad_s: float, dt_s: float, N: int, source: str, final: bool) -> Block:
+def cf_block(beta_rad_s: float, dt_s: float, N: int, sources: dict, final: bool) -> Block:
     """Complementary filter, eq. 34-35 (ref_cf): output in ``out`` (``final``) or ``y`` (paper's pre-filter).
 
     ``ref_cf`` is ``gd + LP(y - gd)`` with ``gd`` the gyro integral delayed by N. Written as
@@ -40,10 +46,10 @@ def cf_block(beta_rad_s: float, dt_s: float, N: int, source: str, final: bool) -
     c = 0.5 * beta_rad_s * dt_s
     b0 = c / (1.0 + c)
     a1 = -(1.0 - c) / (1.0 + c)
-    consts = (Const("TL_CF_B0", b0, f"Tustin low-pass beta/(s+beta): b0 = c/(1+c), c = beta Ts/2, beta_rad_s = {beta_rad_s!r} {source}"),
+    consts = (Const("TL_CF_B0", b0, f"Tustin low-pass beta/(s+beta): b0 = c/(1+c), c = beta Ts/2, beta_rad_s = {beta_rad_s!r} {sources['beta_rad_s']}"),
               Const("TL_CF_A1", a1, "and a1 = -(1-c)/(1+c)"),
               Const("TL_CF_HP", 1.0 / (1.0 + c), "the complementary high-pass on the gyro increments: 1/(1+c)"))
-    defines = (("TL_CF_N", N, f"gyro delay N, samples: delay_samples {source}"),)
+    defines = (("TL_CF_N", N, f"gyro delay N, samples: delay_samples {sources['delay_samples']}"),)
     fields = (Field("real", "cf_z", (), 1, "low-pass state (tilt branch)"),
               Field("real", "cf_h", (), 1, "high-passed delayed gyro integral, deg"),
               Field("real", "cf_ubuf", ("TL_CF_N + 1",), N + 1, "last N + 1 gyro samples, deg/s (ring)"),

@@ -109,6 +109,10 @@ def test_the_fast_log_exercises_every_correction(fast_params):
     assert exported.sensor.accel_s2 > 0 and exported.sensor.kind == "moving_average"
     for name in ("TL_RAIL_DPS", "TL_GYRO_LAG_RATIO", "TL_ACCEL_S2", "TL_MA_SCALE"):
         assert name in exported.source
+    h = exported.header
+    assert "method 'model' (double)" in h and "sample rate: 100 Hz" in h and str(fast_params) in h
+    assert "gyro_range_dps = " in h and "(from [identified] gyro_saturation_dps)" in h
+    assert f"state: {exported.state_bytes} bytes" in h and f"about {exported.ops_per_step} floating-point" in h
 
 
 def test_fuse_inputs_round_trip_exactly(tmp_path):

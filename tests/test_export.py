@@ -49,6 +49,15 @@ def build(exported, where: Path, compiler: str = "cc") -> Path:
     return exe
 
 
+def build_all(jobs: dict) -> dict:
+    """``{key: (exported, where)}`` -> ``{key: binary}``, two compilers at a time."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {k: pool.submit(build, e, d) for k, (e, d) in jobs.items()}
+        return {k: f.result() for k, f in futures.items()}
+
+
 def replay(exe: Path, gyro, tilt, new) -> tuple[int, np.ndarray]:
     """Run the compiled filter over the inputs: (sizeof(tiltlog_filter), estimates)."""
     text = "\n".join(f"{g!r} {t!r} {int(n)}" for g, t, n in zip(np.asarray(gyro, float).tolist(),
@@ -72,7 +81,7 @@ def fast_params(tmp_path_factory):
 @pytest.fixture(scope="module")
 def cli_exports(fast_params, tmp_path_factory):
     """Every method exported through the CLI, double and float, each compiled once."""
-    out = {}
+    jobs = {}
     for method in EXPORTABLE:
         for single in (False, True):
             d = tmp_path_factory.mktemp(f"{method}_{'float' if single else 'double'}")
@@ -82,8 +91,10 @@ def cli_exports(fast_params, tmp_path_factory):
             assert "bytes" in res.output and "operations per step" in res.output
             exported = export_filter(ParamSet.from_tables(read_params(fast_params), source=str(fast_params)), method,
                                      single=single)
-            out[method, single] = (exported, build(exported, d))
-    return out
+            assert (d / "tiltlog_filter.c").read_text().split("*/", 1)[1] == exported.source.split("*/", 1)[1]
+            jobs[method, single] = (exported, d)
+    exes = build_all(jobs)
+    return {k: (jobs[k][0], exes[k]) for k in jobs}
 
 
 @pytest.mark.parametrize("log_name", ["fast.csv", "swing.csv", "one_direction.csv"])
@@ -174,12 +185,12 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def sim_builds(tmp_path_factory):
-    out = {}
+    jobs, sets = {}, {}
     for name, (sensor, _, method, table) in CASES.items():
-        ps = paramset_for(sensor, {method: table} if table else {})
-        exported = export_filter(ps, method)
-        out[name] = (ps, exported, build(exported, tmp_path_factory.mktemp(name)))
-    return out
+        sets[name] = paramset_for(sensor, {method: table} if table else {})
+        jobs[name] = (export_filter(sets[name], method), tmp_path_factory.mktemp(name))
+    exes = build_all(jobs)
+    return {k: (sets[k], jobs[k][0], exes[k]) for k in jobs}
 
 
 @pytest.mark.parametrize("name", sorted(CASES))

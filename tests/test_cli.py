@@ -161,7 +161,10 @@ def test_fuse_writes_estimate_csv_and_uses_flags(swing_csv, tmp_path):
     f = json.loads(res.stdout)
     assert f["params"]["delay_samples"] == 40 and f["params"]["A1_deg2"] == 2.0
     df = pd.read_csv(est)
-    assert list(df.columns) == ["t", "theta_deg", "bias_dps"] and len(df) == 6000
+    # the source's time column, on the source's clock, then every quantity mkf has
+    assert list(df.columns) == ["time_s", "theta_deg", "bias_dps"] and len(df) == 6000
+    src = pd.read_csv(swing_csv)
+    np.testing.assert_array_equal(df["time_s"].to_numpy(), src["time_s"].to_numpy()[:6000])
     assert np.isfinite(df["theta_deg"]).all()
 
 

@@ -83,8 +83,12 @@ def test_time_sources(tmp_path):
     log_, ts_l, _ = read_channels(p, time_source="log")
     pub, ts_p, _ = read_channels(p, time_source="publish")
     assert (ts_h, ts_l, ts_p) == ("header", "log", "publish")
-    assert_allclose(log_["gyro"].t_s - hdr["gyro"].t_s, 0.005, atol=1e-9)
-    assert_allclose(pub["gyro"].t_s - hdr["gyro"].t_s, 0.010, atol=1e-9)
+    # t_s counts from each reading's integer origin t0_ns (the earliest chosen stamp)
+    def absolute(ch):
+        return ch.t_s + ch.t0_ns * 1e-9
+
+    assert_allclose(absolute(log_["gyro"]) - absolute(hdr["gyro"]), 0.005, atol=1e-9)
+    assert_allclose(absolute(pub["gyro"]) - absolute(hdr["gyro"]), 0.010, atol=1e-9)
     with pytest.raises(UnitError, match="--time-source bogus|time source 'bogus'"):
         read_channels(p, time_source="bogus")
 

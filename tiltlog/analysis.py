@@ -73,6 +73,52 @@ class LogAnalysis:
     paramset: ParamSet | None = None
     defaults: Mapping[str, FilterParams] = field(default_factory=dict)
 
+    def identify_dict(self) -> dict:
+        """The identification as ``identify --json`` prints it (or the params file's ``[identified]``)."""
+        if self.identification is not None:
+            return self.identification.to_dict()
+        if self.identified is not None:
+            d = {k: v for k, v in self.identified.figures.items() if k != "model"}
+            d["model"] = self.identified.sensor.to_dict()
+            d["from_params"] = self.paramset.source if self.paramset is not None else ""
+            return d
+        return {"error": self.identify_error}
+
+    def to_dict(self, label: str | None = None) -> dict:
+        """This log's entry of ``metrics.json`` (``label`` defaults to the log's source)."""
+        return {
+            "log": self.log.source if label is None else label,
+            "identify": self.identify_dict(),
+            "window_s": [self.window.start_s, self.window.end_s],
+            "has_encoder": self.log.has_encoder,
+            "methods": {m: r.to_dict() for m, r in self.results.items()},
+            "recommended": self.recommended,
+            "recommended_reason": self.reason,
+        }
+
+    def to_frame(self):
+        """The error table: one row per method (``method``, ``rms_deg``, ``max_deg``, ``mean_deg``,
+        ``bandwidth_hz``, ``bandwidth_lower_bound``, ``recommended``); NaN where there is no encoder."""
+        import pandas as pd
+
+        rows = []
+        for m, r in self.results.items():
+            d = r.to_dict()
+            rows.append({"method": m, **{k: (math.nan if v is None and k != "bandwidth_lower_bound" else v)
+                                         for k, v in d.items() if k != "params"},
+                         "recommended": m == self.recommended})
+        return pd.DataFrame(rows)
+
+    def estimates_frame(self):
+        """Every method's angle over time: ``time_s``, ``encoder_deg`` (if any), ``<method>_theta_deg``."""
+        import pandas as pd
+
+        cols = {"time_s": self.log.t_s}
+        if self.log.encoder_deg is not None:
+            cols["encoder_deg"] = self.log.encoder_deg
+        cols.update({f"{m}_theta_deg": r.estimate.theta_deg for m, r in self.results.items()})
+        return pd.DataFrame(cols)
+
 
 def run_one(
     method: str,
@@ -228,6 +274,21 @@ class FuseResult:
     window: Window
     identified: Identified | None
     delay_source: str
+    t0_ns: int | None = None
+
+    def to_frame(self):
+        """The estimate over time: ``time_s`` (from the log's start), ``log_time_ns`` (the source's
+        clock, when known), ``theta_deg`` and, where the method has them, ``bias_dps``,
+        ``gyro_corrected_dps``."""
+        import numpy as np
+        import pandas as pd
+
+        est = self.result.estimate
+        cols: dict = {"time_s": est.t_s}
+        if self.t0_ns is not None:
+            cols["log_time_ns"] = self.t0_ns + np.rint(est.t_s * 1e9).astype(np.int64)
+        cols.update(est.quantities())
+        return pd.DataFrame(cols)
 
     def to_dict(self, label: str = "") -> dict:
         """The ``fuse --json`` summary."""
@@ -306,4 +367,4 @@ def fuse_log(
     elif method == "model":
         source += "; model uses the pure delay plus the identified lag"
     result = run_one(method, log, identified, paramset, overrides, window=window)
-    return FuseResult(result, window, identified, source)
+    return FuseResult(result, window, identified, source, t0_ns=log.t0_ns)

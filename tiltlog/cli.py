@@ -166,12 +166,13 @@ def identify(log_path: str, as_json: bool, params_out: str | None, plot_path: st
     group delay (what a plain cross-correlation sees). Without an encoder the delay is found
     against the gyro-integrated angle.
     """
+    from tiltlog import api
     from tiltlog.report.identify_text import format_identification
-    from tiltlog.sysid.identify import identify as run_identify
 
     log = load(log_path)
-    ident = run_identify(log)
-    d = ident.to_dict()
+    found = api.identify(log)
+    ident = found.identification
+    d = found.to_dict()
     if params_out:
         from tiltlog.io.params import write_params
         from tiltlog.paramset import Identified, ParamSet
@@ -233,13 +234,18 @@ def _delay_option(value: str | None):
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
               help="params.toml from identify / tune; flags override it.")
 @click.option("-o", "--output", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the estimate: .csv (t, theta_deg, bias_dps) or .mcap (topic /estimate).")
+              help="Write the estimate on the source's clock: .csv (the source's time column, theta_deg, "
+                   "bias_dps, gyro_corrected_dps where the method has them) or .mcap (topic /tiltlog/METHOD, JSON).")
+@click.option("--ros2", is_flag=True,
+              help="MCAP output as ROS 2 std_msgs/msg/Float64 topics /tiltlog/METHOD/angle|bias|gyro_corrected "
+                   "in rad and rad/s (REP 103).")
+@click.option("--append", "append", is_flag=True,
+              help="MCAP output: a copy of the source MCAP with the estimate topics added (the source is untouched).")
 @click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
 def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps, delay,
-         params_path,
-         out_path, skip_s, as_json, load) -> None:
+         params_path, out_path, ros2, append, skip_s, as_json, load) -> None:
     """Replay one fusion filter on LOG, causally, as it would have run live.
 
     \b
@@ -252,20 +258,27 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     horizon  delayed-horizon Kalman filter fusing every tilt sample + output predictor
     model    Kalman filter with the identified sensor lag and delay in its state
     """
-    from tiltlog.analysis import fuse_log
+    from tiltlog import api
 
     delay = _delay_option(delay)
-    paramset = _read_paramset(params_path)
+    if (ros2 or append) and not (out_path and out_path.lower().endswith(".mcap")):
+        raise click.BadParameter("--ros2 and --append need -o FILE.mcap", param_hint="--ros2/--append")
+    if append:
+        from tiltlog.io.mcap import is_mcap
+
+        if not is_mcap(log_path):
+            raise click.BadParameter("--append copies the source MCAP; LOG is not an MCAP", param_hint="--append")
     log = load(log_path)
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
                  "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
                  "gyro_range_dps": gyro_range_dps, "delay_samples": None if delay == "auto" else delay}
-    result = fuse_log(log, method=method, paramset=paramset, overrides=overrides, skip_s=skip_s)
+    result = api.fuse(log, method, _read_paramset(params_path), skip_s=skip_s, **overrides)
     if out_path:
-        from tiltlog.io.writers import write_estimate
+        from tiltlog.io.estimates import csv_time_column, write_estimate_file
 
         est = result.result.estimate
-        write_estimate(out_path, est.t_s, est.theta_deg, est.bias_dps)
+        write_estimate_file(out_path, est.method, est.t_s, est.quantities(), t0_ns=log.t0_ns, ros2=ros2,
+                            append_to=log_path if append else None, time_column=csv_time_column(log.time_source))
     summary = result.to_dict(log_path)
     if as_json:
         _print_json(summary)
@@ -359,29 +372,20 @@ def check(log_paths, expected_path, update) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the tuning table as JSON.")
 def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_json, load) -> None:
     """Tune each method's parameters on LOG against its encoder; recommend the best held-out one."""
+    from tiltlog import api
     from tiltlog.io.params import write_params
-    from tiltlog.paramset import Identified
-    from tiltlog.report.tune_text import format_tuning, tuning_dict
-    from tiltlog.sysid.identify import identify as run_identify
-    from tiltlog.tune import SEARCH_SPACE, tune as run_tune
 
-    names = tuple(SEARCH_SPACE) if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
+    names = None if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
     paramset = _read_paramset(params_path)
     log = load(log_path)
-    if log.encoder_deg is None:
-        raise TiltlogError(f"{log_path}: tuning needs an encoder in the log to measure errors against")
     validate = [load(p) for p in validate_paths]
-    if paramset is not None and paramset.identified is not None:
-        identified = paramset.identified
-    else:
-        _progress(f"identifying {log_path}")
-        identified = Identified.from_identification(run_identify(log))
-    result = run_tune(log, identified, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
-    write_params(out_path, result.paramset().to_tables())
+    found = api.tune(log, paramset, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
+    found = type(found)(found.result, log_path, tuple(validate_paths))  # labels as the user typed them
+    write_params(out_path, found.paramset().to_tables())
     if as_json:
-        _print_json(tuning_dict(result, log_path, list(validate_paths)))
+        _print_json(found.to_dict())
     else:
-        click.echo(format_tuning(result, log_path, list(validate_paths)))
+        click.echo(found.format())
         click.echo(f"wrote {out_path}")
 
 

@@ -49,6 +49,9 @@ class RawChannel:
     unit : str
         The unit as found in the file (before conversion), e.g. ``"rad/s"`` or
         ``"-deg/s"`` (leading ``-``: sign flipped).
+    t0_ns : int or None
+        When set, ``t_s`` counts from this absolute time (integer ns, e.g. since the epoch): the
+        reader subtracted it in integers to keep ``t_s`` precise. None: ``t_s`` is the time itself.
     """
 
     name: str
@@ -56,6 +59,7 @@ class RawChannel:
     values: np.ndarray
     source: str = ""
     unit: str = ""
+    t0_ns: int | None = None
 
 
 @dataclass(frozen=True)
@@ -142,6 +146,10 @@ class Log:
         The clipping level (deg/s) when saturation was found.
     warnings : tuple of str
         Everything that was dropped, assumed or looks wrong, one sentence each.
+    t0_ns : int or None
+        The source's time of the first grid sample in integer nanoseconds (an MCAP log time or
+        header stamp, a CSV time column's value), so that ``t0_ns + round(t_s * 1e9)`` is the
+        source clock; None for in-memory logs.
     """
 
     t_s: np.ndarray
@@ -158,6 +166,7 @@ class Log:
     gyro_saturation_fraction: float = 0.0
     gyro_saturation_dps: float | None = None
     warnings: tuple[str, ...] = ()
+    t0_ns: int | None = None
 
     @property
     def n_samples(self) -> int:

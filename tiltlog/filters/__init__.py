@@ -129,6 +129,7 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     dt = log.dt_s
     tilt, gyro, new = log.tilt_deg, log.gyro_dps, log.tilt_new
     rate = gyro  # the corrected rate without the rebuilt peaks' integral corrections (for derivatives)
+    corrected = False
     if name != "tilt":
         # the rail clips the gyro's (lagged) output, so the clipped peaks are rebuilt first
         correction = None
@@ -139,6 +140,7 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
         rate = gyro
         if correction is not None:  # integral corrections: after the lag's derivative, not through it
             gyro = gyro + correction
+        corrected = correction is not None or p.gyro_lag_s > 0 or name == "model"
     bias = None
     if name == "tilt":
         theta = tilt_only(tilt)
@@ -168,4 +170,5 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     used_params: dict = {k: getattr(p, k) for k in used}
     if name == "model":
         used_params.update({f"sensor_{k}": v for k, v in sensor.to_dict().items()})
-    return Estimate(method=name, t_s=log.t_s, theta_deg=theta, bias_dps=bias, params=used_params)
+    return Estimate(method=name, t_s=log.t_s, theta_deg=theta, bias_dps=bias, params=used_params,
+                    gyro_corrected_dps=gyro if corrected else None)

@@ -159,6 +159,10 @@ class Estimate:
         or None for methods without a bias state.
     params : dict
         The parameters actually used (for reports and JSON).
+    gyro_corrected_dps : numpy.ndarray or None
+        The gyro rate the method integrated after its input corrections (clipped peaks rebuilt,
+        the gyro's own lag compensated), deg/s, shape (n,); None when no correction was applied
+        (then it is the log's gyro). ``model`` always has it.
     """
 
     method: str
@@ -166,6 +170,17 @@ class Estimate:
     theta_deg: np.ndarray
     bias_dps: np.ndarray | None
     params: dict
+    gyro_corrected_dps: np.ndarray | None = None
+
+    def quantities(self) -> dict[str, np.ndarray]:
+        """Every quantity this estimate has, by unit-suffixed name: ``theta_deg`` and, where the
+        method has them, ``bias_dps`` and ``gyro_corrected_dps`` (what ``fuse -o`` writes)."""
+        out = {"theta_deg": self.theta_deg}
+        if self.bias_dps is not None:
+            out["bias_dps"] = self.bias_dps
+        if self.gyro_corrected_dps is not None:
+            out["gyro_corrected_dps"] = self.gyro_corrected_dps
+        return out
 
 
 def as_signal_pair(tilt_deg, gyro_dps) -> tuple[np.ndarray, np.ndarray]:

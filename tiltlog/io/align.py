@@ -334,9 +334,12 @@ def align_channels(
     if level is not None:
         out_warnings.append(f"gyro: saturates at about {level:.4g} deg/s; {100 * frac:.2g} % of its samples are "
                             "on the plateau (the rates beyond it are lost; `model` rebuilds the clipped peaks)")
+    origins = {raw[c].t0_ns for c in data}
+    origin = origins.pop() if len(origins) == 1 else None
+    t0_ns = (origin if origin is not None else 0) + int(round(start * 1e9))
     return Log(
         t_s=grid, tilt_deg=v_tilt[idx], gyro_dps=interp("gyro"), encoder_deg=interp("encoder"),
         truth_deg=interp("truth"), tilt_new=tilt_new, sample_rate_hz=rate, source=source,
         time_source=time_source, channels=infos, gaps=tuple(gaps), gyro_saturation_fraction=frac,
-        gyro_saturation_dps=level, warnings=tuple(out_warnings),
+        gyro_saturation_dps=level, warnings=tuple(out_warnings), t0_ns=t0_ns,
     )

@@ -209,13 +209,16 @@ def _numeric(path, frame: pd.DataFrame, col: int, where: Callable[[int], str],
     )
 
 
-def _time_seconds(raw: np.ndarray, unit: str) -> np.ndarray:
+def _time_seconds(raw: np.ndarray, unit: str) -> tuple[np.ndarray, int | None]:
+    """Seconds, and the integer-ns origin they count from when one was subtracted (else None)."""
     div = _TIME_DIVISOR[unit]
     if raw.dtype.kind in "iu":
+        t0_ns = None
         if raw.size and int(np.abs(raw).max()) > 2**53:
-            raw = raw - raw[0]  # keep integer precision; absolute origin is not needed downstream
-        return raw.astype(np.float64) / div if div != 1 else raw.astype(np.float64)
-    return raw / div if div != 1 else raw.astype(np.float64, copy=False)
+            t0_ns = int(raw[0]) * (1_000_000_000 // div)
+            raw = raw - raw[0]  # keep integer precision; the origin goes to RawChannel.t0_ns
+        return (raw.astype(np.float64) / div if div != 1 else raw.astype(np.float64)), t0_ns
+    return (raw / div if div != 1 else raw.astype(np.float64, copy=False)), None
 
 
 def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) -> tuple[dict[str, RawChannel], str, list[str]]:
@@ -326,7 +329,7 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     if keep is not None:
         rows = np.flatnonzero(keep) if rows is None else rows[keep]
         traw = traw[keep]
-    t_s = _time_seconds(traw, tunit)
+    t_s, t0_ns = _time_seconds(traw, tunit)
     channels: dict[str, RawChannel] = {}
     for channel, (col, unit) in found.items():
         if channel == "time":
@@ -342,6 +345,7 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
         t_c = t_s
         if not ok.all():
             t_c, v = t_s[ok], v[ok]
-        channels[channel] = RawChannel(channel, t_c, to_internal(v, unit, copy=False), f"column {col!r}", unit)
+        channels[channel] = RawChannel(channel, t_c, to_internal(v, unit, copy=False), f"column {col!r}", unit,
+                                       t0_ns=t0_ns)
     time_source = f"column {tcol!r} ({tunit}{inferred})"
     return channels, time_source, warnings

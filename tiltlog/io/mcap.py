@@ -223,7 +223,7 @@ def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, 
     warnings += msgs_w
     if keep is not None:
         t_ns, vals = t_ns[keep], vals[keep]
-    return t_ns / 1e9, vals, kind or "log"
+    return t_ns, vals, kind or "log"
 
 
 def _extract_generic(topic: _Topic, tokens: list, path_text: str, decode, order: np.ndarray, time_source,
@@ -311,6 +311,7 @@ def read_mcap_channels(
     factory = DecoderFactory()
     channels: dict[str, RawChannel] = {}
     kinds: dict[str, list[str]] = {}
+    found: dict[str, tuple] = {}
     for channel in ("tilt", "gyro", "encoder", "truth"):
         if channel in spec.maps:
             hit = _resolve(spec.maps[channel], topics, channel, factory)
@@ -321,9 +322,14 @@ def read_mcap_channels(
         name, fld = hit
         topic = topics[name]
         unit = _unit(topic, parse_source(fld), channel, spec)
-        t_s, vals, kind = _extract(topic, fld, channel, time_source, factory, truncated is not None, warnings)
+        t_ns, vals, kind = _extract(topic, fld, channel, time_source, factory, truncated is not None, warnings)
         kinds.setdefault(kind, []).append(channel)
-        channels[channel] = RawChannel(channel, t_s, to_internal(vals, unit), f"{name}.{fld}", unit)
+        found[channel] = (t_ns, to_internal(vals, unit), f"{name}.{fld}", unit)
+    # one integer origin for every channel, subtracted in integers: seconds since it stay precise
+    # (epoch nanoseconds as float64 seconds keep only ~0.2 us) and the source clock is kept exactly
+    t0_ns = min((int(f[0][0]) for f in found.values() if f[0].size), default=0)
+    for channel, (t_ns, vals, src, unit) in found.items():
+        channels[channel] = RawChannel(channel, (t_ns - t0_ns) / 1e9, vals, src, unit, t0_ns=t0_ns)
     missing = [c for c in ("tilt", "gyro") if c not in channels]
     if missing:
         listing = ", ".join(f"{n} ({t.schema_name or t.channel.message_encoding}, {len(t.messages)} msgs)"

@@ -44,27 +44,12 @@ def _f(x, spec=".3g", none="-") -> str:
 
 def identify_dict(analysis) -> dict:
     """The identification as ``identify --json`` prints it (or the params file's ``[identified]``)."""
-    if analysis.identification is not None:
-        return analysis.identification.to_dict()
-    if analysis.identified is not None:
-        d = {k: v for k, v in analysis.identified.figures.items() if k != "model"}
-        d["model"] = analysis.identified.sensor.to_dict()
-        d["from_params"] = analysis.paramset.source if analysis.paramset is not None else ""
-        return d
-    return {"error": analysis.identify_error}
+    return analysis.identify_dict()
 
 
 def log_metrics(analysis, label: str) -> dict:
     """One entry of ``metrics.json``'s ``logs`` list."""
-    return {
-        "log": label,
-        "identify": identify_dict(analysis),
-        "window_s": [analysis.window.start_s, analysis.window.end_s],
-        "has_encoder": analysis.log.has_encoder,
-        "methods": {m: r.to_dict() for m, r in analysis.results.items()},
-        "recommended": analysis.recommended,
-        "recommended_reason": analysis.reason,
-    }
+    return analysis.to_dict(label)
 
 
 def metrics_dict(analyses: Sequence, labels: Sequence[str]) -> dict:

@@ -1,0 +1,290 @@
+"""The Python API: what the CLI commands call, for notebooks and scripts.
+
+Each function takes in-memory objects (or a path, for :func:`load`) and returns a typed result
+with ``to_frame()`` (a :class:`pandas.DataFrame`, units in the column names) and ``to_dict()``
+(JSON-able, the object the matching ``--json`` option prints)::
+
+    import tiltlog
+    log = tiltlog.load("sample_logs/swing.csv")
+    ident = tiltlog.identify(log)          # IdentifyResult
+    est = tiltlog.fuse(log, "model")       # FuseResult: est.to_frame() has time_s, theta_deg, ...
+    table = tiltlog.analyse(log).to_frame()  # the error table, one row per method
+
+This module is thin on purpose: it names and checks arguments and delegates to
+:mod:`tiltlog.io`, :mod:`tiltlog.sysid.identify`, :mod:`tiltlog.analysis` and :mod:`tiltlog.tune`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+from tiltlog.errors import ParamsError
+from tiltlog.log import Log
+
+__all__ = ["load", "identify", "fuse", "analyse", "tune", "IdentifyResult", "TuneReport", "as_paramset"]
+
+
+def _items(arg, what: str) -> list[str]:
+    """``{"gyro": "x"}`` or ``["gyro=x"]`` (or None) as ``CHANNEL=VALUE`` strings."""
+    if arg is None:
+        return []
+    if isinstance(arg, Mapping):
+        return [f"{k}={v}" for k, v in arg.items()]
+    if isinstance(arg, str):
+        return [arg]
+    try:
+        return [str(x) for x in arg]
+    except TypeError:
+        raise ParamsError(f"{what} must be a mapping CHANNEL -> value or a list of 'CHANNEL=VALUE' strings, "
+                          f"not {type(arg).__name__}") from None
+
+
+def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None = None,  # noqa: A002 (CLI name)
+         unit: Mapping[str, str] | Sequence[str] | None = None, rate: float | None = None,
+         time_source: str | None = None) -> Log:
+    """Read a CSV or MCAP log onto one grid, as every command does (``--map``, ``--unit``, ``--rate``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The log (format by content).
+    map : mapping or sequence of str, optional
+        Where channels come from: ``{"gyro": "/imu/data.angular_velocity.y"}`` or
+        ``["gyro=/imu/data.angular_velocity.y"]`` (CHANNEL: time, tilt, gyro, encoder).
+    unit : mapping or sequence of str, optional
+        Units in the file: ``{"gyro": "-rad/s", "time": "ms"}``.
+    rate : float, optional
+        Base rate of the grid in Hz (default: the gyro's).
+    time_source : {None, "header", "log", "publish"}
+        MCAP timestamps.
+
+    Returns
+    -------
+    Log
+        Its ``warnings`` say what was dropped or assumed.
+    """
+    from tiltlog.io import load_log
+    from tiltlog.io.spec import parse_spec
+
+    spec = parse_spec(_items(map, "map"), _items(unit, "unit"))
+    return load_log(path, spec, rate_hz=rate, time_source=time_source)
+
+
+def as_paramset(params):
+    """``None``, a :class:`~tiltlog.paramset.ParamSet` or the path of a ``params.toml`` -> ParamSet or None."""
+    from tiltlog.paramset import ParamSet
+
+    if params is None or isinstance(params, ParamSet):
+        return params
+    if isinstance(params, (str, os.PathLike)):
+        from tiltlog.io.params import read_params
+
+        return ParamSet.from_tables(read_params(params), source=str(params))
+    raise ParamsError(f"params must be None, a ParamSet or the path of a params.toml, not {type(params).__name__}")
+
+
+# ------------------------------------------------------------------------------------------- identify
+@dataclass(frozen=True, eq=False)
+class IdentifyResult:
+    """The identification of one or several logs (one :class:`Identification` each).
+
+    ``identification`` is the first (the only one for a single log); ``to_frame()`` has one row
+    per log (``log`` and the scalar figures of ``identify --json``: ``delay_s``, ``group_delay_s``,
+    ``bandwidth_hz``, ``gyro_bias_dps``, ...); ``bode_frame()`` the measured and fitted response.
+    """
+
+    identifications: tuple
+    labels: tuple[str, ...]
+
+    @property
+    def identification(self):
+        return self.identifications[0]
+
+    def to_dict(self) -> dict:
+        """``identify --json``'s object for one log; ``{"logs": [...]}`` (each with ``log``) for several."""
+        if len(self.identifications) == 1:
+            return self.identification.to_dict()
+        return {"logs": [{"log": lab, **i.to_dict()} for lab, i in zip(self.labels, self.identifications)]}
+
+    def to_frame(self):
+        import pandas as pd
+
+        rows = []
+        for lab, ident in zip(self.labels, self.identifications):
+            d = ident.to_dict()
+            row = {"log": lab, **{k: v for k, v in d.items() if v is None or isinstance(v, (int, float, str, bool))}}
+            row["model_kind"] = d["model"].get("kind")
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def bode_frame(self, index: int = 0):
+        """``f_hz, magnitude_db, phase_deg, coherence, model_magnitude_db, model_phase_deg`` of one log's fit."""
+        import numpy as np
+        import pandas as pd
+
+        ident = self.identifications[index]
+        if ident.fit is None:
+            raise ParamsError("no frequency response: the identification has no Bode fit")
+        r = ident.fit.response
+        Hm = ident.fit.predicted(r.f_hz, ident.model)
+        return pd.DataFrame({
+            "f_hz": r.f_hz, "magnitude_db": 20 * np.log10(np.abs(r.H)),
+            "phase_deg": np.degrees(np.angle(r.H)), "coherence": r.coherence,
+            "model_magnitude_db": 20 * np.log10(np.abs(Hm)), "model_phase_deg": np.degrees(np.angle(Hm)),
+        })
+
+
+def identify(log_or_logs: Log | Sequence[Log]) -> IdentifyResult:
+    """Identify the tilt sensor (delay, Bode fit, bandwidth) and check the gyro, per log.
+
+    Raises
+    ------
+    NotIdentifiable
+        When a log cannot be identified (the message says why).
+    """
+    from tiltlog.sysid.identify import identify as run_identify
+
+    logs = [log_or_logs] if isinstance(log_or_logs, Log) else list(log_or_logs)
+    if not logs or not all(isinstance(x, Log) for x in logs):
+        raise ParamsError("identify takes a Log or a non-empty sequence of Logs (tiltlog.load(path))")
+    return IdentifyResult(tuple(run_identify(x) for x in logs), tuple(x.source for x in logs))
+
+
+# ----------------------------------------------------------------------------------------------- fuse
+def fuse(log: Log, method: str | None = None, params=None, *, skip_s: float | None = None, **overrides):
+    """Replay one fusion method on ``log`` causally (``tiltlog fuse``).
+
+    Parameters
+    ----------
+    log : Log
+    method : str, optional
+        One of :data:`tiltlog.filters.METHODS`; default the params file's ``recommended``, else ``paper``.
+    params : ParamSet, str or os.PathLike, optional
+        A parameter set or the path of a ``params.toml``.
+    skip_s : float, optional
+        Warm-up left out of the errors (default 2 s).
+    **overrides
+        :class:`~tiltlog.filters.FilterParams` fields the method uses (``beta_rad_s=2``,
+        ``delay_samples=40``, ...). A name that is not a parameter, or one the method does not
+        use, is an error (never silently ignored); ``None`` means "not given".
+
+    Returns
+    -------
+    FuseResult
+        ``to_frame()``: ``time_s``, ``theta_deg`` and, where the method has them, ``bias_dps`` and
+        ``gyro_corrected_dps`` (plus ``log_time_ns``, the source's clock, when known).
+    """
+    from tiltlog.analysis import fuse_log
+    from tiltlog.filters import METHODS, FilterParams, params_used
+    from tiltlog.metrics import DEFAULT_SKIP_S
+
+    paramset = as_paramset(params)
+    if method is None:
+        method = paramset.recommended if paramset is not None and paramset.recommended else "paper"
+    if method not in METHODS:
+        raise ParamsError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    given = {k: v for k, v in overrides.items() if v is not None}
+    fields = {f.name for f in dataclasses.fields(FilterParams)}
+    unknown = sorted(set(given) - fields)
+    if unknown:
+        raise ParamsError(f"unknown parameter(s) {', '.join(unknown)}; parameters are {', '.join(sorted(fields))}")
+    unused = sorted(set(given) - set(params_used(method)))
+    if unused:
+        raise ParamsError(f"method {method} does not use {', '.join(unused)} (it uses "
+                          f"{', '.join(params_used(method)) or 'no parameters'})")
+    return fuse_log(log, method=method, paramset=paramset, overrides=given,
+                    skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s)
+
+
+# -------------------------------------------------------------------------------------------- analyse
+def analyse(log: Log, params=None, *, methods: Sequence[str] | None = None, skip_s: float | None = None):
+    """Identify ``log`` (unless ``params`` has ``[identified]``), run every method and measure it.
+
+    Returns a :class:`~tiltlog.analysis.LogAnalysis`: ``to_frame()`` is the error table (one row per
+    method: ``rms_deg``, ``max_deg``, ``mean_deg``, ``bandwidth_hz``, ...), ``to_dict()`` the
+    ``metrics.json`` entry of the log.
+    """
+    from tiltlog.analysis import analyse as run_analyse
+    from tiltlog.filters import METHODS
+    from tiltlog.metrics import DEFAULT_SKIP_S
+
+    return run_analyse(log, paramset=as_paramset(params), methods=METHODS if methods is None else tuple(methods),
+                       skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s)
+
+
+# ----------------------------------------------------------------------------------------------- tune
+@dataclass(frozen=True, eq=False)
+class TuneReport:
+    """What :func:`tune` found (``result``, a :class:`~tiltlog.tune.TuneResult`) and on which logs."""
+
+    result: object
+    log_label: str
+    validate_labels: tuple[str, ...] = ()
+
+    @property
+    def recommended(self) -> str:
+        return self.result.recommended
+
+    def paramset(self):
+        """The :class:`~tiltlog.paramset.ParamSet` that ``tune -o params.toml`` writes."""
+        return self.result.paramset()
+
+    def to_dict(self) -> dict:
+        """``tune --json``'s object."""
+        from tiltlog.report.tune_text import tuning_dict
+
+        return tuning_dict(self.result, self.log_label, list(self.validate_labels))
+
+    def to_frame(self):
+        """One row per tuned method: RMS at the start, tuned, held out, and the tuned parameters."""
+        import pandas as pd
+
+        rows = []
+        for m, t in self.result.methods.items():
+            row = {"method": m, "rms_start_deg": t.rms_start_deg, "rms_tuned_deg": t.rms_tuned_deg,
+                   "held_out_rms_deg": t.held_out_mean_deg, "evaluations": t.evaluations,
+                   "recommended": m == self.result.recommended}
+            row.update(t.tuned.to_dict())
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def format(self) -> str:
+        from tiltlog.report.tune_text import format_tuning
+
+        return format_tuning(self.result, self.log_label, list(self.validate_labels))
+
+
+def tune(logs: Log | Sequence[Log], params=None, *, methods: Sequence[str] | None = None,
+         validate: Sequence[Log] = (), skip_s: float | None = None, progress=None) -> TuneReport:
+    """Tune each method's parameters against the encoder of the first log; held-out errors on ``validate``.
+
+    ``logs`` is a Log (or a sequence whose first log is tuned on and the rest held out, with
+    ``validate``); ``params`` may supply ``[identified]`` (else the tuning log is identified).
+    """
+    from tiltlog.errors import TiltlogError
+    from tiltlog.metrics import DEFAULT_SKIP_S
+    from tiltlog.paramset import Identified
+    from tiltlog.sysid.identify import identify as run_identify
+    from tiltlog.tune import SEARCH_SPACE, tune as run_tune
+
+    logs = [logs] if isinstance(logs, Log) else list(logs)
+    if not logs or not all(isinstance(x, Log) for x in logs):
+        raise ParamsError("tune takes a Log or a non-empty sequence of Logs")
+    log, held = logs[0], [*logs[1:], *validate]
+    if log.encoder_deg is None:
+        raise TiltlogError(f"{log.source or 'the log'}: tuning needs an encoder in the log to measure errors against")
+    paramset = as_paramset(params)
+    if paramset is not None and paramset.identified is not None:
+        identified = paramset.identified
+    else:
+        if progress:
+            progress(f"identifying {log.source}")
+        identified = Identified.from_identification(run_identify(log))
+    names = tuple(SEARCH_SPACE) if methods is None else tuple(methods)
+    result = run_tune(log, identified, methods=names, validate=held,
+                      skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s, progress=progress)
+    return TuneReport(result, log.source, tuple(x.source for x in held))
+

@@ -1,0 +1,250 @@
+"""Writing fused estimates back into the user's tools: CSV, MCAP (JSON or ROS 2), or a copy of the source bag.
+
+Every file is on the **source's clock**: the time of an estimate is the time of the grid sample it
+was computed at, ``t0_ns + round(t_s * 1e9)`` in the source's nanoseconds (``Log.t0_ns``: an MCAP
+log time or header stamp, a CSV time column's value), so the estimate overlays the source topics
+in Foxglove or PlotJuggler.
+
+File conventions
+----------------
+csv
+    The source's time column (its name and unit, e.g. ``time_ms`` in ms; ``time_ns`` for an MCAP
+    source; ``time_s`` without one), then every quantity the method has: ``theta_deg`` and, where
+    it has them, ``bias_dps`` and ``gyro_corrected_dps``.
+mcap (JSON)
+    Topic ``/tiltlog/<method>``, message encoding ``json``, schema ``tiltlog/Estimate``
+    (``jsonschema`` naming each field, its unit and meaning); each message
+    ``{"stamp": {"sec", "nanosec"}, "theta_deg": ..., ...}``; log time = publish time = stamp.
+mcap (ROS 2, ``ros2=True``)
+    One ``std_msgs/msg/Float64`` topic per quantity in REP 103 units: ``/tiltlog/<method>/angle``
+    (rad), ``/tiltlog/<method>/bias`` (rad/s), ``/tiltlog/<method>/gyro_corrected`` (rad/s); log
+    time = publish time = the source sample's time (Float64 has no header).
+append
+    A copy of the source MCAP (its header profile, schemas, channels, messages, attachments and
+    metadata) with the estimate topics above merged in log-time order. The source is only read.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from tiltlog.errors import LogFormatError, TiltlogError
+from tiltlog.io.atomic import atomic_write
+
+__all__ = ["QUANTITIES", "ROS2_QUANTITIES", "estimate_times_ns", "csv_time_column", "write_estimate_file",
+           "estimate_json_schema"]
+
+#: Each quantity an estimate can have: (unit, meaning).
+QUANTITIES = {
+    "theta_deg": ("deg", "estimated tilt angle"),
+    "bias_dps": ("deg/s", "estimated gyro bias, eq. 1 sign (gyro = rate + bias)"),
+    "gyro_corrected_dps": ("deg/s", "gyro rate after the input corrections (clipped peaks rebuilt, gyro lag)"),
+}
+#: ROS 2 topic suffix and REP 103 unit of each quantity.
+ROS2_QUANTITIES = {"theta_deg": ("angle", "rad"), "bias_dps": ("bias", "rad/s"),
+                   "gyro_corrected_dps": ("gyro_corrected", "rad/s")}
+_NS_PER = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
+_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation header: little-endian
+CHUNK_BYTES = 64 * 1024
+
+
+def estimate_times_ns(t_s: np.ndarray, t0_ns: int | None) -> np.ndarray:
+    """The source-clock time of each grid sample, integer ns (``t0_ns`` None: from 0)."""
+    return (0 if t0_ns is None else int(t0_ns)) + np.rint(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
+
+
+def csv_time_column(time_source: str) -> tuple[str, str]:
+    """``(name, unit)`` of the time column to write, from ``Log.time_source`` (the readers' wording).
+
+    A CSV source keeps its column (``"column 'time_ms' (ms)"`` -> ``("time_ms", "ms")``); an MCAP
+    source (header / log / publish time) gets ``time_ns``; anything else ``time_s``.
+    """
+    m = re.match(r"column '([^']+)' \((s|ms|us|ns)\b", time_source or "")
+    if m:
+        return m.group(1), m.group(2)
+    if re.match(r"(header|log|publish)\b", time_source or ""):
+        return "time_ns", "ns"
+    return "time_s", "s"
+
+
+def estimate_json_schema(method: str, names) -> dict:
+    """The JSON Schema of one ``/tiltlog/<method>`` message: each field with its unit and meaning."""
+    props = {"stamp": {"type": "object", "description": "the source sample's time",
+                       "properties": {"sec": {"type": "integer", "unit": "s"},
+                                      "nanosec": {"type": "integer", "unit": "ns"}},
+                       "required": ["sec", "nanosec"]}}
+    for n in names:
+        unit, what = QUANTITIES[n]
+        props[n] = {"type": "number", "unit": unit, "description": f"{what} [{unit}] ({method})"}
+    return {"title": "tiltlog/Estimate", "type": "object", "properties": props, "required": ["stamp", *names]}
+
+
+def _check(t_s, quantities: Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    t = np.asarray(t_s, dtype=np.float64)
+    cols = {k: np.asarray(v, dtype=np.float64) for k, v in quantities.items()}
+    bad = [k for k in cols if k not in QUANTITIES]
+    if bad:
+        raise ValueError(f"unknown quantity {bad}; quantities are {list(QUANTITIES)}")
+    if "theta_deg" not in cols or any(c.shape != t.shape for c in cols.values()):
+        raise ValueError("an estimate needs theta_deg, each quantity of the shape of t_s")
+    return t, cols
+
+
+def _write_csv(path, t, cols, t0_ns, time_column) -> None:
+    name, unit = time_column
+    ns = estimate_times_ns(t, t0_ns)
+    per = _NS_PER[unit]
+    if per > 1 and not (ns % per).any():
+        times = [str(x) for x in (ns // per).tolist()]      # whole units: integers, as a counter writes them
+    elif unit == "ns":
+        times = [str(x) for x in ns.tolist()]
+    else:
+        base = (0 if t0_ns is None else int(t0_ns)) / per
+        times = [repr(x) for x in (base + t * (1e9 / per)).tolist()]
+    body = [times] + [[repr(x) for x in c.tolist()] for c in cols.values()]
+    with atomic_write(path, "w") as f:
+        f.write(",".join([name, *cols]) + "\n")
+        f.writelines(",".join(row) + "\n" for row in zip(*body))
+
+
+def _messages(method: str, ns: np.ndarray, cols, ros2: bool):
+    """``(topic, encoding, schema key, [(t_ns, bytes)...])`` per estimate channel."""
+    out = []
+    if ros2:
+        for n, c in cols.items():
+            suffix, _ = ROS2_QUANTITIES[n]
+            si = np.radians(c)
+            data = [_CDR_LE + struct.pack("<d", v) for v in si.tolist()]
+            out.append((f"/tiltlog/{method}/{suffix}", "cdr", "ros2", list(zip(ns.tolist(), data))))
+    else:
+        lists = {k: v.tolist() for k, v in cols.items()}
+        msgs = []
+        for i, t_ns in enumerate(ns.tolist()):
+            sec, nsec = divmod(t_ns, 1_000_000_000)
+            msg = {"stamp": {"sec": sec, "nanosec": nsec}, **{k: v[i] for k, v in lists.items()}}
+            msgs.append((t_ns, json.dumps(msg, allow_nan=True).encode()))
+        out.append((f"/tiltlog/{method}", "json", "json", msgs))
+    return out
+
+
+def _register(writer, method, names, ros2: bool) -> int:
+    if ros2:
+        return writer.register_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
+    return writer.register_schema("tiltlog/Estimate", "jsonschema",
+                                  json.dumps(estimate_json_schema(method, names)).encode())
+
+
+def _write_mcap(path, method, t, cols, t0_ns, ros2: bool, append_to) -> None:
+    from mcap.writer import Writer
+
+    ns = estimate_times_ns(t, t0_ns)
+    if ns.size and ns.min() < 0:
+        raise ValueError("MCAP times must not be negative")
+    chans = _messages(method, ns, cols, ros2)
+    with atomic_write(path, "wb") as f:
+        w = Writer(f, chunk_size=CHUNK_BYTES)
+        if append_to is None:
+            w.start(profile="ros2" if ros2 else "", library="tiltlog")
+            schema = _register(w, method, list(cols), ros2)
+            for topic, enc, _, msgs in chans:
+                cid = w.register_channel(topic, enc, schema)
+                for t_ns, data in msgs:
+                    w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
+        else:
+            _copy_with(w, append_to, method, list(cols), chans, ros2)
+        w.finish()
+
+
+def _copy_with(w, source, method, names, chans, ros2: bool) -> None:
+    """Copy ``source`` into writer ``w`` (started here) with the estimate channels merged in by log time."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    with open(source, "rb") as src:
+        try:
+            reader = make_reader(src)
+            header = reader.get_header()
+            w.start(profile=header.profile, library=f"tiltlog (copy of {header.library or 'an MCAP'})")
+            schemas, channels = {}, {}
+            est = []
+            schema = _register(w, method, names, ros2)
+            taken = set()
+            for topic, enc, _, msgs in chans:
+                est.append((w.register_channel(topic, enc, schema), msgs))
+                taken.add(topic)
+            est_msgs = sorted(((t, cid, d) for cid, msgs in est for t, d in msgs), key=lambda x: x[0])
+            k = 0
+            for sch, ch, msg in reader.iter_messages(log_time_order=True):
+                if ch.topic in taken:
+                    raise TiltlogError(f"{source}: already has topic {ch.topic}; write the estimate to a new file")
+                if sch is not None and sch.id not in schemas:
+                    schemas[sch.id] = w.register_schema(sch.name, sch.encoding, sch.data)
+                if ch.id not in channels:
+                    channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
+                                                         schemas.get(ch.schema_id, 0), dict(ch.metadata))
+                while k < len(est_msgs) and est_msgs[k][0] <= msg.log_time:
+                    t_ns, cid, data = est_msgs[k]
+                    w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
+                    k += 1
+                w.add_message(channels[ch.id], log_time=msg.log_time, data=msg.data,
+                              publish_time=msg.publish_time, sequence=msg.sequence)
+            for t_ns, cid, data in est_msgs[k:]:
+                w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
+            for a in reader.iter_attachments():
+                w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+            for m in reader.iter_metadata():
+                w.add_metadata(m.name, dict(m.metadata))
+        except (McapError, struct.error, ValueError, EOFError) as exc:
+            raise LogFormatError(f"{source}: cannot copy this MCAP to append the estimate ({exc})") from None
+
+
+def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, quantities: Mapping[str, np.ndarray],
+                        *, t0_ns: int | None = None, ros2: bool = False, append_to: str | os.PathLike | None = None,
+                        time_column: tuple[str, str] = ("time_s", "s")) -> None:
+    """Write one method's estimate, format by extension, atomically (see the module docstring).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``.csv`` or ``.mcap``.
+    method : str
+        The method's name (topic names).
+    t_s : numpy.ndarray
+        Grid time in s from the log's start, shape (n,).
+    quantities : Mapping of str to numpy.ndarray
+        Some of :data:`QUANTITIES` (``theta_deg`` required), each shape (n,), internal units.
+    t0_ns : int or None
+        The source's time of ``t_s == 0`` in ns (``Log.t0_ns``).
+    ros2 : bool
+        MCAP: ROS 2 ``std_msgs/msg/Float64`` topics in rad and rad/s instead of JSON.
+    append_to : path, optional
+        MCAP: write a copy of this source MCAP with the estimate topics added.
+    time_column : (str, str)
+        CSV: the time column's name and unit (s, ms, us, ns), see :func:`csv_time_column`.
+
+    Raises
+    ------
+    TiltlogError
+        Unknown extension, options that do not fit it, ``append_to`` being ``path`` itself.
+    """
+    t, cols = _check(t_s, quantities)
+    ext = Path(path).suffix.lower()
+    if ext == ".csv":
+        if ros2 or append_to is not None:
+            raise TiltlogError(f"{path}: --ros2 and --append need an .mcap output")
+        _write_csv(path, t, cols, t0_ns, time_column)
+    elif ext == ".mcap":
+        if append_to is not None:
+            if Path(path).exists() and os.path.samefile(path, append_to):
+                raise TiltlogError(f"{path}: --append writes a copy; -o must not be the source log")
+        _write_mcap(path, method, t, cols, t0_ns, ros2, append_to)
+    else:
+        raise LogFormatError(f"{path}: cannot write an estimate as {ext or 'a file without extension'!r}; "
+                             "use .csv or .mcap")

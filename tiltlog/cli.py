@@ -302,6 +302,15 @@ def _methods_option(text: str | None):
     return tuple(dict.fromkeys(["tilt", "gyro", *names]))
 
 
+def _print_schema(ctx, _param, value) -> None:
+    if not value or ctx.resilient_parsing:
+        return
+    from tiltlog.report.schema import schema_text
+
+    click.echo(schema_text(), nl=False)
+    ctx.exit(0)
+
+
 @cli.command()
 @click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @log_options
@@ -312,7 +321,11 @@ def _methods_option(text: str | None):
 @click.option("--methods", "methods", default=None, help="Comma-separated methods (default: all).")
 @click.option("--skip", "skip_s", type=float, default=2.0, show_default=True,
               help="Seconds of filter warm-up left out of every error figure.")
-def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
+@click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True,
+              help="Figure file format.")
+@click.option("--schema", "schema", is_flag=True, is_eager=True, expose_value=False, callback=_print_schema,
+              help="Print the JSON Schema of metrics.json and exit.")
+def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
     """Identify each LOG, run every method, write report.md + metrics.json + figures into DIR.
 
     The error tables have the form of the paper's Tables II-IV (RMS and max error against the
@@ -325,7 +338,7 @@ def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
         methods = _methods_option(methods)
         paramset = _read_paramset(params_path)
         metrics = run_report(logs, out_dir, paramset=paramset, methods=methods, skip_s=skip_s,
-                             progress=_progress, warn=warn)
+                             progress=_progress, warn=warn, fmt=fmt)
     for entry in metrics["logs"]:
         rec = entry["recommended"]
         m = entry["methods"].get(rec, {})

@@ -90,11 +90,11 @@ class _BackgroundFigures:
     def __init__(self) -> None:
         self._calls: dict[int, list[ForkedCall]] = {}
 
-    def start(self, index: int, analysis, keys: Sequence[str]) -> None:
+    def start(self, index: int, analysis, keys: Sequence[str], fmt: str = "png") -> None:
         from tiltlog.report.write import render_figures
 
         # niced: the figures wait for nothing, the analysis of the next methods (or log) is on the critical path
-        self._calls.setdefault(index, []).append(ForkedCall(render_figures, analysis, tuple(keys), nice=19))
+        self._calls.setdefault(index, []).append(ForkedCall(render_figures, analysis, tuple(keys), fmt, nice=19))
 
     def collect(self, index: int) -> dict[str, bytes]:
         out: dict[str, bytes] = {}
@@ -118,6 +118,7 @@ def run_report(
     skip_s: float = 2.0,
     progress: Callable[[str], None] = lambda message: None,
     warn: Callable[[str], None] = lambda message: None,
+    fmt: str = "png",
 ) -> dict:
     """Analyse every log of ``logs`` and write the report into ``out_dir``; the ``metrics.json`` object.
 
@@ -135,6 +136,8 @@ def run_report(
         Warm-up left out of the errors, seconds.
     progress, warn : callable
         Receive progress lines and warnings (a log's own warnings, an identification failure).
+    fmt : {"png", "svg", "pdf"}
+        The figures' format.
     """
     from tiltlog.analysis import analyse
     from tiltlog.filters import METHODS
@@ -156,7 +159,7 @@ def run_report(
             def draw_early(partial, i=i, started=started):
                 for key in EARLY_FIGURES:
                     if key in figure_makers(partial):
-                        figures.start(i, partial, (key,))
+                        figures.start(i, partial, (key,), fmt)
                         started.add(key)
 
             analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s, on_partial=draw_early,
@@ -166,9 +169,9 @@ def run_report(
                      "with N = 0 -- pass --params from a longer log of the same rig")
             for key in figure_makers(analysis):
                 if key not in started:
-                    figures.start(i, analysis, (key,))
+                    figures.start(i, analysis, (key,), fmt)
             analyses.append(analysis)
         rendered = [figures.collect(i) for i in range(n)]
-        return write_report(analyses, logs.paths, out_dir, progress=progress, rendered=rendered)
+        return write_report(analyses, logs.paths, out_dir, progress=progress, rendered=rendered, fmt=fmt)
     finally:
         figures.cancel()

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_delay", "plot_gyro_drift", "plot_comparison", "plot_errors", "envelope", "zoom_window"]
+__all__ = ["plot_delay", "plot_gyro_drift", "plot_comparison", "plot_errors", "plot_gyro_bias", "envelope",
+           "zoom_window", "fused_methods"]
 
 #: Points per drawn line at most (min/max envelope beyond).
 MAX_POINTS = 4000
@@ -147,36 +148,76 @@ def plot_gyro_drift(analysis, ax=None) -> Figure:
     return fig
 
 
+def fused_methods(analysis) -> list[str]:
+    """The methods of ``analysis`` other than the "before" references (those ``--methods`` chose)."""
+    return [m for m in analysis.results if m not in ("tilt", "gyro")]
+
+
+def _limits(curves, pad: float = 0.08) -> tuple[float, float]:
+    lo = min(float(np.nanmin(c)) for c in curves)
+    hi = max(float(np.nanmax(c)) for c in curves)
+    span = hi - lo if hi > lo else 1.0
+    return lo - pad * span, hi + pad * span
+
+
 def plot_comparison(analysis, methods=None, ax=None) -> Figure:
-    """Paper Figs. 11-13: encoder, tilt, integrated gyro and the estimates; whole log and a zoom."""
+    """Paper Figs. 11-13: encoder, tilt, integrated gyro and the estimates; whole log and a zoom.
+
+    Every method that ran is drawn (``methods`` to choose); the zoom window is shaded on the
+    overview. Both panels are scaled to the encoder, the tilt sensor and the estimates: the
+    integrated gyro, which drifts, is clipped at the panel's edge instead of stretching it.
+    """
     log = analysis.log
-    methods = list(methods) if methods is not None else _shown_methods(analysis)
+    methods = [m for m in (methods if methods is not None else fused_methods(analysis)) if m in analysis.results]
     own = ax is None
     if ax is None:
         fig, axes = _new_fig(2, height=3.6, sharex=False)
+        # room for the time label between the panels and for the legend right of them (it covers no data)
+        fig.subplots_adjust(right=0.8, hspace=0.3)
     else:
         fig, axes = ax.figure, [ax]
-    views = [slice(0, log.n_samples), zoom_window(analysis)][: len(axes)]
-    titles = ["whole log", "zoom where the motion is fastest"]
+    zoom = zoom_window(analysis)
+    views = [slice(0, log.n_samples), zoom][: len(axes)]
+    titles = ["whole log (shaded: the zoom below)", "zoom where the motion is fastest"]
     for a, sl, title in zip(axes, views, titles):
         t = log.t_s[sl]
+        scaled = []
         if log.encoder_deg is not None:
             _line(a, t, log.encoder_deg[sl], "encoder", lw=1.8)
+            scaled.append(log.encoder_deg[sl])
         _line(a, t, log.tilt_deg[sl], "tilt", lw=1.0)
+        scaled.append(log.tilt_deg[sl])
         gyro = analysis.results["gyro"].estimate.theta_deg[sl]
         _line(a, t, gyro, "gyro", lw=0.8, alpha=0.7)
         for m in methods:
-            _line(a, t, analysis.results[m].estimate.theta_deg[sl], m, lw=1.1)
+            y = analysis.results[m].estimate.theta_deg[sl]
+            _line(a, t, y, m, lw=1.1)
+            scaled.append(y)
+        lo, hi = _limits(scaled)
+        a.set_ylim(lo, hi)
+        if float(np.nanmax(gyro)) > hi or float(np.nanmin(gyro)) < lo:
+            a.lines[2 if log.encoder_deg is not None else 1].set_label("integrated gyro\n(drifts; clipped)")
+        if sl is not zoom and len(axes) > 1:
+            a.axvspan(log.t_s[zoom.start], log.t_s[zoom.stop - 1], color="0.88", lw=0, zorder=0)
+        a.set_xlim(t[0], t[-1])
         _title(a, title, own)
         a.set_ylabel("angle [deg]")
+        a.set_xlabel("time [s]")
         a.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="best", ncol=3, fontsize="small")
+    if own:
+        axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    else:
+        axes[0].legend(loc="best", fontsize="small")
     return fig
 
 
 def plot_errors(analysis, methods=None, ax=None) -> Figure:
-    """Error against the encoder over time, one panel per method (own y scale), warm-up shaded."""
+    """Error against the encoder over time, one panel per method on one common scale, warm-up shaded.
+
+    The common scale is the largest evaluated error of the methods within 5x the lowest RMS (so
+    the good ones can be told apart); larger errors (the raw tilt sensor, a still-delayed ``cf``)
+    are clipped at the edge and say so in their label, which keeps their RMS and max.
+    """
     log = analysis.log
     if log.encoder_deg is None:
         raise ValueError("no encoder: error over time is unavailable")
@@ -184,29 +225,75 @@ def plot_errors(analysis, methods=None, ax=None) -> Figure:
         methods = [m for m in analysis.results if m != "gyro"]
     methods = [m for m in methods if m in analysis.results]
     fig, axes = _new_fig(len(methods), height=1.5)
+    w = analysis.window
+    errs = {m: analysis.results[m].estimate.theta_deg - log.encoder_deg for m in methods}
+    rms = {m: analysis.results[m].errors.rms_deg for m in methods}
+    best = min((rms[m] for m in methods if m != "tilt"), default=min(rms.values()))
+    scale_from = [m for m in methods if rms[m] <= 5 * best] or methods
+    lim = max(float(np.nanmax(np.abs(errs[m][w.slice]))) for m in scale_from)
+    lim = 1.1 * lim if np.isfinite(lim) and lim > 0 else 1.0
     for a, m in zip(axes, methods):
-        err = analysis.results[m].estimate.theta_deg - log.encoder_deg
-        _line(a, log.t_s, err, m, lw=0.8)
+        _line(a, log.t_s, errs[m], m, lw=0.8)
         e = analysis.results[m].errors
+        clipped = float(np.nanmax(np.abs(errs[m][w.slice]))) > lim
         a.text(
-            0.01, 0.95, f"{m}: RMS {e.rms_deg:.2f} deg, max {e.max_deg:.2f} deg", transform=a.transAxes,
-            va="top", fontsize="small", bbox={"facecolor": "white", "alpha": 0.7, "lw": 0},
+            0.995, 0.93, f"{m}: RMS {e.rms_deg:.2f} deg, max {e.max_deg:.2f} deg" + (" (clipped)" if clipped else ""),
+            transform=a.transAxes, ha="right", va="top", fontsize="small",
+            bbox={"facecolor": "white", "alpha": 0.8, "lw": 0},
         )
-        a.axvspan(0, analysis.window.start_s, color="0.85", lw=0)
+        a.axvspan(0, w.start_s, color="0.85", lw=0)
         a.axhline(0, color="0.5", lw=0.5)
         a.grid(True, alpha=0.3)
-        a.set_ylabel("deg")
-        lim = float(np.nanmax(np.abs(err[analysis.window.slice])))
-        if np.isfinite(lim) and lim > 0:
-            a.set_ylim(-1.15 * lim, 1.15 * lim)
-    _title(axes[0], "Error against the encoder, each panel its own scale (grey: warm-up, not evaluated)", True)
+        a.set_ylabel("error [deg]")
+        a.set_ylim(-lim, lim)
+        a.set_xlim(log.t_s[0], log.t_s[-1])
+    _title(axes[0], "Error against the encoder, one scale for all (grey: warm-up, not evaluated)", True)
     axes[-1].set_xlabel("time [s]")
     return fig
 
 
+def plot_gyro_bias(analysis, methods=None, ax=None) -> Figure:
+    """The gyro bias each method estimated over time, with the identified bias as a reference line.
+
+    Raises
+    ------
+    ValueError
+        When no method of ``analysis`` estimates a bias.
+    """
+    log = analysis.log
+    names = methods if methods is not None else fused_methods(analysis)
+    names = [m for m in names if m in analysis.results and analysis.results[m].estimate.bias_dps is not None]
+    if not names:
+        raise ValueError("no method with a bias estimate was run")
+    own = ax is None
+    fig, (ax,) = _new_fig() if ax is None else (ax.figure, [ax])
+    w = analysis.window
+    curves = []
+    for m in names:
+        b = analysis.results[m].estimate.bias_dps
+        _line(ax, log.t_s, b, m, lw=1.1)
+        seg = b[w.slice]
+        curves.append(np.percentile(seg, [2, 98]) if seg.size else b)  # the start-up transient leaves the panel
+    ident = analysis.identification
+    bias = getattr(getattr(ident, "gyro", None), "bias_dps", None)
+    if bias is not None and np.isfinite(bias):
+        ax.axhline(bias, color="black", lw=1.5, ls="--", label=f"identified bias\n{bias:.3g} deg/s")
+        curves.append(np.array([bias]))
+    lo, hi = _limits(curves, pad=0.25)
+    ax.set_ylim(lo, hi)
+    ax.axvspan(0, w.start_s, color="0.85", lw=0)
+    ax.set_xlim(log.t_s[0], log.t_s[-1])
+    _title(ax, "Estimated gyro bias (eq. 1: gyro = rate + bias); grey: warm-up", own)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("gyro bias [deg/s]")
+    ax.grid(True, alpha=0.3)
+    if own:
+        fig.subplots_adjust(right=0.8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    else:
+        ax.legend(loc="best", fontsize="small")
+    return fig
+
+
 def _shown_methods(analysis) -> list[str]:
-    order = ["paper", "horizon", "model"]
-    shown = [m for m in order if m in analysis.results]
-    if analysis.recommended not in shown and analysis.recommended in analysis.results and analysis.recommended not in ("tilt", "gyro"):
-        shown.append(analysis.recommended)
-    return shown
+    return fused_methods(analysis)

@@ -53,8 +53,10 @@ def log_metrics(analysis, label: str) -> dict:
 
 
 def metrics_dict(analyses: Sequence, labels: Sequence[str]) -> dict:
-    """The whole ``metrics.json`` object."""
-    return {"logs": [log_metrics(a, lab) for a, lab in zip(analyses, labels)]}
+    """The whole ``metrics.json`` object (its JSON Schema: :mod:`tiltlog.report.schema`)."""
+    from tiltlog.report.schema import SCHEMA_VERSION
+
+    return {"schema_version": SCHEMA_VERSION, "logs": [log_metrics(a, lab) for a, lab in zip(analyses, labels)]}
 
 
 def _error_table(analysis) -> list[str]:
@@ -172,7 +174,8 @@ def _figure_links(figs: Mapping[str, str]) -> list[str]:
         "gyro_drift": "Gyro drift (paper Fig. 4)",
         "bode": "Frequency characteristic of the tilt sensor, Bode fit (paper Fig. 8)",
         "comparison": "Encoder, tilt, integrated gyro and estimates (paper Figs. 11-13)",
-        "errors": "Error over time per method",
+        "errors": "Error over time per method, one common scale",
+        "gyro_bias": "Estimated gyro bias per method, with the identified bias",
     }
     out = []
     for key, rel in figs.items():

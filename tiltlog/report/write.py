@@ -10,13 +10,16 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from tiltlog.io.atomic import atomic_write
-from tiltlog.report.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_drift
+from tiltlog.report.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_bias, plot_gyro_drift
 from tiltlog.report.markdown import metrics_dict, render_markdown
 
 __all__ = [
-    "write_report", "write_json", "write_figure", "render_png", "render_figures", "figure_makers", "EARLY_FIGURES",
-    "slug",
+    "write_report", "write_json", "write_figure", "render_png", "render_figure", "render_figures", "figure_makers",
+    "EARLY_FIGURES", "FIGURE_FORMATS", "slug",
 ]
+
+#: Figure file formats (``report --format``, ``identify --plot`` by extension).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 def slug(label: str) -> str:
@@ -27,17 +30,33 @@ def slug(label: str) -> str:
 
 def render_png(fig, dpi: int = 110) -> bytes:
     """A matplotlib figure as PNG bytes."""
+    return render_figure(fig, "png", dpi)
+
+
+def render_figure(fig, fmt: str = "png", dpi: int = 110) -> bytes:
+    """A matplotlib figure as ``fmt`` bytes (one of :data:`FIGURE_FORMATS`; no dates in svg/pdf: reproducible)."""
     buf = io.BytesIO()
-    # zlib level 1: a quarter faster than the default 6 for ~15 % larger files
-    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
+    if fmt == "png":
+        # zlib level 1: a quarter faster than the default 6 for ~15 % larger files
+        fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
+    elif fmt == "svg":
+        import matplotlib
+
+        with matplotlib.rc_context({"svg.hashsalt": "tiltlog"}):  # fixed element ids: the same bytes each time
+            fig.savefig(buf, format="svg", metadata={"Date": None})
+    elif fmt == "pdf":
+        fig.savefig(buf, format="pdf", metadata={"CreationDate": None, "ModDate": None})
+    else:
+        raise ValueError(f"figure format {fmt!r}: choose {', '.join(FIGURE_FORMATS)}")
     return buf.getvalue()
 
 
 def write_figure(fig, path: str | os.PathLike, dpi: int = 110) -> None:
-    """Save a matplotlib figure as PNG atomically."""
-    png = render_png(fig, dpi)
+    """Save a matplotlib figure atomically, format by extension (.png, .svg, .pdf; else PNG)."""
+    ext = Path(path).suffix.lower().lstrip(".")
+    data = render_figure(fig, ext if ext in FIGURE_FORMATS else "png", dpi)
     with atomic_write(path, "wb") as f:
-        f.write(png)
+        f.write(data)
 
 
 def write_json(obj, path: str | os.PathLike) -> None:
@@ -66,22 +85,24 @@ def figure_makers(analysis) -> dict[str, Callable[[], object]]:
     makers["comparison"] = lambda: plot_comparison(analysis)
     if analysis.log.has_encoder:
         makers["errors"] = lambda: plot_errors(analysis)
+    if any(r.estimate.bias_dps is not None for m, r in analysis.results.items() if m not in ("tilt", "gyro")):
+        makers["gyro_bias"] = lambda: plot_gyro_bias(analysis)
     return makers
 
 
-def render_figures(analysis, keys: Sequence[str] | None = None) -> dict[str, bytes]:
-    """PNG bytes of the figures ``keys`` (default all) of ``analysis`` that it has (see :func:`figure_makers`)."""
+def render_figures(analysis, keys: Sequence[str] | None = None, fmt: str = "png") -> dict[str, bytes]:
+    """Bytes (``fmt``) of the figures ``keys`` (default all) of ``analysis`` that it has (see :func:`figure_makers`)."""
     makers = figure_makers(analysis)
-    return {k: render_png(makers[k]()) for k in (makers if keys is None else keys) if k in makers}
+    return {k: render_figure(makers[k](), fmt) for k in (makers if keys is None else keys) if k in makers}
 
 
-def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, bytes]) -> dict[str, str]:
+def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, bytes], fmt: str) -> dict[str, str]:
     out = {}
     for key, make in figure_makers(analysis).items():
-        name = f"{prefix}{key}.png"
-        png = rendered.get(key)
+        name = f"{prefix}{key}.{fmt}"
+        data = rendered.get(key)
         with atomic_write(out_dir / name, "wb") as f:
-            f.write(png if png is not None else render_png(make()))
+            f.write(data if data is not None else render_figure(make(), fmt))
         out[key] = name
     return out
 
@@ -92,14 +113,18 @@ def write_report(
     out_dir: str | os.PathLike,
     progress: Callable[[str], None] | None = None,
     rendered: Sequence[Mapping[str, bytes]] | None = None,
+    fmt: str = "png",
 ) -> dict:
     """Write the report of ``analyses`` (one per log, labelled by ``labels``) into ``out_dir``.
 
     Returns the ``metrics.json`` object. Figures are named ``<log>_<figure>.png`` (no prefix for a
     single log) and linked relatively from ``report.md``. ``rendered`` (one mapping per analysis,
     figure key -> PNG bytes, see :func:`render_figures`) holds figures already drawn elsewhere;
-    the others are drawn here. Every file is written atomically, ``report.md`` last.
+    the others are drawn here. ``fmt`` is the figures' format (:data:`FIGURE_FORMATS`). Every file
+    is written atomically, ``report.md`` last.
     """
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"figure format {fmt!r}: choose {', '.join(FIGURE_FORMATS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures = []
@@ -117,7 +142,7 @@ def write_report(
             prefix += "_"
         if progress:
             progress(f"drawing figures for {lab}")
-        figures.append(_figures_for(a, out, prefix, pngs))
+        figures.append(_figures_for(a, out, prefix, pngs, fmt))
     metrics = metrics_dict(analyses, labels)
     write_json(metrics, out / "metrics.json")
     with atomic_write(out / "report.md") as f:

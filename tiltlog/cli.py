@@ -79,17 +79,18 @@ def log_options(func):
     def wrapper(*args, map_items, unit_items, rate_hz, time_source, **kwargs):
         from tiltlog.io.spec import parse_spec
 
-        spec = parse_spec(map_items, unit_items)
-        kwargs["load"] = functools.partial(_load, spec=spec, rate_hz=rate_hz, time_source=time_source)
+        parse_spec(map_items, unit_items)  # a bad --map / --unit fails before any file is read
+        kwargs["load"] = functools.partial(_load, map_items=map_items, unit_items=unit_items, rate_hz=rate_hz,
+                                           time_source=time_source)
         return func(*args, **kwargs)
 
     return wrapper
 
 
-def _load(path: str, *, spec, rate_hz, time_source, quiet: bool = False):
-    from tiltlog.io import load_log
+def _load(path: str, *, map_items, unit_items, rate_hz, time_source, quiet: bool = False):
+    from tiltlog.api import load
 
-    log = load_log(path, spec, rate_hz=rate_hz, time_source=time_source)
+    log = load(path, map=list(map_items), unit=list(unit_items), rate=rate_hz, time_source=time_source)
     if not quiet:
         for w in log.warnings:
             warn(f"{path}: {w}")

@@ -121,3 +121,11 @@ def test_readme_from_python_example_runs(capsys, monkeypatch):
     exec(compile(code, "README.md", "exec"), {})
     out = capsys.readouterr().out
     assert "bandwidth_hz" in out and "rms_tuned_deg" in out
+
+
+def test_log_slice_keeps_the_source_clock(log):
+    from dataclasses import replace
+
+    shifted = replace(log, t0_ns=1_704_067_200_000_000_007)
+    part = shifted.slice(250, 400)
+    assert part.t_s[0] == 0.0 and part.t0_ns == shifted.t0_ns + 2_500_000_000

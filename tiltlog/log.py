@@ -192,8 +192,12 @@ class Log:
             return None if a is None else a[sl]
 
         t = self.t_s[sl]
+        t0_ns = self.t0_ns
+        if t0_ns is not None and t.size:
+            t0_ns += int(round(float(t[0]) * 1e9))  # the new first sample's source time
         return replace(
             self,
+            t0_ns=t0_ns,
             t_s=t - (t[0] if t.size else 0.0),
             tilt_deg=self.tilt_deg[sl],
             gyro_dps=self.gyro_dps[sl],

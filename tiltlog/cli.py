@@ -133,19 +133,19 @@ def log_options(func):
     def wrapper(*args, channels, **kwargs):
         from tiltlog.io.spec import parse_spec
 
-        spec = parse_spec(channels["map"], channels["unit"])
-        kwargs["load"] = functools.partial(_load, spec=spec, rate_hz=channels["rate_hz"],
-                                           time_source=channels["time_source"])
+        parse_spec(channels["map"], channels["unit"])  # a bad --map / --unit fails before any file is read
+        kwargs["load"] = functools.partial(_load, map_items=channels["map"], unit_items=channels["unit"],
+                                           rate_hz=channels["rate_hz"], time_source=channels["time_source"])
         return func(*args, **kwargs)
 
     return wrapper
 
 
-def _load(path: str, *, spec, rate_hz, time_source, quiet: bool = False):
-    from tiltlog.io import load_log
+def _load(path: str, *, map_items, unit_items, rate_hz, time_source, quiet: bool = False):
+    from tiltlog.api import load
 
     _STATE.current = str(path)  # errors without a file name get this one
-    log = load_log(path, spec, rate_hz=rate_hz, time_source=time_source)
+    log = load(path, map=list(map_items), unit=list(unit_items), rate=rate_hz, time_source=time_source)
     if not quiet:
         for w in log.warnings:
             warn(name_once(str(path), w))
@@ -235,13 +235,14 @@ def identify(log_path: str, as_json: bool, params_out: str | None, plot_path: st
     group delay (what a plain cross-correlation sees). Without an encoder the delay is found
     against the gyro-integrated angle.
     """
+    from tiltlog import api
     from tiltlog.report.identify_text import format_identification
-    from tiltlog.sysid.identify import identify as run_identify
 
     _outputs([log_path], _out(params_out), _out(plot_path, "--plot"))
     log = load(log_path)
-    ident = run_identify(log)
-    d = ident.to_dict()
+    found = api.identify(log)
+    ident = found.identification
+    d = found.to_dict()
     if params_out:
         from tiltlog.io.params import write_params
         from tiltlog.paramset import Identified, ParamSet
@@ -304,7 +305,13 @@ def _delay_option(value: str | None):
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
               help="params.toml from identify / tune; flags override it.")
 @click.option("-o", "--output", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the estimate: .csv (t, theta_deg, bias_dps) or .mcap (topic /estimate).")
+              help="Write the estimate on the source's clock: .csv (the source's time column, theta_deg, "
+                   "bias_dps, gyro_corrected_dps where the method has them) or .mcap (topic /tiltlog/METHOD, JSON).")
+@click.option("--ros2", is_flag=True,
+              help="MCAP output as ROS 2 std_msgs/msg/Float64 topics /tiltlog/METHOD/angle|bias|gyro_corrected "
+                   "in rad and rad/s (REP 103).")
+@click.option("--append", "append", is_flag=True,
+              help="MCAP output: a copy of the source MCAP with the estimate topics added (the source is untouched).")
 @click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
@@ -312,8 +319,7 @@ def _delay_option(value: str | None):
               help="With -o: also write the filter's exact inputs on the base-rate grid (gyro_dps, tilt_deg, tilt_new), "
                    "to replay in a firmware test bench against `tiltlog export`.")
 def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps, delay,
-         params_path,
-         out_path, skip_s, as_json, with_inputs, load) -> None:
+         params_path, out_path, ros2, append, skip_s, as_json, with_inputs, load) -> None:
     """Replay one fusion filter on LOG, causally, as it would have run live.
 
     \b
@@ -326,7 +332,7 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     horizon  delayed-horizon Kalman filter fusing every tilt sample + output predictor
     model    Kalman filter with the identified sensor lag and delay in its state
     """
-    from tiltlog.analysis import fuse_log
+    from tiltlog import api
 
     delay = _delay_option(delay)
     if with_inputs and not out_path:
@@ -337,6 +343,15 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
         if method not in METHODS:
             raise click.BadParameter(f"unknown method {method!r}; choose from {', '.join(METHODS)}",
                                      param_hint="--method")
+    if with_inputs and ros2:
+        raise click.BadParameter("--inputs writes CSV or JSON MCAP columns, not ROS 2 topics", param_hint="--inputs")
+    if (ros2 or append) and not (out_path and out_path.lower().endswith(".mcap")):
+        raise click.BadParameter("--ros2 and --append need -o FILE.mcap", param_hint="--ros2/--append")
+    if append:
+        from tiltlog.io.mcap import is_mcap
+
+        if not is_mcap(log_path):
+            raise click.BadParameter("--append copies the source MCAP; LOG is not an MCAP", param_hint="--append")
     _outputs([log_path, params_path], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)
@@ -344,15 +359,17 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
                  "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
                  "gyro_range_dps": gyro_range_dps, "delay_samples": None if delay == "auto" else delay}
-    result = fuse_log(log, method=method, paramset=paramset, overrides=overrides, skip_s=skip_s)
+    result = api.fuse(log, method, paramset, skip_s=skip_s, **overrides)
     for w in result.warnings:
         warn(name_once(log_path, w))
     if out_path:
-        from tiltlog.io.writers import write_estimate
+        from tiltlog.io.estimates import csv_time_column, write_estimate_file
 
         est = result.result.estimate
         inputs = {"gyro_dps": log.gyro_dps, "tilt_deg": log.tilt_deg, "tilt_new": log.tilt_new} if with_inputs else None
-        write_estimate(out_path, est.t_s, est.theta_deg, est.bias_dps, inputs=inputs)
+        write_estimate_file(out_path, est.method, est.t_s, est.quantities(), t0_ns=log.t0_ns, ros2=ros2,
+                            append_to=log_path if append else None, time_column=csv_time_column(log.time_source),
+                            inputs=inputs)
     summary = result.to_dict(log_path)
     if as_json:
         _print_json(summary)
@@ -376,6 +393,15 @@ def _methods_option(text: str | None):
     return tuple(dict.fromkeys(["tilt", "gyro", *names]))
 
 
+def _print_schema(ctx, _param, value) -> None:
+    if not value or ctx.resilient_parsing:
+        return
+    from tiltlog.report.schema import schema_text
+
+    click.echo(schema_text(), nl=False)
+    ctx.exit(0)
+
+
 @cli.command()
 @click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @log_options
@@ -386,7 +412,11 @@ def _methods_option(text: str | None):
 @click.option("--methods", "methods", default=None, help="Comma-separated methods (default: all).")
 @click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
               help="Seconds of filter warm-up left out of every error figure.")
-def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
+@click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True,
+              help="Figure file format.")
+@click.option("--schema", "schema", is_flag=True, is_eager=True, expose_value=False, callback=_print_schema,
+              help="Print the JSON Schema of metrics.json and exit.")
+def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
     """Identify each LOG, run every method, write report.md + metrics.json + figures into DIR.
 
     The error tables have the form of the paper's Tables II-IV (RMS and max error against the
@@ -401,7 +431,7 @@ def report(log_paths, out_dir, params_path, methods, skip_s, load) -> None:
         methods = _methods_option(methods)
         paramset = _read_paramset(params_path)
         metrics = run_report(logs, out_dir, paramset=paramset, methods=methods, skip_s=skip_s,
-                             progress=_progress, warn=warn)
+                             progress=_progress, warn=warn, fmt=fmt)
     for entry in metrics["logs"]:
         rec = entry["recommended"]
         m = entry["methods"].get(rec, {})
@@ -461,18 +491,16 @@ def check(log_paths, expected_path, update, channels) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the tuning table as JSON.")
 def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_json, load) -> None:
     """Tune each method's parameters on LOG against its encoder; recommend the best held-out one."""
+    from tiltlog import api
     from tiltlog.io.params import write_params
-    from tiltlog.paramset import Identified
-    from tiltlog.report.tune_text import format_tuning, tuning_dict
-    from tiltlog.sysid.identify import identify as run_identify
-    from tiltlog.tune import SEARCH_SPACE, tune as run_tune
 
-    names = tuple(SEARCH_SPACE) if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
-    from tiltlog.filters import METHODS
+    names = None if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
+    if names is not None:
+        from tiltlog.filters import METHODS
 
-    if not names or not set(names) <= set(METHODS):
-        raise click.BadParameter(f"methods are {', '.join(METHODS)}; got {', '.join(names) or 'none'}",
-                                 param_hint="--methods")
+        if not names or not set(names) <= set(METHODS):
+            raise click.BadParameter(f"methods are {', '.join(METHODS)}; got {', '.join(names) or 'none'}",
+                                     param_hint="--methods")
     _outputs([log_path, params_path, *validate_paths], _out(out_path))
     paramset = _read_paramset(params_path)
     log = load(log_path)
@@ -481,17 +509,13 @@ def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_js
         raise TiltlogError(f"{log_path}: tuning needs an encoder in the log to measure errors against")
     validate = [load(p) for p in validate_paths]
     _STATE.current = log_path
-    if paramset is not None and paramset.identified is not None:
-        identified = paramset.identified
-    else:
-        _progress(f"identifying {log_path}")
-        identified = Identified.from_identification(run_identify(log))
-    result = run_tune(log, identified, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
-    write_params(out_path, result.paramset().to_tables())
+    found = api.tune(log, paramset, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
+    found = type(found)(found.result, log_path, tuple(validate_paths))  # labels as the user typed them
+    write_params(out_path, found.paramset().to_tables())
     if as_json:
-        _print_json(tuning_dict(result, log_path, list(validate_paths)))
+        _print_json(found.to_dict())
     else:
-        click.echo(format_tuning(result, log_path, list(validate_paths)))
+        click.echo(found.format())
         click.echo(f"wrote {out_path}")
 
 

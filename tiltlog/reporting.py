@@ -91,11 +91,11 @@ class _BackgroundFigures:
     def __init__(self) -> None:
         self._calls: dict[int, list[ForkedCall]] = {}
 
-    def start(self, index: int, analysis, keys: Sequence[str]) -> None:
+    def start(self, index: int, analysis, keys: Sequence[str], fmt: str = "png") -> None:
         from tiltlog.report.write import render_figures
 
         # niced: the figures wait for nothing, the analysis of the next methods (or log) is on the critical path
-        self._calls.setdefault(index, []).append(ForkedCall(render_figures, analysis, tuple(keys), nice=19))
+        self._calls.setdefault(index, []).append(ForkedCall(render_figures, analysis, tuple(keys), fmt, nice=19))
 
     def collect(self, index: int) -> dict[str, bytes]:
         out: dict[str, bytes] = {}
@@ -123,6 +123,7 @@ def run_report(
     skip_s: float = 2.0,
     progress: Callable[[str], None] = lambda message: None,
     warn: Callable[[str], None] = lambda message: None,
+    fmt: str = "png",
 ) -> dict:
     """Analyse every log of ``logs`` and write the report into ``out_dir``; the ``metrics.json`` object.
 
@@ -138,6 +139,8 @@ def run_report(
         Methods to run (default all), the "before" references ``tilt`` and ``gyro`` first.
     skip_s : float
         Warm-up left out of the errors, seconds.
+    fmt : {"png", "svg", "pdf"}
+        The figures' format.
     progress, warn : callable
         Receive progress lines and warnings (a log's own warnings, the identification's and the
         gyro checks', an identification failure).
@@ -181,7 +184,7 @@ def run_report(
             def draw_early(partial, i=i, started=started):
                 for key in EARLY_FIGURES:
                     if key in figure_makers(partial):
-                        figures.start(i, partial, (key,))
+                        figures.start(i, partial, (key,), fmt)
                         started.add(key)
 
             try:
@@ -202,7 +205,7 @@ def run_report(
                      "with N = 0 -- pass --params from a longer log of the same rig")
             for key in figure_makers(analysis):
                 if key not in started:
-                    figures.start(i, analysis, (key,))
+                    figures.start(i, analysis, (key,), fmt)
             analyses.append(analysis)
             labels.append((i, path))
         if not analyses:
@@ -211,6 +214,6 @@ def run_report(
                                + "; ".join(_name_once(p, m) for p, m in failed.items()))
         rendered = [figures.collect(i) for i, _ in labels]
         return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
-                            failed=failed, order=logs.paths)
+                            failed=failed, order=logs.paths, fmt=fmt)
     finally:
         figures.cancel()

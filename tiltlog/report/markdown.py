@@ -44,32 +44,19 @@ def _f(x, spec=".3g", none="-") -> str:
 
 def identify_dict(analysis) -> dict:
     """The identification as ``identify --json`` prints it (or the params file's ``[identified]``)."""
-    if analysis.identification is not None:
-        return analysis.identification.to_dict()
-    if analysis.identified is not None:
-        d = {k: v for k, v in analysis.identified.figures.items() if k != "model"}
-        d["model"] = analysis.identified.sensor.to_dict()
-        d["from_params"] = analysis.paramset.source if analysis.paramset is not None else ""
-        return d
-    return {"error": analysis.identify_error}
+    return analysis.identify_dict()
 
 
 def log_metrics(analysis, label: str) -> dict:
     """One entry of ``metrics.json``'s ``logs`` list."""
-    return {
-        "log": label,
-        "identify": identify_dict(analysis),
-        "window_s": [analysis.window.start_s, analysis.window.end_s],
-        "has_encoder": analysis.log.has_encoder,
-        "methods": {m: r.to_dict() for m, r in analysis.results.items()},
-        "recommended": analysis.recommended,
-        "recommended_reason": analysis.reason,
-    }
+    return analysis.to_dict(label)
 
 
 def metrics_dict(analyses: Sequence, labels: Sequence[str]) -> dict:
-    """The whole ``metrics.json`` object."""
-    return {"logs": [log_metrics(a, lab) for a, lab in zip(analyses, labels)]}
+    """The whole ``metrics.json`` object (its JSON Schema: :mod:`tiltlog.report.schema`)."""
+    from tiltlog.report.schema import SCHEMA_VERSION
+
+    return {"schema_version": SCHEMA_VERSION, "logs": [log_metrics(a, lab) for a, lab in zip(analyses, labels)]}
 
 
 def _error_table(analysis) -> list[str]:
@@ -187,7 +174,8 @@ def _figure_links(figs: Mapping[str, str]) -> list[str]:
         "gyro_drift": "Gyro drift (paper Fig. 4)",
         "bode": "Frequency characteristic of the tilt sensor, Bode fit (paper Fig. 8)",
         "comparison": "Encoder, tilt, integrated gyro and estimates (paper Figs. 11-13)",
-        "errors": "Error over time per method",
+        "errors": "Error over time per method, one common scale",
+        "gyro_bias": "Estimated gyro bias per method, with the identified bias",
     }
     out = []
     for key, rel in figs.items():

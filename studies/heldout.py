@@ -1,0 +1,389 @@
+"""Held-out study (issue 10 item 7): tune on one motion, judge on the others, on two rig families and BROAD.
+
+    python studies/heldout.py [--quick] [--logs-dir DIR] [--json FILE] [--only TEXT] [--no-broad]
+
+Two rig families: ``tiltlog simulate``'s (:class:`tiltlog.simulate.RigConfig`, motions one-direction,
+swing, fast) and the independent rig of ``studies/indep_rig.py`` (its own physics: centripetal
+acceleration, a discrete internal filter at its own clock, accelerometer noise through atan2, a
+gyro scale error, a +-90 deg pitch; motions one-direction, swing, fast, mixed). Every log is
+written as CSV and read back with :func:`tiltlog.io.load_log`. For each rig, a log of one motion is
+identified and tuned (the full run tunes on every motion in turn; ``--quick`` on one motion per rig,
+rotating, and shorter logs), and the tuned parameters file is replayed, as ``report --params``
+does, on the logs of each *other* motion. Per held-out log:
+
+* ``rec``: the recommended method with the tuned file (identification of the tuning log);
+* ``paper``: the paper's pipeline with default parameters, the held-out log identified itself
+  (what ``tiltlog report`` on that log alone runs);
+* ``model0``: ``model`` identified on the held-out log with the data-driven starting values
+  (:func:`tiltlog.tune.starting_params`) -- no tuning;
+* ``tilt``, ``gyro``: the raw tilt and the integrated gyro.
+
+Targets: ``rec <= 0.5 paper`` and ``rec <= 1.05 model0`` on every held-out log. BROAD
+(``/work/shared/data/broad``): each log tuned in turn, the other five held out; target ``rec <= 0.5
+min(tilt, gyro)``. Identification accuracy on the independent rig: pure delay, group delay and
+bandwidth against the numerically computed truth, and the family chosen.
+
+All the tiltlog calls that tune and replay are in :func:`tune_and_replay` (tune's signature will
+change: held-out tuning, several logs); the baselines are in :func:`baselines`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import indep_rig  # noqa: E402  (a sibling module of the study, not part of the package)
+
+from tiltlog.analysis import run_one  # noqa: E402
+from tiltlog.errors import TiltlogError  # noqa: E402
+from tiltlog.filters import run_method  # noqa: E402
+from tiltlog.io import load_log  # noqa: E402
+from tiltlog.log import Log  # noqa: E402
+from tiltlog.metrics import DEFAULT_SKIP_S, error_metrics, evaluation_window  # noqa: E402
+from tiltlog.paramset import Identified, resolve_params  # noqa: E402
+from tiltlog.sysid.identify import identify  # noqa: E402
+from tiltlog.tune import starting_params, tune  # noqa: E402
+
+BROAD_DIR = Path("/work/shared/data/broad")
+SIM_MOTIONS = ("one-direction", "swing", "fast")
+_HZ200 = dict(gyro_rate_hz=200.0, encoder_rate_hz=200.0, truth_rate_hz=200.0)
+#: tiltlog simulate's rigs (RigConfig fields), a spread of filters, delays, rates, noise and a clipping gyro.
+SIM_RIGS = {
+    "S1 default (MA 0.6 s, 0.2 s, 100 Hz)": {},
+    "S2 1st order 0.16 Hz, 0.1 s": dict(tilt_filter="first_order", tilt_bandwidth_hz=0.16, tilt_delay_s=0.1),
+    "S3 2nd order 0.3 Hz, 0.3 s, 200 Hz": dict(tilt_filter="second_order", tilt_bandwidth_hz=0.3, tilt_delay_s=0.3,
+                                               **_HZ200),
+    "S4 1st order 0.5 Hz, 0.4 s, noisy": dict(tilt_filter="first_order", tilt_bandwidth_hz=0.5, tilt_delay_s=0.4,
+                                              tilt_noise_deg=0.3, gyro_noise_dps=0.4),
+    "S5 MA 0.3 s, 0.05 s, tilt 50 Hz, gyro +-40, 200 Hz": dict(tilt_window_s=0.3, tilt_delay_s=0.05,
+                                                             tilt_rate_hz=50.0, gyro_range_dps=40.0, **_HZ200),
+}
+
+
+# --------------------------------------------------------------------------------------------- glue
+@dataclass(frozen=True)
+class Replay:
+    """A tuned parameters file replayed on held-out logs (``error`` set when tuning was refused)."""
+
+    recommended: str
+    held_out_rms_deg: tuple[float, ...]
+    tuned_rms_deg: float = math.nan
+    error: str = ""
+
+
+def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float = DEFAULT_SKIP_S) -> Replay:
+    """Identify and tune on ``tune_logs`` as ``tiltlog tune`` does, replay the file on ``held`` as ``report --params``.
+
+    Today's :func:`tiltlog.tune.tune` takes one log: only ``tune_logs[0]`` is used. When tune takes
+    several logs (and does its own held-out split), this is the one function to change.
+    """
+    log = tune_logs[0]
+    try:
+        identified = Identified.from_identification(identify(log))
+        result = tune(log, identified)
+    except TiltlogError as exc:
+        return Replay("", tuple(math.nan for _ in held), error=f"{type(exc).__name__}: {exc}")
+    ps = result.paramset()
+    rec = ps.recommended
+    out = []
+    for h in held:
+        window = evaluation_window(h.n_samples, h.sample_rate_hz, skip_s)
+        r = run_one(rec, h, ps.identified, ps, window=window, with_bandwidth=False)
+        out.append(float(r.errors.rms_deg))
+    return Replay(rec, tuple(out), float(result.methods[rec].rms_tuned_deg))
+
+
+@dataclass(frozen=True)
+class Baselines:
+    """Untuned figures on one log, the log identified by itself."""
+
+    paper_deg: float
+    model0_deg: float
+    tilt_deg: float
+    gyro_deg: float
+    identification: object | None  # tiltlog.sysid.identify.Identification
+    identify_error: str = ""
+
+
+def baselines(log: Log, skip_s: float = DEFAULT_SKIP_S) -> Baselines:
+    """``paper`` with default parameters, ``model`` with the starting values, raw tilt, integrated gyro."""
+    window = evaluation_window(log.n_samples, log.sample_rate_hz, skip_s)
+    ident, identified, err = None, None, ""
+    try:
+        ident = identify(log)
+        identified = Identified.from_identification(ident)
+    except TiltlogError as exc:
+        err = f"{type(exc).__name__}: {exc}"
+
+    def rms(method):
+        return float(run_one(method, log, identified, None, window=window, with_bandwidth=False).errors.rms_deg)
+
+    model0 = math.nan
+    if identified is not None:
+        r = resolve_params("model", log, identified)
+        p = replace(starting_params(log, identified).params, gyro_lag_s=r.gyro_lag_s, gyro_range_dps=r.gyro_range_dps)
+        model0 = float(error_metrics(run_method("model", log, p, identified.sensor).theta_deg, log.encoder_deg,
+                                     window).rms_deg)
+    return Baselines(rms("paper"), model0, rms("tilt"), rms("gyro"), ident, err)
+
+
+# --------------------------------------------------------------------------------------------- logs
+def _sim_log(name: str, opts: dict, motion: str, seed: int, duration_s: float, logs_dir: Path) -> Path:
+    from tiltlog.simulate import RigConfig, simulate
+
+    path = logs_dir / f"sim_{name.split()[0]}_{motion}.csv"
+    simulate(RigConfig(profile=motion, duration_s=duration_s, seed=seed, **opts)).write(path, "csv")
+    return path
+
+
+def _indep_log(rig: indep_rig.IndepRig, motion: str, seed: int, duration_s: float, logs_dir: Path) -> Path:
+    path = logs_dir / f"indep_{rig.name.split()[0]}_{motion}.csv"
+    indep_rig.write_csv(path, indep_rig.record(rig, motion, duration_s, seed))
+    return path
+
+
+def rig_logs(duration_s: float, logs_dir: Path, only: str = ""):
+    """Yield ``(family, rig name, {motion: Path}, true sensor or None)`` for every rig, writing its logs."""
+    for i, (name, opts) in enumerate(SIM_RIGS.items()):
+        if only in name:
+            yield "simulate", name, {m: _sim_log(name, opts, m, 100 * i + k + 1, duration_s, logs_dir)
+                                     for k, m in enumerate(SIM_MOTIONS)}, None
+    for i, rig in enumerate(indep_rig.RIGS):
+        if only in rig.name:
+            yield "indep", rig.name, {m: _indep_log(rig, m, 1000 + 100 * i + k, duration_s, logs_dir)
+                                      for k, m in enumerate(indep_rig.MOTIONS)}, indep_rig.true_sensor(rig)
+
+
+def _load(path: Path) -> Log:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_log(path)
+
+
+# --------------------------------------------------------------------------------------------- study
+def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "") -> tuple[list[dict], list[dict]]:
+    """Held-out rows and identification rows for both rig families."""
+    rows, ident_rows = [], []
+    for r_i, (family, name, paths, truth) in enumerate(rig_logs(duration_s, logs_dir, only)):
+        logs = {m: _load(p) for m, p in paths.items()}
+        base = {m: baselines(lg) for m, lg in logs.items()}
+        if truth is not None:
+            ident_rows += [_ident_row(name, m, logs[m], base[m], truth) for m in logs]
+        motions = list(logs)
+        tune_motions = [motions[r_i % len(motions)]] if quick else motions
+        for tm in tune_motions:
+            held_m = [m for m in motions if m != tm]
+            rep = tune_and_replay([logs[tm]], [logs[m] for m in held_m])
+            for m, rec_rms in zip(held_m, rep.held_out_rms_deg):
+                b = base[m]
+                rows.append({"family": family, "rig": name, "tuned_on": tm, "held_out": m,
+                             "recommended": rep.recommended, "error": rep.error, "rec_deg": rec_rms,
+                             "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
+                             "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
+            print(f"  {name} tuned on {tm}: {rep.recommended or rep.error}", file=sys.stderr)
+    return rows, ident_rows
+
+
+def short_ident_study(duration_s: float, logs_dir: Path, only: str = "") -> list[dict]:
+    """Identification alone on short logs of the independent rig (every rig and motion, other seeds)."""
+    rows = []
+    for i, rig in enumerate(indep_rig.RIGS):
+        if only not in rig.name:
+            continue
+        for k, m in enumerate(indep_rig.MOTIONS):
+            path = logs_dir / f"short_{rig.name.split()[0]}_{m}.csv"
+            indep_rig.write_csv(path, indep_rig.record(rig, m, duration_s, 5000 + 100 * i + k))
+            log = _load(path)
+            try:
+                b = Baselines(math.nan, math.nan, math.nan, math.nan, identify(log))
+            except TiltlogError as exc:
+                b = Baselines(math.nan, math.nan, math.nan, math.nan, None, f"{type(exc).__name__}: {exc}")
+            rows.append(_ident_row(rig.name, m, log, b, indep_rig.true_sensor(rig)))
+    return rows
+
+
+def _ident_row(rig: str, motion: str, log: Log, b: Baselines, truth: indep_rig.TrueSensor) -> dict:
+    row = {"rig": rig, "motion": motion, "duration_s": log.duration_s, "rate_hz": log.sample_rate_hz,
+           "true_kind": truth.kind,
+           "true_pure_delay_s": truth.pure_delay_s, "true_group_delay_s": truth.group_delay_s,
+           "true_bandwidth_hz": truth.bandwidth_hz, "error": b.identify_error}
+    if b.identification is not None:
+        m = b.identification.model
+        row.update(kind=m.kind, pure_delay_s=float(m.delay_s), group_delay_s=float(m.group_delay_s),
+                   bandwidth_hz=float(m.bandwidth_hz))
+    return row
+
+
+def broad_study(quick: bool) -> tuple[list[dict], list[dict]]:
+    """Each BROAD log tuned in turn, the others held out; and each log's own baselines."""
+    paths = sorted(BROAD_DIR.glob("broad_*.csv"))
+    if not paths:
+        return [], []
+    logs = {p.stem: _load(p) for p in paths}
+    base = {k: baselines(lg) for k, lg in logs.items()}
+    per_log = [{"log": k, "duration_s": lg.duration_s, "rate_hz": lg.sample_rate_hz, "tilt_deg": base[k].tilt_deg,
+                "gyro_deg": base[k].gyro_deg, "paper_deg": base[k].paper_deg, "model0_deg": base[k].model0_deg,
+                "identify_error": base[k].identify_error} for k, lg in logs.items()]
+    rows = []
+    for k in logs:
+        held = [h for h in logs if h != k]
+        rep = tune_and_replay([logs[k]], [logs[h] for h in held])
+        for h, v in zip(held, rep.held_out_rms_deg):
+            rows.append({"tuned_on": k, "held_out": h, "recommended": rep.recommended, "error": rep.error,
+                         "rec_deg": v, "tilt_deg": base[h].tilt_deg, "gyro_deg": base[h].gyro_deg,
+                         "paper_deg": base[h].paper_deg, "model0_deg": base[h].model0_deg})
+        print(f"  BROAD tuned on {k}: {rep.recommended or rep.error}", file=sys.stderr)
+    return rows, per_log
+
+
+# --------------------------------------------------------------------------------------------- tables
+def _f(x: float, nd: int = 3) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.{nd}f}"
+
+
+def _short(err: str) -> str:
+    """The error's class and first clause, for a table cell (the full messages are listed below it)."""
+    return "refused: " + err.split(";")[0].split(":")[0] + ": " + err.split(";")[0].split(":")[1].strip()[:40]
+
+
+def _target(ratio: float, limit: float, name: str) -> str:
+    if not math.isfinite(ratio):
+        return f"{name} n/a"
+    return "ok" if ratio <= limit else f"**{name}**"
+
+
+def refusals(*row_lists: list[dict]) -> str:
+    errs = dict.fromkeys(r.get("error") or r.get("identify_error") for rows in row_lists for r in rows)
+    errs.pop("", None)
+    errs.pop(None, None)
+    return "\n".join(f"- {e}" for e in errs) if errs else ""
+
+
+def rig_table(rows: list[dict]) -> str:
+    out = ["| family | rig | tuned on | held out | rec | rec RMS | paper default | model0 | tilt | gyro "
+           "| rec/paper | rec/model0 | targets |",
+           "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        a, b = r["rec_deg"] / r["paper_deg"], r["rec_deg"] / r["model0_deg"]
+        ok = _target(a, 0.5, "paper") + " " + _target(b, 1.05, "model0")
+        if r["error"]:
+            ok = _short(r["error"])
+        out.append(f"| {r['family']} | {r['rig']} | {r['tuned_on']} | {r['held_out']} | {r['recommended'] or '-'} | "
+                   f"{_f(r['rec_deg'])} | {_f(r['paper_deg'])} | {_f(r['model0_deg'])} | {_f(r['tilt_deg'], 2)} | "
+                   f"{_f(r['gyro_deg'], 2)} | {_f(a, 2)} | {_f(b, 2)} | {ok} |")
+    return "\n".join(out)
+
+
+def summary(rows: list[dict]) -> str:
+    out = ["| family | held-out logs | tuning refused | rec <= 0.5 paper | rec <= 1.05 model0 (of those with model0) "
+           "| median rec/paper | median rec/model0 | worst rec/paper | worst rec/model0 |",
+           "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for fam in dict.fromkeys(r["family"] for r in rows):
+        rs = [r for r in rows if r["family"] == fam]
+        a = np.array([r["rec_deg"] / r["paper_deg"] for r in rs])
+        b = np.array([r["rec_deg"] / r["model0_deg"] for r in rs])
+        n_b = int(np.sum(np.isfinite(b)))
+        out.append(f"| {fam} | {len(rs)} | {sum(bool(r['error']) for r in rs)} | {int(np.sum(a <= 0.5))} | "
+                   f"{int(np.sum(b <= 1.05))} of {n_b} | {_f(_nanstat(np.nanmedian, a), 2)} | "
+                   f"{_f(_nanstat(np.nanmedian, b), 2)} | {_f(_nanstat(np.nanmax, a), 2)} | {_f(_nanstat(np.nanmax, b), 2)} |")
+    return "\n".join(out)
+
+
+def _nanstat(fn, x: np.ndarray) -> float:
+    return float(fn(x)) if np.isfinite(x).any() else math.nan
+
+
+def ident_table(rows: list[dict]) -> str:
+    out = ["| rig | motion | family (true) | pure delay s (true) | err [samples] | group delay s (true) | "
+           "bandwidth Hz (true) | bw err |", "|---|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        if "kind" not in r:
+            out.append(f"| {r['rig']} | {r['motion']} | {_short(r['error'])} | | | | | |")
+            continue
+        dn = (r["pure_delay_s"] - r["true_pure_delay_s"]) * r["rate_hz"]
+        bw = r["bandwidth_hz"] / r["true_bandwidth_hz"] - 1
+        fam = r["kind"] + ("" if r["kind"] == r["true_kind"] else f" (**{r['true_kind']}**)")
+        out.append(f"| {r['rig']} | {r['motion']} | {fam} | {r['pure_delay_s']:.3f} ({r['true_pure_delay_s']:.3f}) | "
+                   f"{dn:+.1f} | {r['group_delay_s']:.3f} ({r['true_group_delay_s']:.3f}) | "
+                   f"{_f(r['bandwidth_hz'], 3)} ({r['true_bandwidth_hz']:.3f}) | {f'{bw:+.0%}' if math.isfinite(bw) else 'n/a'} |")
+    ok = [r for r in rows if "kind" in r]
+    wrong = sum(r["kind"] != r["true_kind"] for r in ok)
+    within2 = sum(abs(r["pure_delay_s"] - r["true_pure_delay_s"]) * r["rate_hz"] <= 2 for r in ok)
+    bw15 = sum(abs(r["bandwidth_hz"] / r["true_bandwidth_hz"] - 1) <= 0.15 for r in ok)
+    out.append(f"\nfamily confused on {wrong} of {len(ok)} logs; pure delay within 2 samples on {within2}; "
+               f"bandwidth within 15 % on {bw15}; refused {len(rows) - len(ok)}")
+    return "\n".join(out)
+
+
+def broad_tables(rows: list[dict], per_log: list[dict]) -> str:
+    out = ["| log | duration s | tilt | gyro | paper default | model0 | identify |", "|---|---:|---:|---:|---:|---:|---|"]
+    for r in per_log:
+        out.append(f"| {r['log']} | {r['duration_s']:.1f} | {_f(r['tilt_deg'], 2)} | {_f(r['gyro_deg'], 2)} | "
+                   f"{_f(r['paper_deg'])} | {_f(r['model0_deg'])} | {r['identify_error'] or 'ok'} |")
+    out += ["", "| tuned on | held out | rec | rec RMS | better of tilt/gyro | rec/better | target |",
+            "|---|---|---|---:|---:|---:|---|"]
+    refused = dict.fromkeys(r["tuned_on"] for r in rows if r["error"])
+    for r in rows:
+        best = min(r["tilt_deg"], r["gyro_deg"])
+        a = r["rec_deg"] / best
+        if r["error"]:
+            if r["tuned_on"] in refused:
+                refused.pop(r["tuned_on"])
+                out.append(f"| {r['tuned_on']} | all others | - | n/a | | | {_short(r['error'])} |")
+            continue
+        tgt = "ok" if a <= 0.5 else "**missed**"
+        out.append(f"| {r['tuned_on']} | {r['held_out']} | {r['recommended'] or '-'} | {_f(r['rec_deg'])} | "
+                   f"{_f(best, 2)} | {_f(a, 2)} | {tgt} |")
+    return "\n".join(out)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="40 s logs, one tuning motion per rig (rotating)")
+    ap.add_argument("--duration", type=float, default=None, help="log length in s (default 60, --quick 40)")
+    ap.add_argument("--logs-dir", type=Path, default=None, help="keep the generated CSV logs here")
+    ap.add_argument("--json", type=Path, default=None, help="write every row as JSON to this file")
+    ap.add_argument("--only", default="", help="only the rigs whose name contains this text")
+    ap.add_argument("--no-broad", action="store_true", help="skip the BROAD logs")
+    ap.add_argument("--short", type=float, default=20.0, help="length of the short identification logs in s")
+    args = ap.parse_args(argv)
+    duration = args.duration or (40.0 if args.quick else 60.0)
+    t0 = time.time()
+    with tempfile.TemporaryDirectory(prefix="heldout-") as tmp:
+        logs_dir = args.logs_dir or Path(tmp)
+        logs_dir.mkdir(parents=True, exist_ok=True)
+        rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only)
+        short_rows = short_ident_study(args.short, logs_dir, args.only)
+    broad_rows, broad_logs = ([], []) if args.no_broad else broad_study(args.quick)
+    print(f"## Rigs: tuned on one motion, held out on the others ({duration:g} s logs)\n")
+    print(summary(rows) + "\n\n" + rig_table(rows))
+    print(f"\n## Identification on the independent rig ({duration:g} s logs)\n\n" + ident_table(ident_rows))
+    print(f"\n## Identification on the independent rig ({args.short:g} s logs)\n\n" + ident_table(short_rows))
+    if broad_rows:
+        print("\n## BROAD: each log tuned in turn, the other five held out\n\n" + broad_tables(broad_rows, broad_logs))
+    msgs = refusals(rows, ident_rows, short_rows, broad_rows, broad_logs)
+    if msgs:
+        print("\nRefusals, in full:\n\n" + msgs)
+    print(f"\n(held-out RMS against the encoder in deg, first {DEFAULT_SKIP_S:g} s skipped; {time.time() - t0:.0f} s)")
+    if args.json:
+        from tiltlog.io.atomic import atomic_write
+
+        with atomic_write(args.json) as fh:
+            json.dump({"duration_s": duration, "quick": args.quick, "rigs": rows, "identification": ident_rows, "short_identification": short_rows,
+                       "broad": broad_rows, "broad_logs": broad_logs}, fh, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    main()

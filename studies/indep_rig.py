@@ -9,9 +9,9 @@ It models what ``tiltlog simulate`` leaves out, so that a study on its logs is n
   noise, and a cross axis that carries noise only;
 * the tilt sensor's angle is ``atan2(f_t, sqrt(f_r^2 + f_y^2))``, a pitch **limited to +-90 deg**;
 * its internal filter is a **discrete filter at its own clock** (an N-tap moving-average FIR, a
-  Butterworth biquad or a one-pole IIR at e.g. 75 or 100 Hz, with a clock error in ppm), then a
-  FIFO of ``buffer_samples`` (the pure delay), an output register updated at its own output rate,
-  rounding to ``quant_deg``, polled (held) by the logger;
+  Butterworth biquad or a one-pole IIR at e.g. 75 or 100 Hz, on an oscillator ``clock_ppm`` off),
+  then a FIFO of ``buffer_samples`` (the pure delay), an output register updated at its own output
+  rate (a divider of that oscillator), rounding to ``quant_deg``, polled (held) by the logger;
 * the gyro has a **scale error** (``gyro_scale``), a bias with random walk, white noise, its own
   Butterworth low-pass, an ADC with range and LSB;
 * the encoder has its own counts per revolution;
@@ -34,7 +34,7 @@ import numpy as np
 from scipy import integrate, signal
 
 __all__ = ["IndepRig", "MOTIONS", "RIGS", "Motion", "TrueSensor", "motion", "record", "write_csv",
-           "specific_force", "pitch_deg", "internal_filter", "true_sensor"]
+           "specific_force", "pitch_deg", "internal_filter", "true_sensor", "true_response"]
 
 G_M_S2 = 9.80665
 MOTIONS = ("one-direction", "swing", "fast", "mixed")
@@ -51,7 +51,7 @@ class IndepRig:
     sim_rate_hz: float = 2000.0
     # tilt sensor
     internal_rate_hz: float = 75.0
-    clock_ppm: float = 150.0
+    clock_ppm: float = 2000.0  # an RC oscillator inside the sensor: 0.2 % fast
     filter_kind: str = "fir"  # fir (moving average of fir_taps), biquad (Butterworth), iir1 (one pole)
     fir_taps: int = 45
     cutoff_hz: float = 0.5
@@ -84,7 +84,7 @@ class IndepRig:
 RIGS = (
     IndepRig("R1 FIR 45 taps @75 Hz, 0.2 s, log 100 Hz"),
     IndepRig("R2 biquad 0.5 Hz @100 Hz, 0.1 s, log 200 Hz, r 0.15 m", log_rate_hz=200.0, internal_rate_hz=100.0,
-             output_rate_hz=50.0, filter_kind="biquad", cutoff_hz=0.5, buffer_samples=10, lever_arm_m=0.15,
+             output_rate_hz=50.0, filter_kind="biquad", cutoff_hz=0.5, buffer_samples=10, lever_arm_m=0.15, clock_ppm=-3000.0,
              gyro_scale=0.96, pendulum_length_m=0.6),
     IndepRig("R3 one-pole 0.3 Hz @50 Hz, 0.3 s, log 100 Hz, r 0.3 m", internal_rate_hz=50.0, output_rate_hz=50.0,
              filter_kind="iir1", cutoff_hz=0.3, buffer_samples=15, lever_arm_m=0.3, gyro_scale=1.02,
@@ -94,7 +94,7 @@ RIGS = (
              gyro_scale=0.98, gyro_noise_dps_rt_hz=0.1, gyro_cutoff_hz=50.0),
     IndepRig("R5 one-pole 1 Hz @200 Hz, 0.25 s, log 250 Hz, gyro +-150", log_rate_hz=250.0, internal_rate_hz=200.0,
              output_rate_hz=40.0, filter_kind="iir1", cutoff_hz=1.0, buffer_samples=50, gyro_scale=1.05,
-             gyro_range_dps=150.0, gyro_bias_walk_dps_rt_s=0.02, lever_arm_m=0.1),
+             gyro_range_dps=150.0, gyro_bias_walk_dps_rt_s=0.02, lever_arm_m=0.1, clock_ppm=800.0),
     IndepRig("R6 biquad 0.25 Hz @75 Hz, 0.4 s, log 100 Hz", filter_kind="biquad", cutoff_hz=0.25, buffer_samples=30,
              gyro_scale=0.97, gyro_bias_dps=-1.5, lever_arm_m=0.08, pendulum_length_m=0.8),
 )
@@ -199,6 +199,11 @@ def pitch_deg(f_t, f_r, f_y=0.0):
     return np.degrees(np.arctan2(f_t, np.hypot(f_r, f_y)))
 
 
+def _actual_rate_hz(rig: IndepRig) -> float:
+    """The internal clock's true rate: its nominal rate off by ``clock_ppm``."""
+    return rig.internal_rate_hz * (1 + rig.clock_ppm * 1e-6)
+
+
 def internal_filter(rig: IndepRig) -> tuple[np.ndarray, np.ndarray]:
     """The tilt sensor's internal filter (b, a) at its internal clock; DC gain 1."""
     if rig.filter_kind == "fir":
@@ -216,15 +221,27 @@ class TrueSensor:
     """The tilt chain's true small-signal figures (what ``identify`` should find)."""
 
     kind: str
-    pure_delay_s: float  # the FIFO plus the mean age added by the output register and the logger's poll
+    pure_delay_s: float  # the FIFO plus the mean age of the output register's value when the logger polls it
     group_delay_s: float  # pure delay plus the filter's group delay at low frequency
     bandwidth_hz: float  # -3 dB of the filter's magnitude
+
+
+def true_response(rig: IndepRig, f_hz) -> np.ndarray:
+    """The tilt chain's complex small-signal response at ``f_hz`` (the lever arm's term left out).
+
+    The internal filter's response at its clock times the pure delay of :func:`true_sensor` (the
+    output register's and the poll's holds counted at their mean age).
+    """
+    b, a = internal_filter(rig)
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    _, h = signal.freqz(b, a, worN=f, fs=_actual_rate_hz(rig))
+    return h * np.exp(-2j * np.pi * f * true_sensor(rig).pure_delay_s)
 
 
 def true_sensor(rig: IndepRig) -> TrueSensor:
     """Numerically, from the filter's coefficients (scipy ``freqz`` / ``group_delay``)."""
     b, a = internal_filter(rig)
-    fs = rig.internal_rate_hz
+    fs = _actual_rate_hz(rig)
     f = np.linspace(1e-4, fs / 2, 200001)
     _, h = signal.freqz(b, a, worN=f, fs=fs)
     below = np.nonzero(np.abs(h) < 1 / math.sqrt(2))[0]
@@ -232,15 +249,23 @@ def true_sensor(rig: IndepRig) -> TrueSensor:
     m0, m1 = abs(h[i - 1]), abs(h[i])
     bw = f[i - 1] + (f[i] - f[i - 1]) * (m0 - 1 / math.sqrt(2)) / (m0 - m1)
     _, gd = signal.group_delay((b, a), w=[0.01], fs=fs)
-    hold_s = 0.5 / rig.output_rate_hz + 0.5 / rig.log_rate_hz
-    if abs(rig.output_rate_hz - rig.internal_rate_hz) > 1e-9:
+    # mean ages: the logger's poll of the output register (their clocks drift apart), and without a
+    # divider the register's own sampling of the internal values
+    hold_s = 0.5 / rig.output_rate_hz
+    if not _output_divider(rig):
         hold_s += 0.5 / rig.internal_rate_hz
     pure = rig.buffer_samples / fs + hold_s
     return TrueSensor(rig.true_kind, pure, pure + float(gd[0]) / fs, float(bw))
 
 
+def _output_divider(rig: IndepRig) -> int:
+    """Internal samples per output update when the output clock divides the internal one, else 0."""
+    k = rig.internal_rate_hz / rig.output_rate_hz
+    return int(round(k)) if abs(k - round(k)) < 1e-9 else 0
+
+
 def _tilt_channel(rig: IndepRig, m: Motion, t_log: np.ndarray, rng) -> np.ndarray:
-    fs = rig.internal_rate_hz * (1 + rig.clock_ppm * 1e-6)
+    fs = _actual_rate_hz(rig)
     t_int = np.arange(m.t_s[0] + rng.uniform(0, 1 / fs), m.t_s[-1], 1 / fs)
     th = np.interp(t_int, m.t_s, m.theta_rad)
     om = np.interp(t_int, m.t_s, m.omega_rad_s)
@@ -253,10 +278,11 @@ def _tilt_channel(rig: IndepRig, m: Motion, t_log: np.ndarray, rng) -> np.ndarra
     filt, _ = signal.lfilter(b, a, ang, zi=signal.lfilter_zi(b, a) * ang[0])
     k = rig.buffer_samples
     fifo = np.concatenate([np.full(k, filt[0]), filt[: filt.size - k]])
-    if abs(rig.output_rate_hz - rig.internal_rate_hz) < 1e-9:
-        t_out, v_out = t_int, fifo
-    else:  # the output register on its own clock holds the latest internal value
-        t_out = np.arange(t_int[0] + rng.uniform(0, 1 / rig.output_rate_hz), t_int[-1], 1 / rig.output_rate_hz)
+    div = _output_divider(rig)
+    if div:  # the output register is loaded every div-th internal sample
+        t_out, v_out = t_int[::div], fifo[::div]
+    else:  # an output clock of its own on the same oscillator holds the latest internal value
+        t_out = np.arange(t_int[0] + rng.uniform(0, 1 / fs), t_int[-1], fs / rig.internal_rate_hz / rig.output_rate_hz)
         v_out = fifo[np.searchsorted(t_int, t_out, side="right") - 1]
     v_out = np.round(v_out / rig.quant_deg) * rig.quant_deg
     return v_out[np.searchsorted(t_out, t_log, side="right") - 1]

@@ -58,18 +58,19 @@ def test_internal_filter_has_unit_dc_gain_and_the_stated_cutoff(rig):
     b, a = ir.internal_filter(rig)
     assert_allclose(np.sum(b) / np.sum(a), 1.0, rtol=1e-12)
     ts = ir.true_sensor(rig)
-    _, h = signal.freqz(b, a, worN=[ts.bandwidth_hz], fs=rig.internal_rate_hz)
+    _, h = signal.freqz(b, a, worN=[ts.bandwidth_hz], fs=ir._actual_rate_hz(rig))
     assert_allclose(abs(h[0]), 1 / math.sqrt(2), rtol=1e-4)
     if rig.filter_kind != "fir":
-        assert_allclose(ts.bandwidth_hz, rig.cutoff_hz, rtol=0.01)
+        assert_allclose(ts.bandwidth_hz, rig.cutoff_hz, rtol=0.01)  # the oscillator is 0.2 % off
     assert ts.group_delay_s > ts.pure_delay_s > rig.buffer_samples / rig.internal_rate_hz
 
 
 def test_moving_average_truth_matches_the_closed_form():
-    rig = ir.RIGS[0]  # 45 taps at 75 Hz, 15-sample FIFO, output on the internal clock, log 100 Hz
+    rig = ir.RIGS[0]  # 45 taps at 75 Hz, 15-sample FIFO, output every internal sample
     ts = ir.true_sensor(rig)
-    assert_allclose(ts.pure_delay_s, 15 / 75 + 0.5 / 75 + 0.5 / 100, rtol=1e-12)
-    assert_allclose(ts.group_delay_s - ts.pure_delay_s, 22 / 75, rtol=1e-6)
+    fs = 75.0 * (1 + rig.clock_ppm * 1e-6)
+    assert_allclose(ts.pure_delay_s, 15 / fs + 0.5 / 75, rtol=1e-12)
+    assert_allclose(ts.group_delay_s - ts.pure_delay_s, 22 / fs, rtol=1e-6)
     assert_allclose(ts.bandwidth_hz, 0.443 * 75 / 45, rtol=0.01)
 
 
@@ -92,3 +93,23 @@ def test_log_goes_through_the_real_reader(tmp_path):
     assert_allclose(log.encoder_deg, rec["encoder"], atol=1e-4)
     assert_allclose(log.gyro_dps, rec["gyro"], atol=1e-4)
     assert np.ptp(rec["truth"]) > 5.0 and np.all(np.abs(rec["tilt"]) <= 90.0)
+
+
+@pytest.mark.parametrize("rig", [ir.RIGS[0], ir.RIGS[2], ir.RIGS[3]], ids=lambda r: r.name.split()[0])
+def test_simulated_chain_has_the_true_response(rig):
+    # a small slow sine through the whole tilt chain (no noise, no lever arm, fine steps) against true_response
+    rig = replace(rig, accel_noise_m_s2=0.0, lever_arm_m=0.0, quant_deg=1e-6)
+    t = np.arange(-4.0, 41.0, 1.0 / rig.sim_rate_hz)
+    t_log = np.arange(0.0, 40.0, 1.0 / rig.log_rate_hz)
+    for f in (0.2, 0.7):
+        th = np.radians(2.0) * np.sin(2 * np.pi * f * t)
+        m = ir.Motion(t, th, np.gradient(th, t), np.zeros(t.size))
+        y = ir._tilt_channel(rig, m, t_log, np.random.default_rng(1))
+        keep = t_log > 8.0
+        basis = np.column_stack([np.sin(2 * np.pi * f * t_log), np.cos(2 * np.pi * f * t_log)])[keep]
+        c, *_ = np.linalg.lstsq(basis, y[keep], rcond=None)
+        measured = complex(c[0], c[1]) / 2.0  # sin -> 1, cos -> j
+        expected = ir.true_response(rig, f)[0]
+        assert_allclose(abs(measured), abs(expected), rtol=0.01)
+        # phase within a quarter of the logger's sample at this frequency
+        assert abs(np.angle(measured / expected)) < 2 * np.pi * f * 0.25 / rig.log_rate_hz + 2e-3

@@ -53,6 +53,7 @@ from tiltlog.metrics import DEFAULT_SKIP_S, error_metrics, evaluation_window  # 
 from tiltlog.paramset import Identified, resolve_params  # noqa: E402
 from tiltlog.sysid.identify import identify  # noqa: E402
 from tiltlog.tune import starting_params, tune  # noqa: E402
+from heldout_tables import render  # noqa: E402
 
 BROAD_DIR = Path("/work/shared/data/broad")
 SIM_MOTIONS = ("one-direction", "swing", "fast")
@@ -248,117 +249,20 @@ def broad_study(quick: bool) -> tuple[list[dict], list[dict]]:
     return rows, per_log
 
 
-# --------------------------------------------------------------------------------------------- tables
-def _f(x: float, nd: int = 3) -> str:
-    return "n/a" if x is None or not math.isfinite(x) else f"{x:.{nd}f}"
-
-
-def _short(err: str) -> str:
-    """The error's class and first clause, for a table cell (the full messages are listed below it)."""
-    return "refused: " + err.split(";")[0].split(":")[0] + ": " + err.split(";")[0].split(":")[1].strip()[:40]
-
-
-def _target(ratio: float, limit: float, name: str) -> str:
-    if not math.isfinite(ratio):
-        return f"{name} n/a"
-    return "ok" if ratio <= limit else f"**{name}**"
-
-
-def refusals(*row_lists: list[dict]) -> str:
-    errs = dict.fromkeys(r.get("error") or r.get("identify_error") for rows in row_lists for r in rows)
-    errs.pop("", None)
-    errs.pop(None, None)
-    return "\n".join(f"- {e}" for e in errs) if errs else ""
-
-
-def rig_table(rows: list[dict]) -> str:
-    out = ["| family | rig | tuned on | held out | rec | rec RMS | paper default | model0 | tilt | gyro "
-           "| rec/paper | rec/model0 | targets |",
-           "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
-    for r in rows:
-        a, b = r["rec_deg"] / r["paper_deg"], r["rec_deg"] / r["model0_deg"]
-        ok = _target(a, 0.5, "paper") + " " + _target(b, 1.05, "model0")
-        if r["error"]:
-            ok = _short(r["error"])
-        out.append(f"| {r['family']} | {r['rig']} | {r['tuned_on']} | {r['held_out']} | {r['recommended'] or '-'} | "
-                   f"{_f(r['rec_deg'])} | {_f(r['paper_deg'])} | {_f(r['model0_deg'])} | {_f(r['tilt_deg'], 2)} | "
-                   f"{_f(r['gyro_deg'], 2)} | {_f(a, 2)} | {_f(b, 2)} | {ok} |")
-    return "\n".join(out)
-
-
-def summary(rows: list[dict]) -> str:
-    out = ["| family | held-out logs | tuning refused | rec <= 0.5 paper | rec <= 1.05 model0 (of those with model0) "
-           "| median rec/paper | median rec/model0 | worst rec/paper | worst rec/model0 |",
-           "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for fam in dict.fromkeys(r["family"] for r in rows):
-        rs = [r for r in rows if r["family"] == fam]
-        a = np.array([r["rec_deg"] / r["paper_deg"] for r in rs])
-        b = np.array([r["rec_deg"] / r["model0_deg"] for r in rs])
-        n_b = int(np.sum(np.isfinite(b)))
-        out.append(f"| {fam} | {len(rs)} | {sum(bool(r['error']) for r in rs)} | {int(np.sum(a <= 0.5))} | "
-                   f"{int(np.sum(b <= 1.05))} of {n_b} | {_f(_nanstat(np.nanmedian, a), 2)} | "
-                   f"{_f(_nanstat(np.nanmedian, b), 2)} | {_f(_nanstat(np.nanmax, a), 2)} | {_f(_nanstat(np.nanmax, b), 2)} |")
-    return "\n".join(out)
-
-
-def _nanstat(fn, x: np.ndarray) -> float:
-    return float(fn(x)) if np.isfinite(x).any() else math.nan
-
-
-def ident_table(rows: list[dict]) -> str:
-    out = ["| rig | motion | family (true) | pure delay s (true) | err [samples] | group delay s (true) | "
-           "bandwidth Hz (true) | bw err |", "|---|---|---|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        if "kind" not in r:
-            out.append(f"| {r['rig']} | {r['motion']} | {_short(r['error'])} | | | | | |")
-            continue
-        dn = (r["pure_delay_s"] - r["true_pure_delay_s"]) * r["rate_hz"]
-        bw = r["bandwidth_hz"] / r["true_bandwidth_hz"] - 1
-        fam = r["kind"] + ("" if r["kind"] == r["true_kind"] else f" (**{r['true_kind']}**)")
-        out.append(f"| {r['rig']} | {r['motion']} | {fam} | {r['pure_delay_s']:.3f} ({r['true_pure_delay_s']:.3f}) | "
-                   f"{dn:+.1f} | {r['group_delay_s']:.3f} ({r['true_group_delay_s']:.3f}) | "
-                   f"{_f(r['bandwidth_hz'], 3)} ({r['true_bandwidth_hz']:.3f}) | {f'{bw:+.0%}' if math.isfinite(bw) else 'n/a'} |")
-    ok = [r for r in rows if "kind" in r]
-    wrong = sum(r["kind"] != r["true_kind"] for r in ok)
-    within2 = sum(abs(r["pure_delay_s"] - r["true_pure_delay_s"]) * r["rate_hz"] <= 2 for r in ok)
-    bw15 = sum(abs(r["bandwidth_hz"] / r["true_bandwidth_hz"] - 1) <= 0.15 for r in ok)
-    out.append(f"\nfamily confused on {wrong} of {len(ok)} logs; pure delay within 2 samples on {within2}; "
-               f"bandwidth within 15 % on {bw15}; refused {len(rows) - len(ok)}")
-    return "\n".join(out)
-
-
-def broad_tables(rows: list[dict], per_log: list[dict]) -> str:
-    out = ["| log | duration s | tilt | gyro | paper default | model0 | identify |", "|---|---:|---:|---:|---:|---:|---|"]
-    for r in per_log:
-        out.append(f"| {r['log']} | {r['duration_s']:.1f} | {_f(r['tilt_deg'], 2)} | {_f(r['gyro_deg'], 2)} | "
-                   f"{_f(r['paper_deg'])} | {_f(r['model0_deg'])} | {r['identify_error'] or 'ok'} |")
-    out += ["", "| tuned on | held out | rec | rec RMS | better of tilt/gyro | rec/better | target |",
-            "|---|---|---|---:|---:|---:|---|"]
-    refused = dict.fromkeys(r["tuned_on"] for r in rows if r["error"])
-    for r in rows:
-        best = min(r["tilt_deg"], r["gyro_deg"])
-        a = r["rec_deg"] / best
-        if r["error"]:
-            if r["tuned_on"] in refused:
-                refused.pop(r["tuned_on"])
-                out.append(f"| {r['tuned_on']} | all others | - | n/a | | | {_short(r['error'])} |")
-            continue
-        tgt = "ok" if a <= 0.5 else "**missed**"
-        out.append(f"| {r['tuned_on']} | {r['held_out']} | {r['recommended'] or '-'} | {_f(r['rec_deg'])} | "
-                   f"{_f(best, 2)} | {_f(a, 2)} | {tgt} |")
-    return "\n".join(out)
-
-
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="40 s logs, one tuning motion per rig (rotating)")
     ap.add_argument("--duration", type=float, default=None, help="log length in s (default 60, --quick 40)")
     ap.add_argument("--logs-dir", type=Path, default=None, help="keep the generated CSV logs here")
     ap.add_argument("--json", type=Path, default=None, help="write every row as JSON to this file")
+    ap.add_argument("--from-json", type=Path, default=None, help="print the tables of a saved --json file, compute nothing")
     ap.add_argument("--only", default="", help="only the rigs whose name contains this text")
     ap.add_argument("--no-broad", action="store_true", help="skip the BROAD logs")
     ap.add_argument("--short", type=float, default=20.0, help="length of the short identification logs in s")
     args = ap.parse_args(argv)
+    if args.from_json:
+        print(render(json.loads(args.from_json.read_text())))
+        return
     duration = args.duration or (40.0 if args.quick else 60.0)
     t0 = time.time()
     with tempfile.TemporaryDirectory(prefix="heldout-") as tmp:
@@ -367,22 +271,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only)
         short_rows = short_ident_study(args.short, logs_dir, args.only)
     broad_rows, broad_logs = ([], []) if args.no_broad else broad_study(args.quick)
-    print(f"## Rigs: tuned on one motion, held out on the others ({duration:g} s logs)\n")
-    print(summary(rows) + "\n\n" + rig_table(rows))
-    print(f"\n## Identification on the independent rig ({duration:g} s logs)\n\n" + ident_table(ident_rows))
-    print(f"\n## Identification on the independent rig ({args.short:g} s logs)\n\n" + ident_table(short_rows))
-    if broad_rows:
-        print("\n## BROAD: each log tuned in turn, the other five held out\n\n" + broad_tables(broad_rows, broad_logs))
-    msgs = refusals(rows, ident_rows, short_rows, broad_rows, broad_logs)
-    if msgs:
-        print("\nRefusals, in full:\n\n" + msgs)
-    print(f"\n(held-out RMS against the encoder in deg, first {DEFAULT_SKIP_S:g} s skipped; {time.time() - t0:.0f} s)")
+    res = {"duration_s": duration, "short_s": args.short, "quick": args.quick, "elapsed_s": time.time() - t0,
+           "rigs": rows, "identification": ident_rows, "short_identification": short_rows,
+           "broad": broad_rows, "broad_logs": broad_logs}
+    print(render(res))
     if args.json:
         from tiltlog.io.atomic import atomic_write
 
         with atomic_write(args.json) as fh:
-            json.dump({"duration_s": duration, "quick": args.quick, "rigs": rows, "identification": ident_rows, "short_identification": short_rows,
-                       "broad": broad_rows, "broad_logs": broad_logs}, fh, indent=1, default=float)
+            json.dump(res, fh, indent=1, default=float)
 
 
 if __name__ == "__main__":

@@ -261,7 +261,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--short", type=float, default=20.0, help="length of the short identification logs in s")
     args = ap.parse_args(argv)
     if args.from_json:
-        print(render(json.loads(args.from_json.read_text())))
+        try:
+            print(render(json.loads(args.from_json.read_text())))
+        except (OSError, ValueError, KeyError) as exc:
+            ap.error(f"--from-json {args.from_json}: not a saved run ({exc})")
         return
     duration = args.duration or (40.0 if args.quick else 60.0)
     t0 = time.time()

@@ -85,9 +85,12 @@ class Replay:
 def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float = DEFAULT_SKIP_S) -> Replay:
     """Identify and tune on ``tune_logs`` as ``tiltlog tune`` does, replay the file on ``held`` as ``report --params``.
 
-    Today's :func:`tiltlog.tune.tune` takes one log: only ``tune_logs[0]`` is used. When tune takes
-    several logs (and does its own held-out split), this is the one function to change.
+    Today's :func:`tiltlog.tune.tune` takes one log, so ``tune_logs`` must hold exactly one. When
+    tune takes several logs (and does its own held-out split), this is the one function to change
+    (and :func:`broad_study` can then hold out one BROAD log and tune on the other five).
     """
+    if len(tune_logs) != 1:
+        raise ValueError(f"today's tune takes one log, got {len(tune_logs)}: extend tune_and_replay when it takes several")
     log = tune_logs[0]
     try:
         identified = Identified.from_identification(identify(log))
@@ -277,12 +280,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     res = {"duration_s": duration, "short_s": args.short, "quick": args.quick, "elapsed_s": time.time() - t0,
            "rigs": rows, "identification": ident_rows, "short_identification": short_rows,
            "broad": broad_rows, "broad_logs": broad_logs}
-    print(render(res))
-    if args.json:
+    if args.json:  # first, so that the run is kept even if printing fails
         from tiltlog.io.atomic import atomic_write
 
         with atomic_write(args.json) as fh:
             json.dump(res, fh, indent=1, default=float)
+    print(render(res))
 
 
 if __name__ == "__main__":

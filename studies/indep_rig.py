@@ -67,7 +67,7 @@ class IndepRig:
     gyro_scale: float = 1.03
     gyro_bias_dps: float = 0.7
     gyro_bias_walk_dps_rt_s: float = 0.004
-    gyro_noise_dps_rt_hz: float = 0.03
+    gyro_noise_dps_rt_hz: float = 0.03  # white noise, per-sample sigma = this * sqrt(sim rate) (two-sided)
     gyro_cutoff_hz: float = 25.0
     gyro_range_dps: float = 300.0
     gyro_lsb_dps: float = 0.073

@@ -8,7 +8,7 @@ import numpy as np
 
 from tiltlog.metrics import DEFAULT_SKIP_S
 
-__all__ = ["render", "summary", "rig_table", "ident_table", "broad_tables", "refusals"]
+__all__ = ["render", "summary", "rig_table", "ident_table", "ident_counts", "broad_tables", "refusals"]
 
 
 def _f(x: float, nd: int = 3) -> str:
@@ -50,7 +50,7 @@ def rig_table(rows: list[dict]) -> str:
 
 
 def summary(rows: list[dict]) -> str:
-    out = ["| family | held-out logs | tuning refused | rec <= 0.5 paper | rec <= 1.05 model0 (of those with model0) "
+    out = ["| family | held-out logs | tuning refused | rec <= 0.5 paper | rec <= 1.05 model0 (of those with both) "
            "| median rec/paper | median rec/model0 | worst rec/paper | worst rec/model0 |",
            "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for fam in dict.fromkeys(r["family"] for r in rows):
@@ -82,16 +82,29 @@ def ident_table(rows: list[dict]) -> str:
         out.append(f"| {r['rig']} | {r['motion']} | {fam} | {r['pure_delay_s']:.3f} ({r['true_pure_delay_s']:.3f}) | "
                    f"{dn:+.1f} | {r['group_delay_s']:.3f} ({r['true_group_delay_s']:.3f}) | "
                    f"{_f(r['bandwidth_hz'], 3)} ({r['true_bandwidth_hz']:.3f}) | {f'{bw:+.0%}' if math.isfinite(bw) else 'n/a'} |")
-    ok = [r for r in rows if "kind" in r]
-    wrong = sum(r["kind"] != r["true_kind"] for r in ok)
-    within2 = sum(abs(r["pure_delay_s"] - r["true_pure_delay_s"]) * r["rate_hz"] <= 2 for r in ok)
-    bw15 = sum(abs(r["bandwidth_hz"] / r["true_bandwidth_hz"] - 1) <= 0.15 for r in ok)
-    if not ok:
+    if not any("kind" in r for r in rows):
         out = []
     out += [f"\n{msg}: {', '.join(logs)}" for msg, logs in refused.items()]
-    out.append(f"\nfamily confused on {wrong} of {len(ok)} logs; pure delay within 2 samples on {within2}; "
-               f"bandwidth within 15 % on {bw15}; refused {len(rows) - len(ok)} of {len(rows)}")
+    out += ["", ident_counts(rows)]
     return "\n".join(out).lstrip("\n")
+
+
+def _ident_ok(r: dict) -> tuple[bool, bool, bool]:
+    """Family right, pure delay within 2 samples, bandwidth within 15 % (the issue's short-log targets)."""
+    return (r["kind"] == r["true_kind"], abs(r["pure_delay_s"] - r["true_pure_delay_s"]) * r["rate_hz"] <= 2,
+            abs(r["bandwidth_hz"] / r["true_bandwidth_hz"] - 1) <= 0.15)
+
+
+def ident_counts(rows: list[dict]) -> str:
+    """Per true family and in all: how many logs were identified and how many met each target."""
+    out = ["| true family | logs | refused | family right | pure delay within 2 samples | bandwidth within 15 % |",
+           "|---|---:|---:|---:|---:|---:|"]
+    for fam in [*dict.fromkeys(r["true_kind"] for r in rows), "all"]:
+        rs = [r for r in rows if fam in ("all", r["true_kind"])]
+        oks = [_ident_ok(r) for r in rs if "kind" in r]
+        out.append(f"| {fam} | {len(rs)} | {len(rs) - len(oks)} | " + " | ".join(str(sum(o[i] for o in oks)) for i in range(3))
+                   + " |")
+    return "\n".join(out)
 
 
 def broad_tables(rows: list[dict], per_log: list[dict]) -> str:

@@ -157,15 +157,19 @@ def _indep_log(rig: indep_rig.IndepRig, motion: str, seed: int, duration_s: floa
 
 
 def rig_logs(duration_s: float, logs_dir: Path, only: str = ""):
-    """Yield ``(family, rig name, {motion: Path}, true sensor or None)`` for every rig, writing its logs."""
+    """Yield ``(index, family, rig name, {motion: Path}, true sensor or None)`` for every rig, writing its logs.
+
+    ``index`` counts every rig of both families, also those ``only`` leaves out (``--quick`` rotates
+    the tuning motion by it, so a rig is tuned on the same motion with or without ``--only``).
+    """
     for i, (name, opts) in enumerate(SIM_RIGS.items()):
         if only in name:
-            yield "simulate", name, {m: _sim_log(name, opts, m, 100 * i + k + 1, duration_s, logs_dir)
-                                     for k, m in enumerate(SIM_MOTIONS)}, None
+            yield i, "simulate", name, {m: _sim_log(name, opts, m, 100 * i + k + 1, duration_s, logs_dir)
+                                        for k, m in enumerate(SIM_MOTIONS)}, None
     for i, rig in enumerate(indep_rig.RIGS):
         if only in rig.name:
-            yield "indep", rig.name, {m: _indep_log(rig, m, 1000 + 100 * i + k, duration_s, logs_dir)
-                                      for k, m in enumerate(indep_rig.MOTIONS)}, indep_rig.true_sensor(rig)
+            yield len(SIM_RIGS) + i, "indep", rig.name, {m: _indep_log(rig, m, 1000 + 100 * i + k, duration_s, logs_dir)
+                                                         for k, m in enumerate(indep_rig.MOTIONS)}, indep_rig.true_sensor(rig)
 
 
 def _load(path: Path) -> Log:
@@ -180,7 +184,7 @@ def _load(path: Path) -> Log:
 def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "") -> tuple[list[dict], list[dict]]:
     """Held-out rows and identification rows for both rig families."""
     rows, ident_rows = [], []
-    for r_i, (family, name, paths, truth) in enumerate(rig_logs(duration_s, logs_dir, only)):
+    for r_i, family, name, paths, truth in rig_logs(duration_s, logs_dir, only):
         logs = {m: _load(p) for m, p in paths.items()}
         base = {m: baselines(lg) for m, lg in logs.items()}
         if truth is not None:

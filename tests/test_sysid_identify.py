@@ -134,11 +134,12 @@ def test_no_motion_is_not_identifiable():
 def test_too_short_is_not_identifiable():
     log, _ = simulate_log(19, FO, rate_hz=100, duration_s=60)
     with pytest.raises(NotIdentifiable, match="too short"):
-        identify(log.slice(0, 2000))
+        identify(log.slice(0, 950))          # 9.5 s: under the 10 s identify needs
 
 
-def test_motion_too_slow_for_the_sensor_is_not_identifiable():
-    # one slow sinusoid (0.02 Hz): the tilt follows it, but no band around the sensor's roll-off is excited
+def test_motion_too_slow_for_the_sensor_identifies_the_group_delay_and_warns():
+    # one slow sinusoid (0.02 Hz) through a pure delay of 0.35 s: the tilt follows it, but no band around
+    # a roll-off is excited -- the group delay is known, its split into pure delay and lag is not
     fs, n = 100.0, 18000
     t = np.arange(n) / fs
     rng = np.random.default_rng(21)
@@ -146,8 +147,10 @@ def test_motion_too_slow_for_the_sensor_is_not_identifiable():
     tilt = np.round((20 * np.sin(2 * np.pi * 0.02 * (t - 0.35)) + rng.normal(0, 0.3, n)) / 0.1) * 0.1
     gyro = 20 * 2 * np.pi * 0.02 * np.cos(2 * np.pi * 0.02 * t) + rng.normal(0, 0.2, n)
     log = Log.from_arrays(tilt, gyro, fs, encoder_deg=np.round(theta / 0.02) * 0.02)
-    with pytest.raises(NotIdentifiable, match="too little band"):
-        identify(log)
+    ident = identify(log)
+    assert ident.group_delay_s == pytest.approx(0.35, abs=0.01)
+    assert ident.excited_band_hz[1] < 0.2
+    assert any("cannot be told apart" in w and "record a faster run" in w for w in ident.warnings)
 
 
 def test_on_the_rig_simulator():

@@ -19,12 +19,28 @@ from tiltlog.sysid.refine import _effective_n, _Predictor
 def test_predictor_gives_the_steady_state_response_with_a_fractional_delay(model):
     fs, f0 = 50.0, 0.37
     t = np.arange(int(200 * fs)) / fs
-    x = 10 * np.sin(2 * np.pi * f0 * t)
+    # 1 deg: the accelerometer's large-angle and centripetal parts (cos th, th'^2 sin th) are ~1e-4 deg
+    x = 1.0 * np.sin(2 * np.pi * f0 * t)
     y = _Predictor(x, int(40 * fs), x.size, fs)(model)        # 40 s of real history before the stretch
     H = model.response(np.array([f0]))[0]
-    expect = 10 * abs(H) * np.sin(2 * np.pi * f0 * t[int(40 * fs):] + np.angle(H))
+    expect = 1.0 * abs(H) * np.sin(2 * np.pi * f0 * t[int(40 * fs):] + np.angle(H))
     # (the last second: the history's end is a kink, which the zero-phase acceleration term smears)
-    np.testing.assert_allclose(y[:-50], expect[:-50], atol=2e-3)
+    np.testing.assert_allclose(y[:-50], expect[:-50], atol=2e-4)
+
+
+def test_predictor_acceleration_term_is_the_linearised_accelerometer_tilt():
+    # th + (r/g)(th'' cos th - th'^2 sin th) at 30 deg + 20 deg swings, against the same formula in time
+    fs, f0 = 50.0, 0.5
+    t = np.arange(int(120 * fs)) / fs
+    w = 2 * np.pi * f0
+    x = 20 * np.sin(w * t)
+    m = SensorModel("none", delay_s=0.0, accel_s2=0.01)
+    y = _Predictor(x, int(40 * fs), x.size, fs, offset_deg=30.0)(m)
+    tt = t[int(40 * fs):]
+    th = np.deg2rad(30 + 20 * np.sin(w * tt))
+    om, al = np.deg2rad(20 * w * np.cos(w * tt)), np.deg2rad(-20 * w * w * np.sin(w * tt))
+    expect = 20 * np.sin(w * tt) + 0.01 * np.rad2deg(al * np.cos(th) - om**2 * np.sin(th))
+    np.testing.assert_allclose(y[100:-100], expect[100:-100], atol=2e-3)
 
 
 def test_effective_sample_count_of_white_and_of_correlated_noise():

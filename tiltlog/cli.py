@@ -221,26 +221,29 @@ def _read_paramset(path: str | None):
 
 # ---------------------------------------------------------------------------------------------- identify
 @cli.command()
-@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @log_options
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 @click.option("-o", "--output", "params_out", type=click.Path(dir_okay=False), default=None,
               help="Write the [identified] table of a params.toml that fuse / tune / report read.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
               help="Write a Bode figure (measured response, coherence, fitted model, -3 dB point) as PNG.")
-def identify(log_path: str, as_json: bool, params_out: str | None, plot_path: str | None, load) -> None:
+def identify(log_paths: tuple[str, ...], as_json: bool, params_out: str | None, plot_path: str | None,
+             load) -> None:
     """The tilt sensor's delay N and bandwidth (Bode fit of lag + pure delay), and gyro sanity.
 
     The pure delay is the model's delay term; the group delay at low frequency adds the lag's own
     group delay (what a plain cross-correlation sees). Without an encoder the delay is found
-    against the gyro-integrated angle.
+    against the gyro-integrated angle. Several logs of one rig (each with an encoder) get one
+    sensor model fitted to all of them.
     """
     from tiltlog.report.identify_text import format_identification
     from tiltlog.sysid.identify import identify as run_identify
 
-    _outputs([log_path], _out(params_out), _out(plot_path, "--plot"))
-    log = load(log_path)
-    ident = run_identify(log)
+    _outputs(list(log_paths), _out(params_out), _out(plot_path, "--plot"))
+    logs = [load(p) for p in log_paths]
+    log_path = ", ".join(log_paths)
+    ident = run_identify(logs[0] if len(logs) == 1 else logs)
     d = ident.to_dict()
     if params_out:
         from tiltlog.io.params import write_params
@@ -299,6 +302,9 @@ def _delay_option(value: str | None):
 @click.option("--gyro-range", "gyro_range_dps", type=POSITIVE_OR_INF, default=None,
               help="Gyro clipping level, deg/s: peaks on the rail are rebuilt (default: the identified saturation "
                    "for model, none (inf) otherwise).")
+@click.option("--gyro-scale", "gyro_scale", type=POSITIVE, default=None,
+              help="The gyro reads this times the true rate; the rate is divided by it (default: for model the "
+                   "identified scale when 1 lies outside its 90 % interval, 1 otherwise).")
 @click.option("--delay", "delay", default="auto", show_default=True,
               help="Delay N in samples, or 'auto' = the identified group delay (pure delay + lag) of the tilt sensor.")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
@@ -311,7 +317,8 @@ def _delay_option(value: str | None):
 @click.option("--inputs", "with_inputs", is_flag=True,
               help="With -o: also write the filter's exact inputs on the base-rate grid (gyro_dps, tilt_deg, tilt_new), "
                    "to replay in a firmware test bench against `tiltlog export`.")
-def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps, delay,
+def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps, gyro_scale,
+         delay,
          params_path,
          out_path, skip_s, as_json, with_inputs, load) -> None:
     """Replay one fusion filter on LOG, causally, as it would have run live.
@@ -343,7 +350,8 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     check_against_log(log, log_path, delay=delay, skip_s=skip_s, gyro_lag_s=gyro_lag_s)
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
                  "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
-                 "gyro_range_dps": gyro_range_dps, "delay_samples": None if delay == "auto" else delay}
+                 "gyro_range_dps": gyro_range_dps, "gyro_scale": gyro_scale,
+                 "delay_samples": None if delay == "auto" else delay}
     result = fuse_log(log, method=method, paramset=paramset, overrides=overrides, skip_s=skip_s)
     for w in result.warnings:
         warn(name_once(log_path, w))

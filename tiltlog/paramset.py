@@ -84,6 +84,19 @@ class Identified:
         v = self.figures.get("gyro_saturation_dps")
         return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else math.inf
 
+    @property
+    def gyro_scale(self) -> float:
+        """What ``model`` divides the gyro by: the identified scale when 1 lies outside its 90 % interval,
+        else 1 (also for files written before the scale was identified)."""
+        from tiltlog.sysid.gyro_scale import GyroScale
+
+        f = self.figures
+        try:
+            g = GyroScale(float(f["gyro_scale"]), (float(f["gyro_scale_low"]), float(f["gyro_scale_high"])))
+        except (KeyError, TypeError, ValueError):
+            return 1.0
+        return g.correction if math.isfinite(g.scale) and g.scale > 0 else 1.0
+
     def delay_samples(self, sample_rate_hz: float) -> int:
         """Pure delay N in samples of ``sample_rate_hz``."""
         return int(round(self.delay_s * sample_rate_hz))
@@ -183,8 +196,9 @@ def resolve_params(
 
     The delay-only methods get the identified *group* delay in samples of the log's rate as their
     ``delay_samples`` default; ``model`` uses the sensor model's pure delay itself, and also
-    compensates the identified gyro lag (``gyro_lag_s``) and rebuilds the peaks where the gyro
-    clipped at its identified saturation (``gyro_range_dps``); the paper's methods model neither,
+    compensates the identified gyro lag (``gyro_lag_s``), rebuilds the peaks where the gyro
+    clipped at its identified saturation (``gyro_range_dps``) and divides out the identified gyro
+    scale when it differs from 1 beyond its interval (``gyro_scale``); the paper's methods model none,
     so their defaults stay 0 and inf.
     """
     delay = identified.group_delay_samples(log.sample_rate_hz) if identified is not None else None
@@ -194,6 +208,7 @@ def resolve_params(
     if method == "model" and identified is not None:
         merged["gyro_lag_s"] = identified.gyro_lag_s
         merged["gyro_range_dps"] = identified.gyro_range_dps
+        merged["gyro_scale"] = identified.gyro_scale
     if paramset is not None and method in paramset.methods:
         merged.update(paramset.methods[method])
     if overrides:

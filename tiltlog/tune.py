@@ -97,7 +97,8 @@ class TuneResult:
 
 def _table(p: FilterParams, method: str) -> dict:
     d = p.to_dict()
-    keep = set(SEARCH_SPACE.get(method, ())) | {"delay_samples", "A2_deg2", "p0_bias_dps2", "gyro_lag_s", "gyro_range_dps"}
+    keep = set(SEARCH_SPACE.get(method, ())) | {"delay_samples", "A2_deg2", "p0_bias_dps2", "gyro_lag_s", "gyro_range_dps",
+                                                 "gyro_scale"}
     if method in ("cf", "paper"):
         keep.add("beta_rad_s")
     return {k: v for k, v in d.items() if k in keep}
@@ -190,7 +191,7 @@ def _method_start(start: StartingValues, method: str, log: Log, identified: Iden
     trusting the tilt.
     """
     r = resolve_params(method, log, identified)
-    return replace(start.params, gyro_lag_s=r.gyro_lag_s, gyro_range_dps=r.gyro_range_dps)
+    return replace(start.params, gyro_lag_s=r.gyro_lag_s, gyro_range_dps=r.gyro_range_dps, gyro_scale=r.gyro_scale)
 
 
 def _simplex(x0: np.ndarray) -> np.ndarray:

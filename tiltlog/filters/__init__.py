@@ -44,7 +44,7 @@ __all__ = [
 
 METHODS: tuple[str, ...] = ("tilt", "gyro", "cf", "kf", "mkf", "paper", "horizon", "model")
 
-_GYRO = ("gyro_lag_s", "gyro_range_dps")
+_GYRO = ("gyro_lag_s", "gyro_range_dps", "gyro_scale")
 _KF = ("A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2") + _GYRO
 _USED = {
     "tilt": (),
@@ -108,7 +108,8 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
         ``params.delay_samples``; ``kf`` ignores the delay. Every method but ``tilt``
         first reconstructs the stretches where the gyro sits on a rail of
         ``params.gyro_range_dps`` (default inf: none), then compensates a gyro lag of
-        ``params.gyro_lag_s`` (default 0).
+        ``params.gyro_lag_s`` (default 0) and divides the rate by ``params.gyro_scale``
+        (default 1; every correction is linear, so the order of the last two does not matter).
     sensor : SensorModel or None
         The identified sensor (required by ``model``, which takes its pure delay and
         lag from it and ignores ``params.delay_samples``).
@@ -139,6 +140,8 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
         rate = gyro
         if correction is not None:  # integral corrections: after the lag's derivative, not through it
             gyro = gyro + correction
+        if p.gyro_scale != 1.0:     # the reading is scale x rate (+ bias): an input correction
+            gyro, rate = gyro / p.gyro_scale, rate / p.gyro_scale
     bias = None
     if name == "tilt":
         theta = tilt_only(tilt)

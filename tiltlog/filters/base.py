@@ -77,6 +77,11 @@ class FilterParams:
         reconstructed before the gyro is used (:func:`tiltlog.filters.gyro_lag.repair_clipped_gyro`).
         Default ``inf`` (no clipping; the paper's filters do not model it). ``tiltlog`` sets it
         from the identified saturation for the ``model`` method.
+    gyro_scale : float
+        The gyro reads ``gyro_scale`` times the true rate (an MPU6050 rig: 0.89-0.92): the rate is
+        divided by it after the rail's rebuild (the rail clips the reading). Default 1 (none).
+        ``tiltlog`` sets it for ``model`` from the identified scale when 1 lies outside its
+        90 % interval.
     """
 
     beta_rad_s: float = 1.0
@@ -88,10 +93,11 @@ class FilterParams:
     p0_bias_dps2: float = 1.0
     gyro_lag_s: float = 0.0
     gyro_range_dps: float = math.inf
+    gyro_scale: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s",
-                     "gyro_range_dps"):
+                     "gyro_range_dps", "gyro_scale"):
             v = getattr(self, name)
             if not isinstance(v, (int, float, np.floating, np.integer)) or isinstance(v, bool):
                 raise ParamsError(f"{name} must be a number, got {v!r}")
@@ -103,6 +109,8 @@ class FilterParams:
             raise ParamsError(f"A2_deg2 must be > 0 (inf for none), got {self.A2_deg2!r}")
         if self.gyro_range_dps <= 0:
             raise ParamsError(f"gyro_range_dps must be > 0 (inf for none), got {self.gyro_range_dps!r}")
+        if not 0 < self.gyro_scale < math.inf:
+            raise ParamsError(f"gyro_scale must be finite and > 0, got {self.gyro_scale!r}")
         for name in ("beta_rad_s", "A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s"):
             if math.isinf(getattr(self, name)):
                 raise ParamsError(f"{name} must be finite")

@@ -310,6 +310,7 @@ def fit_sensor_model(
     hold_s: float = 0.0,
     delay_guess_s: float = 0.0,
     kinds: tuple[str, ...] = FIT_KINDS,
+    min_bins: int = _MIN_BINS,
 ) -> BodeFit:
     """Fit every family in ``kinds`` and keep the one with the lowest BIC.
 
@@ -325,6 +326,8 @@ def fit_sensor_model(
         A delay of the right order (the correlation delay); sets the delay grid's range.
     kinds : tuple of str
         Families to try.
+    min_bins : int
+        Fewest significant bins accepted (8; fewer give start values only, for a time-domain fit).
 
     Returns
     -------
@@ -339,10 +342,10 @@ def fit_sensor_model(
     used = np.asarray(used, dtype=bool)
     strict = significant_coherence(resp.n_segments)
     n_sig = int(np.count_nonzero(used & (resp.coherence >= strict)))
-    if n_sig < _MIN_BINS:
+    if n_sig < min_bins:
         raise NotIdentifiable(
             f"too little band: only {n_sig} frequency bins with a significant coherence (>= {strict:.2f}; "
-            f"need {_MIN_BINS}); the motion does not excite the tilt sensor enough"
+            f"need {min_bins}); the motion does not excite the tilt sensor enough"
         )
     idx = np.flatnonzero(used)
     if idx.size > _MAX_FIT_BINS:

@@ -79,11 +79,14 @@ class FrequencyResponse:
 def default_segment_s(duration_s: float) -> float:
     """Welch segment length: a fifth of the log (9 half-overlapping segments), between 10 s and 120 s.
 
+    A log shorter than 30 s gets a third of its length (five half-overlapping segments, the
+    fewest a coherence means anything with): 10 s logs identify, with wider intervals.
+
     Long segments matter for a sluggish sensor: the part of a segment's output that is the
     lag's response to motion *before* the segment is an error of H1 that only averages out
     as ``tau / sqrt(T_segment * T_log)``.
     """
-    return float(np.clip(duration_s / 5.0, 10.0, 120.0))
+    return float(np.clip(duration_s / 5.0, min(10.0, duration_s / 3.0), 120.0))
 
 
 def measure_response(

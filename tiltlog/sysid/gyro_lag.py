@@ -12,6 +12,15 @@ The lag is then fitted in the time domain on the unclipped samples
 alone: ``gyro ~ a * lag_tau(encoder rate) + b``, the encoder rate smoothed without phase (its
 counts make it noisy) and ``lag_tau`` the Tustin discretisation of ``1 / (1 + s tau)``; ``a`` and
 ``b`` are solved by least squares for each ``tau``, ``tau`` by a bounded scalar search.
+
+Interval (spectral fit only): the phase of a Welch cross spectrum over ``n`` segments has the
+variance ``(1 - C) / (2 n C)`` at coherence ``C``; the fit's curvature gives the variance of
+``tau``, widened by the fit's reduced chi-square when it exceeds 1 (bins of a Hann window and
+half-overlapping segments are not independent, and the lag is not exactly first order), and the
+90 % interval is ``+- t_{0.95, bins-1} sd``, at least the lag a phase error of
+:data:`PHASE_FLOOR_DEG` makes at the top of the band (``tan(1.5 deg) / (2 pi f_max)``: 2 ms when the
+motion reaches 2 Hz; on slow runs of ``tiltlog simulate`` the fit read 0.5-3 ms short, consistently).
+The time-domain fallback has no interval (NaN).
 """
 
 from __future__ import annotations
@@ -20,7 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import optimize, signal, stats
 
 from tiltlog.sysid.signals import Prepared, central_rate, good_runs
 from tiltlog.sysid.spectra import auto_density, cross_density, segment_fft
@@ -34,6 +43,8 @@ _SETTLE_S = 1.0            # time-domain fit: skip the smoothing/lag filters' st
 _MIN_TIME_DOMAIN_S = 10.0  # ... and needs this much unclipped data
 _SMOOTH_HZ = 8.0           # zero-phase smoothing of the encoder rate (above the motion, below the gyro's lag)
 _MIN_RATE_STD_DPS = 1.0    # ... and some motion
+#: Phase error no spectrum of a real rig is free of, degrees (the interval's floor).
+PHASE_FLOOR_DEG = 1.5
 
 
 @dataclass(frozen=True)
@@ -50,12 +61,15 @@ class GyroLag:
         Lowest and highest bin used (NaN when none).
     rms_phase_deg : float
         RMS phase residual of the fit, degrees.
+    interval_s : tuple of float
+        90 % interval of ``lag_s`` (NaN when unknown).
     """
 
     lag_s: float
     n_bins: int = 0
     band_hz: tuple[float, float] = (math.nan, math.nan)
     rms_phase_deg: float = math.nan
+    interval_s: tuple[float, float] = (math.nan, math.nan)
 
 
 def estimate_gyro_lag(prep: Prepared, coherence_min: float = 0.9) -> GyroLag:
@@ -66,10 +80,12 @@ def estimate_gyro_lag(prep: Prepared, coherence_min: float = 0.9) -> GyroLag:
     nper = int(_SEGMENT_S * fs)
     rate = central_rate(prep.encoder_deg, fs)
     pxy = pxx = pyy = None
+    n_seg = 0
     for a, b in good_runs(prep.gyro_bad, nper):
         X, Y = segment_fft(rate[a:b], fs, nper), segment_fft(prep.gyro_dps[a:b], fs, nper)
         f, sxy, sxx, syy = X.f_hz, cross_density(X, Y), auto_density(X), auto_density(Y)
         w = b - a
+        n_seg += X.n_segments
         pxy = w * sxy if pxy is None else pxy + w * sxy
         pxx = w * sxx if pxx is None else pxx + w * sxx
         pyy = w * syy if pyy is None else pyy + w * syy
@@ -94,7 +110,22 @@ def estimate_gyro_lag(prep: Prepared, coherence_min: float = 0.9) -> GyroLag:
     if rms_deg > _MAX_RMS_PHASE_DEG and prep.gyro_bad.any():
         # the clean stretches were contaminated (clipping between them): not a first-order lag
         return _lag_in_time_domain(prep, rate)
-    return GyroLag(tau, int(fu.size), (float(fu[0]), float(fu[-1])), rms_deg)
+    return GyroLag(tau, int(fu.size), (float(fu[0]), float(fu[-1])), rms_deg,
+                   _interval(tau, fu, coh[use], resid, max(n_seg, 1)))
+
+
+def _interval(tau: float, f: np.ndarray, coh: np.ndarray, resid: np.ndarray, n_seg: int) -> tuple[float, float]:
+    """90 % interval of the spectral fit's ``tau`` (see the module docstring)."""
+    c = np.minimum(coh, 0.999999)
+    var = (1.0 - c) / (2.0 * n_seg * c)
+    om = 2 * np.pi * f
+    g = om / (1.0 + (om * tau) ** 2)          # d(phase)/d(tau)
+    info = float(np.sum(g * g / var))
+    dof = max(f.size - 1, 1)
+    chi2 = float(np.sum(resid**2 / var)) / dof
+    sd = math.sqrt(max(chi2, 1.0) / info) if info > 0 else math.inf
+    half = max(float(stats.t.ppf(0.95, dof)) * sd, math.tan(math.radians(PHASE_FLOOR_DEG)) / (2 * math.pi * f.max()))
+    return (max(tau - half, 0.0), tau + half)
 
 
 def _lag_in_time_domain(prep: Prepared, rate_dps: np.ndarray) -> GyroLag:

@@ -9,10 +9,21 @@ Pipeline (each step its own module):
 3. :func:`~tiltlog.sysid.frequency.measure_response` -- Welch H1 and coherence.
 4. :func:`~tiltlog.sysid.fit.fit_sensor_model` -- "lag + pure delay" families, chosen by BIC.
 5. :func:`~tiltlog.sysid.refine.refine_in_time_domain` -- against an encoder, the families'
-   parameters refined on the tilt predicted sample by sample (short logs, narrow-band motion).
+   parameters refined on the tilt predicted sample by sample (short logs, narrow-band motion),
+   the family chosen by held-out prediction (:mod:`~tiltlog.sysid.holdout`), 90 % intervals
+   (:mod:`~tiltlog.sysid.intervals`); the excited band and whether it separates pure delay and
+   lag (:mod:`~tiltlog.sysid.band`).
 6. :func:`~tiltlog.sysid.gyro.check_gyro` -- bias, saturation, sign, unit.
 7. :func:`~tiltlog.sysid.gyro_lag.estimate_gyro_lag` -- the gyro's own first-order lag
    against the encoder (``gyro_lag_s``; the ``model`` filter compensates it).
+8. :func:`~tiltlog.sysid.gyro_scale.estimate_gyro_scale` -- the gyro's scale against the
+   encoder, with its interval (``model`` divides it out when 1 lies outside the interval).
+
+Several logs of one rig (``identify([a, b, ...])``, each with an encoder) get one sensor model:
+each log's Bode fit is measured, the one with the most significant bins gives the start values,
+and the time-domain refinement runs over all of them jointly (a gain and an offset per log);
+gyro lag (median) and gyro scale (one slope) are pooled too. Bias, saturation and the
+correlation delay are the first log's (they are each log's own).
 
 Two delays, never to be confused: ``delay_s`` is the model's *pure* delay (what the
 delay-compensating filters need as N); ``group_delay_s`` is pure delay plus the lag's own
@@ -31,17 +42,20 @@ which has the same figures (``model``, ``delay_s``, ``delay_samples``, ``group_d
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from tiltlog.errors import NotIdentifiable
 from tiltlog.log import Log
+from tiltlog.sysid.band import excited_band, separation_warning
 from tiltlog.sysid.delay import DelayEstimate, estimate_delay
-from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band
+from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band, significant_coherence
 from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measure_response
 from tiltlog.sysid.gyro import GyroCheck, check_gyro
 from tiltlog.sysid.gyro_lag import GyroLag, estimate_gyro_lag
+from tiltlog.sysid.gyro_scale import GyroScale, estimate_gyro_scale
 from tiltlog.sysid.refine import TimeDomainFit, refine_in_time_domain
 from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.signals import prepare
@@ -57,10 +71,12 @@ __all__ = [
     "MIN_DURATION_S",
 ]
 
-#: Shortest log identify accepts (three 10 s Welch segments with overlap, plus margin).
-MIN_DURATION_S = 30.0
+#: Shortest log identify accepts (five half-overlapping Welch segments of a third of it; wider intervals).
+MIN_DURATION_S = 10.0
 _MIN_QUALITY = 0.2
 _MIN_SEGMENT_S = 8.0
+#: Fewest significant bins whose Bode fit may start a time-domain fit (against an encoder).
+_MIN_BINS_FOR_TIME_DOMAIN = 3
 
 
 def _finite_or_none(x):
@@ -118,6 +134,10 @@ class IdentifiedSensor(_Figures):
     gyro_saturation_fraction : float
     reference : str
     warnings : tuple of str
+    gyro_scale : float
+        The gyro reads ``gyro_scale`` times the encoder's rate (1 when unknown: older files).
+    gyro_scale_interval : tuple of float
+        Its 90 % interval (NaN when unknown).
     """
 
     sample_rate_hz: float
@@ -127,6 +147,13 @@ class IdentifiedSensor(_Figures):
     gyro_saturation_fraction: float = 0.0
     reference: str = ""
     warnings: tuple[str, ...] = ()
+    gyro_scale: float = 1.0
+    gyro_scale_interval: tuple[float, float] = (float("nan"), float("nan"))
+
+    @property
+    def gyro_scale_correction(self) -> float:
+        """What ``model`` divides the gyro by: the scale when 1 lies outside its interval, else 1."""
+        return GyroScale(self.gyro_scale, self.gyro_scale_interval).correction
 
     def to_dict(self) -> dict:
         """The same keys as :meth:`Identification.to_dict` that this object holds."""
@@ -142,6 +169,10 @@ class IdentifiedSensor(_Figures):
             "gyro_bias_dps": _finite_or_none(self.gyro_bias_dps),
             "gyro_saturation_fraction": float(self.gyro_saturation_fraction),
             "quality": _finite_or_none(self.quality),
+            "gyro_scale": _finite_or_none(self.gyro_scale),
+            "gyro_scale_low": _finite_or_none(self.gyro_scale_interval[0]),
+            "gyro_scale_high": _finite_or_none(self.gyro_scale_interval[1]),
+            "gyro_scale_correction": float(self.gyro_scale_correction),
             "warnings": list(self.warnings),
         }
 
@@ -168,7 +199,14 @@ class Identification(_Figures):
         The gyro's own lag (against the encoder).
     refined : TimeDomainFit or None
         The Bode fit refined in the time domain against the encoder; when present, its model is
-        the identified one.
+        the identified one (chosen by held-out prediction, with 90 % intervals).
+    gyro_scale : GyroScale or None
+        The gyro's scale against the encoder, with its interval.
+    excited_band_hz : tuple of float or None
+        Lowest and highest frequency where the coherence of tilt and reference is significant
+        (over all logs).
+    n_logs : int
+        How many logs were identified together.
     """
 
     sample_rate_hz: float
@@ -179,6 +217,19 @@ class Identification(_Figures):
     reference: str = "encoder"
     gyro_lag: GyroLag | None = None
     refined: TimeDomainFit | None = None
+    gyro_scale: GyroScale | None = None
+    excited_band_hz: tuple[float, float] | None = None
+    n_logs: int = 1
+
+    @property
+    def intervals(self) -> dict:
+        """90 % intervals, ``name -> (low, high)``: the model's figures, ``gyro_lag_s`` and ``gyro_scale``."""
+        out = {} if self.refined is None or self.refined.intervals is None else dict(self.refined.intervals.ranges)
+        if self.gyro_lag is not None and all(math.isfinite(v) for v in self.gyro_lag.interval_s):
+            out["gyro_lag_s"] = tuple(self.gyro_lag.interval_s)
+        if self.gyro_scale is not None:
+            out["gyro_scale"] = tuple(self.gyro_scale.interval)
+        return out
 
     @property
     def gyro_lag_s(self) -> float:
@@ -216,6 +267,8 @@ class Identification(_Figures):
             gyro_saturation_fraction=self.gyro.saturation_fraction,
             reference=self.reference,
             warnings=self.warnings,
+            gyro_scale=1.0 if self.gyro_scale is None else self.gyro_scale.scale,
+            gyro_scale_interval=(math.nan, math.nan) if self.gyro_scale is None else self.gyro_scale.interval,
         )
 
     def to_dict(self) -> dict:
@@ -236,6 +289,16 @@ class Identification(_Figures):
                 "gyro_unit_ratio": _finite_or_none(self.gyro.unit_ratio),
                 "gyro_lag_s": _finite_or_none(self.gyro_lag_s),
                 "time_domain_residual_deg": None if self.refined is None else _finite_or_none(self.refined.rms_residual_deg),
+                "excited_band_hz": None if self.excited_band_hz is None else [float(v) for v in self.excited_band_hz],
+                "intervals": {k: [_finite_or_none(v) for v in r] for k, r in self.intervals.items()},
+                "interval_level": 0.9,
+                "family_held_out_sse_deg2": None if self.refined is None or self.refined.holdout is None
+                else {k: _finite_or_none(v) for k, v in self.refined.holdout.sse.items()},
+                "family_equivalent": None if self.refined is None or self.refined.holdout is None
+                else list(self.refined.holdout.equivalent),
+                "family_plausible": None if self.refined is None or self.refined.holdout is None
+                else list(self.refined.holdout.plausible),
+                "n_logs": int(self.n_logs),
             }
         )
         return d
@@ -261,6 +324,9 @@ class Identification(_Figures):
             gyro_saturation_fraction=float(d.get("gyro_saturation_fraction") or 0.0),
             reference=str(d.get("reference", "")),
             warnings=tuple(d.get("warnings", ())),
+            gyro_scale=float(d["gyro_scale"]) if d.get("gyro_scale") is not None else 1.0,
+            gyro_scale_interval=tuple(float(d[k]) if d.get(k) is not None else math.nan
+                                      for k in ("gyro_scale_low", "gyro_scale_high")),
         )
 
 
@@ -317,26 +383,27 @@ def _measure(prep, reference: str, delay: DelayEstimate, segment_s: float) -> Fr
             segment_s /= 2
 
 
-def identify(log: Log, segment_s: float | None = None) -> Identification:
-    """Identify the tilt sensor's delay and frequency characteristic and check the gyro.
+@dataclass(frozen=True, eq=False)
+class _FrequencyStage:
+    """One log's steps before the time-domain fit."""
 
-    Parameters
-    ----------
-    log : Log
-        The log; the encoder is the reference when present, else the gyro.
-    segment_s : float or None
-        Welch segment length in seconds (default: a fifth of the log, 10-120 s).
+    prep: object
+    reference: str
+    delay: DelayEstimate
+    fit: BodeFit | None
+    hold_s: float
+    warnings: tuple[str, ...]
+    narrow: NotIdentifiable | None   # the Bode fit had too little band: start values only
 
-    Returns
-    -------
-    Identification
+    @property
+    def n_significant(self) -> int:
+        if self.fit is None or self.fit.used is None:
+            return 0
+        strict = significant_coherence(self.fit.response.n_segments)
+        return int(np.count_nonzero(self.fit.used & (self.fit.response.coherence >= strict)))
 
-    Raises
-    ------
-    NotIdentifiable
-        When the log is too short, a channel is constant, the tilt does not follow the
-        reference, or the motion excites too little band -- the message says which.
-    """
+
+def _frequency_stage(log: Log, segment_s: float | None) -> _FrequencyStage:
     _check_inputs(log)
     prep = prepare(log)
     reference = "encoder" if log.has_encoder else "gyro"
@@ -349,12 +416,19 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
     warnings: list[str] = []
     seg = default_segment_s(log.duration_s) if segment_s is None else float(segment_s)
     hold_s = 1.0 / prep.tilt_update_hz if prep.tilt_update_hz < 0.9 * log.sample_rate_hz else 0.0
-    fit = None
+    fit, narrow = None, None
     try:
         resp = _measure(prep, reference, delay, seg)
-        fit = fit_sensor_model(
-            resp, select_band(resp, prep.tilt_update_hz, seg), hold_s=hold_s, delay_guess_s=delay.delay_s
-        )
+        used = select_band(resp, prep.tilt_update_hz, seg)
+        try:
+            fit = fit_sensor_model(resp, used, hold_s=hold_s, delay_guess_s=delay.delay_s)
+        except NotIdentifiable as exc:
+            if reference != "encoder":
+                raise
+            # a short or slow log: the few coherent bins give start values, the time domain decides
+            fit = fit_sensor_model(resp, used, hold_s=hold_s, delay_guess_s=delay.delay_s,
+                                   min_bins=_MIN_BINS_FOR_TIME_DOMAIN)
+            narrow = exc
     except NotIdentifiable as exc:
         if reference == "encoder" or prep.saturation_fraction == 0.0:
             raise
@@ -362,22 +436,86 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
             f"no frequency response against the saturated gyro ({exc}); the model is a pure delay equal to "
             f"the correlation delay, bandwidth unknown"
         )
+    return _FrequencyStage(prep, reference, delay, fit, hold_s, tuple(warnings), narrow)
+
+
+def _union(bands) -> tuple[float, float] | None:
+    bands = [b for b in bands if b is not None]
+    return (min(b[0] for b in bands), max(b[1] for b in bands)) if bands else None
+
+
+def identify(logs: Log | Sequence[Log], segment_s: float | None = None) -> Identification:
+    """Identify the tilt sensor's delay and frequency characteristic and check the gyro.
+
+    Parameters
+    ----------
+    logs : Log or sequence of Log
+        The log; the encoder is the reference when present, else the gyro. Several logs of one
+        rig (each with an encoder) are fitted jointly: one sensor model for all of them (a slow
+        run and a fast run together excite the whole band).
+    segment_s : float or None
+        Welch segment length in seconds (default: a fifth of the log, 10-120 s; a third of a
+        log shorter than 30 s).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    NotIdentifiable
+        When a log is too short (under 10 s), a channel is constant, the tilt does not follow the
+        reference, or the motion excites too little band -- the message says which.
+    """
+    seq = [logs] if isinstance(logs, Log) else list(logs)
+    if not seq:
+        raise NotIdentifiable("no log to identify")
+    if len(seq) > 1 and not all(lg.has_encoder for lg in seq):
+        raise NotIdentifiable("identifying several logs together needs an encoder in every one")
+    stages = [_frequency_stage(lg, segment_s) for lg in seq]
+    first = stages[0]
+    reference = first.reference
+    fitted = [st for st in stages if st.fit is not None]
+    primary = max(fitted, key=lambda st: st.n_significant) if fitted else first
+    fit = primary.fit
+    warnings: list[str] = []
+    for k, st in enumerate(stages):
+        warnings.extend(st.warnings if len(stages) == 1 else [f"log {k + 1}: {w}" for w in st.warnings])
     refined = None
     if fit is not None and reference == "encoder":
-        refined = refine_in_time_domain(prep, fit.candidates, fit.model.kind, band_hi_hz=fit.band_hz[1],
-                                        hold_s=hold_s)
+        refined = refine_in_time_domain([st.prep for st in stages], fit.candidates, fit.model.kind,
+                                        band_hi_hz=max(st.fit.band_hz[1] for st in fitted),
+                                        hold_s=[st.hold_s for st in stages])
+    if refined is None and primary.narrow is not None:
+        raise primary.narrow
+    band = _union(excited_band(st.fit) for st in fitted)
     if fit is not None:
-        warnings.extend(_fit_warnings(fit, reference, delay.delay_s, refined))
+        warnings.extend(_fit_warnings(fit, reference, first.delay.delay_s, refined))
+        if primary.narrow is not None:
+            warnings.append(f"{primary.narrow}: the Bode fit gave start values only; the time-domain fit against "
+                            f"the encoder decided (see the intervals)")
+    if refined is not None:
+        w = separation_warning(refined, band)
+        if w:
+            warnings.append(w)
     gyro = check_gyro(
-        prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=delay.sign
+        first.prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=first.delay.sign
     )
+    gyro_lag = scale = None
+    if reference == "encoder":
+        lags = [estimate_gyro_lag(st.prep) for st in stages]
+        gyro_lag = max(lags, key=lambda g: (math.isfinite(g.lag_s), g.n_bins))
+        scale = estimate_gyro_scale([st.prep for st in stages], gyro_lag.lag_s)
     return Identification(
-        sample_rate_hz=float(log.sample_rate_hz),
-        delay=delay,
+        sample_rate_hz=float(seq[0].sample_rate_hz),
+        delay=first.delay,
         fit=fit,
         gyro=gyro,
         warnings=tuple(warnings) + gyro.warnings,
         reference=reference,
-        gyro_lag=estimate_gyro_lag(prep) if reference == "encoder" else None,
+        gyro_lag=gyro_lag,
         refined=refined,
+        gyro_scale=scale,
+        excited_band_hz=band,
+        n_logs=len(seq),
     )

@@ -4,7 +4,8 @@ A Welch estimate of a short log has few segments, and a swing excites a narrow b
 frequency-domain fit can trade a lag against the pure delay: on a 60 s swing of a 0.16 Hz
 first-order sensor (tau = 1 s, delay 0.11 s) it finds tau = 0.49 s and delay 0.19 s, and a
 second-order 0.3 Hz sensor is taken for a moving average. The output error in the time domain
-uses every sample, the transients of the pushes included:
+uses every sample, the transients of the pushes included (and, given several logs of one rig, the
+samples of all of them: one model, a gain and offset per log):
 
     tilt[k] ~ g (model * encoder)[k] + c
 
@@ -12,13 +13,13 @@ with the model (lag, pure delay -- fractional -- and the dynamic-acceleration te
 encoder through its frequency response (FFT, with the preceding data, or the first value, as
 history), ``g`` and ``c`` solved by linear least squares, and the model's parameters by bounded
 nonlinear least squares (:func:`scipy.optimize.least_squares`) from each family's Bode fit. The
-family the frequency domain chose stays, refined, unless another family's residual is clearly
-lower (below 0.8 of it: a 0.3 Hz second-order sensor on a 60 s swing, taken for a moving average,
-leaves 3.7x the residual of the second order). Small differences do not decide: every family
-misses the same small effects (sampling, hold, quantisation, large angles), and a more flexible
-one fits them a little better. Among clearly better families the lowest BIC wins, counting the
-residuals' *effective* samples (``n / (1 + 2 sum rho_k)``, at most ``2 B T`` for an excited band
-``B``). The fit runs decimated to 10x the sensor's (frequency-domain) bandwidth, at least 20 Hz.
+family the frequency domain chose stays, refined, and the family is then chosen by how well each predicts *held-out* stretches
+(:mod:`tiltlog.sysid.holdout`: blocked cross-validation in time), not by its in-sample fit: a
+more flexible family always fits the same samples a little better (every family misses the same
+small effects -- sampling, hold, quantisation, large angles), but only a right one predicts a
+stretch it has not seen. The fit runs decimated to 10x the sensor's (frequency-domain)
+bandwidth, at least 20 Hz. The chosen family's 90 % intervals come from the fit's Jacobian with
+a covariance of the residuals' scores estimated over contiguous blocks (:mod:`tiltlog.sysid.intervals`).
 
 Every family is refined alike. A moving average is where it matters least: its response's notches
 already pin the window in the frequency domain, and on the tuning study's seven moving-average
@@ -37,23 +38,27 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize, signal
 
+from tiltlog.sysid.holdout import HoldOut, choose_by_holdout, fold_masks
+from tiltlog.sysid.intervals import Intervals, model_intervals, union
 from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.signals import Prepared
 
-__all__ = ["TimeDomainFit", "refine_in_time_domain", "MAX_SPAN_S"]
+__all__ = ["TimeDomainFit", "Stretch", "refine_in_time_domain", "MAX_SPAN_S", "LAG_KEYS", "BOUNDS"]
 
 #: Longest stretch of the log the time-domain fit uses, s.
 MAX_SPAN_S = 300.0
-#: Residuals of the first seconds are left out (the sensor's state before the stretch is unknown).
+#: Residuals of the first seconds are left out (the sensor's state before the stretch is unknown):
+#: at least this long, and :data:`_SETTLE_LAGS` times the slowest start model's lag group delay
+#: (a 0.6 s first-order lag keeps 4 % of an unknown start after 2 s), at most a quarter of the stretch.
 _SETTLE_S = 2.0
+_SETTLE_LAGS = 5.0
 #: History given to the model before the stretch, s (several lag time constants).
 _HISTORY_S = 20.0
-#: Another family replaces the frequency-domain choice only below this fraction of its residual.
-_SWITCH_SSE_RATIO = 0.8
-_LAG_KEYS = {"none": (), "first_order": ("tau_s",), "moving_average": ("window_s",), "second_order": ("f0_hz", "zeta")}
-_BOUNDS = {"delay_s": (0.0, 5.0), "tau_s": (1e-3, 20.0), "window_s": (1e-3, 20.0), "f0_hz": (1e-3, 50.0),
+LAG_KEYS = {"none": (), "first_order": ("tau_s",), "moving_average": ("window_s",), "second_order": ("f0_hz", "zeta")}
+#: Bounds of each refined parameter.
+BOUNDS = {"delay_s": (0.0, 5.0), "tau_s": (1e-3, 20.0), "window_s": (1e-3, 20.0), "f0_hz": (1e-3, 50.0),
            "zeta": (0.05, 3.0), "accel_s2": (0.0, 0.1)}
-_MIN_SAMPLES = 200
+_MIN_SAMPLES = 100
 #: Bound on the search's model evaluations per parameter (a wrong family's cost is rugged).
 _MAX_NFEV_PER_PARAM = 40
 #: The fit runs at a rate of at least this, and at least this many times the sensor's bandwidth.
@@ -70,13 +75,17 @@ class TimeDomainFit:
     model : SensorModel
         The chosen family's refined model.
     candidates : dict
-        ``kind -> (SensorModel, sse_deg2, bic)`` for every family refined.
+        ``kind -> (SensorModel, sse_deg2, held_out_sse_deg2)`` for every family refined.
     rms_residual_deg : float
         RMS of the chosen model's residual, degrees.
     n_effective : float
-        Effective number of independent residual samples the BIC counted.
+        Effective number of independent residual samples.
     span_s : tuple of float
-        Start and end (s from the log's start) of the stretch used.
+        Start and end (s from the log's start) of the stretch used (the first log's).
+    holdout : HoldOut or None
+        The held-out comparison of the families that chose the model.
+    intervals : Intervals or None
+        90 % intervals of the chosen model's figures.
     """
 
     model: SensorModel
@@ -84,12 +93,20 @@ class TimeDomainFit:
     rms_residual_deg: float = math.nan
     n_effective: float = math.nan
     span_s: tuple[float, float] = (math.nan, math.nan)
+    holdout: HoldOut | None = None
+    intervals: Intervals | None = None
 
 
 class _Predictor:
-    """``(model * x)`` on the stretch, by FFT of the stretch with its history."""
+    """``(model * x)`` on the stretch, by FFT of the stretch with its history.
 
-    def __init__(self, x: np.ndarray, i0: int, i1: int, fs: float, hold_s: float = 0.0):
+    The acceleration term is the accelerometer's tilt to first order in ``r / g``: ``atan2(g sin th +
+    r th'', g cos th + r th'^2) ~ th + (r / g)(th'' cos th - th'^2 sin th)`` -- the tangential *and* the
+    centripetal acceleration at the absolute angle ``th = x + offset_deg`` (for small angles and
+    slow motion, ``th + (r / g) th''``, the model's ``1 - accel_s2 (2 pi f)^2``).
+    """
+
+    def __init__(self, x: np.ndarray, i0: int, i1: int, fs: float, hold_s: float = 0.0, offset_deg: float = 0.0):
         nh = int(round(_HISTORY_S * fs))
         hist = x[max(0, i0 - nh):i0]
         pad = np.full(nh - hist.size, x[i0] if hist.size == 0 else hist[0])
@@ -101,11 +118,18 @@ class _Predictor:
         self.nfft = 1 << int(math.ceil(math.log2(xp.size)))
         self.X = np.fft.rfft(xp - self.x0, self.nfft)
         self.f = np.fft.rfftfreq(self.nfft, 1.0 / fs)
+        s = 2j * np.pi * self.f
+        om = np.fft.irfft(self.X * s, self.nfft)                      # deg/s
+        al = np.fft.irfft(self.X * s * s, self.nfft)                  # deg/s^2
+        th = np.deg2rad(np.concatenate([xp, np.full(self.nfft - xp.size, xp[-1])]) + offset_deg)
+        acc = al * np.cos(th) - np.deg2rad(om) * om * np.sin(th)     # deg/s^2
+        self.A = np.fft.rfft(acc, self.nfft)
         # a held tilt's extra smoothing (its mean delay, half a hold, is in the model's delay)
         self.hold = np.sinc(self.f * hold_s) if hold_s > 0 else 1.0
 
     def __call__(self, model: SensorModel) -> np.ndarray:
-        y = np.fft.irfft(self.X * (model.response(self.f) * self.hold), self.nfft)
+        h = model.lag_response(self.f) * np.exp(-2j * np.pi * self.f * model.delay_s) * self.hold
+        y = np.fft.irfft((self.X + model.accel_s2 * self.A) * h, self.nfft)
         return y[self.start:self.start + self.n] + self.x0
 
 
@@ -134,61 +158,98 @@ def _effective_n(r: np.ndarray) -> float:
     return float(n / max(1.0, 1.0 + 2.0 * rho[1:k].sum()))
 
 
-def _refine(kind: str, start: SensorModel, pred: _Predictor, y: np.ndarray, use: np.ndarray):
-    keys = ("delay_s",) + _LAG_KEYS[kind] + ("accel_s2",)
-    lo = np.array([_BOUNDS[k][0] for k in keys])
-    hi = np.array([_BOUNDS[k][1] for k in keys])
-    x0 = np.array([getattr(start, k) for k in keys], dtype=float)
+@dataclass(frozen=True, eq=False)
+class Stretch:
+    """One log's stretch for the time-domain fit: the predictor of its tilt, the tilt, the samples used."""
+
+    pred: _Predictor
+    y: np.ndarray
+    use: np.ndarray
+    fs: float
+
+
+def _keys(kind: str) -> tuple[str, ...]:
+    return ("delay_s",) + LAG_KEYS[kind] + ("accel_s2",)
+
+
+def model_of(kind: str, p) -> SensorModel:
+    """The model of family ``kind`` with the refined parameter vector ``p`` (:func:`_keys` order)."""
+    return SensorModel(kind, **{k: float(v) for k, v in zip(_keys(kind), p)})
+
+
+def residuals(kind: str, p, stretches, fit_masks=None, eval_masks=None) -> np.ndarray:
+    """Residuals of ``tilt - (g * model(encoder) + c)`` on ``eval_masks``, ``g, c`` per log fitted on ``fit_masks``."""
+    m = model_of(kind, p)
+    out = []
+    for i, st in enumerate(stretches):
+        fm = st.use if fit_masks is None else fit_masks[i]
+        em = fm if eval_masks is None else eval_masks[i]
+        yh = st.pred(m)
+        A = np.column_stack([yh[fm], np.ones(int(np.count_nonzero(fm)))])
+        c, *_ = np.linalg.lstsq(A, st.y[fm], rcond=None)
+        out.append(st.y[em] - (c[0] * yh[em] + c[1]))
+    return np.concatenate(out)
+
+
+def refine_params(kind: str, x0, stretches, fit_masks=None, max_nfev_per_param: int = _MAX_NFEV_PER_PARAM):
+    """Bounded least squares of family ``kind`` from ``x0``; returns scipy's ``OptimizeResult``."""
+    keys = _keys(kind)
+    lo = np.array([BOUNDS[k][0] for k in keys])
+    hi = np.array([BOUNDS[k][1] for k in keys])
+    x0 = np.asarray(x0, dtype=float)
     x0 = np.where(np.isfinite(x0), x0, 0.5 * (lo + hi))
     x0 = np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
-    yu = y[use]
+    return optimize.least_squares(lambda p: residuals(kind, p, stretches, fit_masks), x0, bounds=(lo, hi),
+                                  x_scale="jac", max_nfev=max_nfev_per_param * len(keys))
 
-    def model_of(p) -> SensorModel:
-        return SensorModel(kind, **{k: float(v) for k, v in zip(keys, p)})
 
-    def resid(p) -> np.ndarray:
-        yh = pred(model_of(p))[use]
-        A = np.column_stack([yh, np.ones(yh.size)])
-        c, *_ = np.linalg.lstsq(A, yu, rcond=None)
-        return yu - A @ c
-
-    res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale="jac", max_nfev=_MAX_NFEV_PER_PARAM * len(keys))
-    m = model_of(res.x)
+def _clean(m: SensorModel) -> SensorModel:
     if m.accel_s2 < 1e-5:
-        m = SensorModel(kind, **{k: getattr(m, k) for k in keys if k != "accel_s2"})
-    return m, res.fun
+        return SensorModel(m.kind, **{k: getattr(m, k) for k in _keys(m.kind) if k != "accel_s2"})
+    return m
 
 
-def refine_in_time_domain(prep: Prepared, candidates: dict, chosen: str, band_hi_hz: float = math.inf,
-                          hold_s: float = 0.0) -> TimeDomainFit | None:
-    """Refine each family's Bode fit against the encoder in the time domain and choose again.
-
-    Parameters
-    ----------
-    prep : Prepared
-        The decimated log (:func:`tiltlog.sysid.signals.prepare`); needs an encoder.
-    candidates : dict
-        ``kind -> (SensorModel, ...)`` of the frequency-domain fit (its start values).
-    chosen : str
-        The family the frequency-domain fit chose: it stays, refined, unless another family's
-        residual is below :data:`_SWITCH_SSE_RATIO` of its own (then the lowest BIC of those).
-    band_hi_hz : float
-        Upper edge of the band the motion excites (the Bode fit's): the residuals count as at most
-        ``2 band_hi_hz T`` independent samples (noise above the band is no evidence about the lag).
-    hold_s : float
-        Update period of a held tilt (0: every sample new); its ``sinc`` magnitude is part of the
-        predicted tilt, as in the Bode fit.
-
-    Returns
-    -------
-    TimeDomainFit or None
-        None without an encoder or with too short a log.
-    """
-    if prep.encoder_deg is None:
+def _as_family(kind: str, m: SensorModel) -> SensorModel | None:
+    """A start of family ``kind`` with ``m``'s bandwidth and group delay (None if ``m`` has no lag to match)."""
+    gd, bw = m.group_delay_s, m.bandwidth_hz
+    if kind == "none":
+        return SensorModel("none", delay_s=gd, accel_s2=m.accel_s2)
+    if not math.isfinite(bw) or bw <= 0:
         return None
-    bw = candidates[chosen][0].bandwidth_hz if chosen in candidates else math.inf
-    top = min(bw if math.isfinite(bw) else band_hi_hz, band_hi_hz, prep.rate_hz)
-    q = max(1, int(prep.rate_hz // max(_MIN_RATE_HZ, _RATE_PER_BANDWIDTH * top)))
+    if kind == "first_order":
+        tau = 1.0 / (2 * math.pi * bw)
+        return SensorModel(kind, delay_s=max(gd - tau, 0.0), tau_s=tau, accel_s2=m.accel_s2)
+    if kind == "moving_average":
+        w = 0.4429462 / bw
+        return SensorModel(kind, delay_s=max(gd - w / 2, 0.0), window_s=w, accel_s2=m.accel_s2)
+    f0, z = bw, 1.0 / math.sqrt(2.0)              # a Butterworth pair has its -3 dB point at f0
+    return SensorModel(kind, delay_s=max(gd - z / (math.pi * f0), 0.0), f0_hz=f0, zeta=z, accel_s2=m.accel_s2)
+
+
+def _cross_start(fitted: dict, stretches) -> None:
+    """Second pass: restart each family from every other's refined model, converted, where that start is
+    already better than the family's own optimum (a wrong basin); keep what improves. In place."""
+    for kind in list(fitted):
+        for other, res_o in list(fitted.items()):
+            if other == kind:
+                continue
+            m = _as_family(kind, _clean(model_of(other, res_o.x)))
+            if m is None:
+                continue
+            x = np.array([getattr(m, k) for k in _keys(kind)], dtype=float)
+            try:
+                if float(np.sum(residuals(kind, x, stretches) ** 2)) >= 2.0 * fitted[kind].cost:
+                    continue
+                res = refine_params(kind, x, stretches)
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            if res.cost < fitted[kind].cost:
+                fitted[kind] = res
+
+
+def _stretch(prep: Prepared, top_hz: float, hold_s: float,
+             settle_s: float = _SETTLE_S) -> tuple[Stretch, tuple[float, float]] | None:
+    q = max(1, int(prep.rate_hz // max(_MIN_RATE_HZ, _RATE_PER_BANDWIDTH * top_hz)))
     fs = prep.rate_hz / q
     x = np.asarray(prep.encoder_deg, dtype=float)
     y = np.asarray(prep.tilt_deg, dtype=float)
@@ -196,40 +257,87 @@ def refine_in_time_domain(prep: Prepared, candidates: dict, chosen: str, band_hi
         x, y = (signal.resample_poly(v, 1, q, padtype="line") for v in (x, y))
     i0, i1 = _span(x, fs)
     use = np.zeros(i1 - i0, dtype=bool)
-    use[int(round(_SETTLE_S * fs)):] = True
+    use[int(round(min(settle_s, 0.25 * (i1 - i0) / fs) * fs)):] = True
     if np.count_nonzero(use) < _MIN_SAMPLES:
         return None
-    pred = _Predictor(x, i0, i1, fs, hold_s)
-    ys = y[i0:i1]
+    offset = float(np.median(y[i0:i1] - x[i0:i1]))     # the encoder's zero against gravity (the tilt's)
+    return Stretch(_Predictor(x, i0, i1, fs, hold_s, offset), y[i0:i1], use, fs), (i0 / fs, i1 / fs)
+
+
+def refine_in_time_domain(prep: Prepared | list, candidates: dict, chosen: str, band_hi_hz: float = math.inf,
+                          hold_s: float | list = 0.0) -> TimeDomainFit | None:
+    """Refine each family's Bode fit against the encoder in the time domain and choose by held-out prediction.
+
+    Parameters
+    ----------
+    prep : Prepared or list of Prepared
+        The decimated log (:func:`tiltlog.sysid.signals.prepare`), or several logs of one rig
+        (fitted jointly: one model, a gain and an offset per log); each needs an encoder.
+    candidates : dict
+        ``kind -> (SensorModel, ...)`` of the frequency-domain fit (its start values).
+    chosen : str
+        The family the frequency-domain fit chose (the start of the comparison's tie-break).
+    band_hi_hz : float
+        Upper edge of the band the motion excites (the Bode fit's): the residuals count as at most
+        ``2 band_hi_hz T`` independent samples (noise above the band is no evidence about the lag).
+    hold_s : float or list of float
+        Update period of a held tilt (0: every sample new), per log; its ``sinc`` magnitude is part
+        of the predicted tilt, as in the Bode fit.
+
+    Returns
+    -------
+    TimeDomainFit or None
+        None without an encoder or with too short a log.
+    """
+    preps = list(prep) if isinstance(prep, (list, tuple)) else [prep]
+    holds = list(hold_s) if isinstance(hold_s, (list, tuple)) else [hold_s] * len(preps)
+    if any(p.encoder_deg is None for p in preps):
+        return None
+    bw = candidates[chosen][0].bandwidth_hz if chosen in candidates else math.inf
+    stretches, span = [], None
+    lag_gd = max((c[0].lag_group_delay_s for c in candidates.values() if math.isfinite(c[0].lag_group_delay_s)),
+                 default=0.0)
+    settle = max(_SETTLE_S, _SETTLE_LAGS * min(lag_gd, 2.0))
+    for p, h in zip(preps, holds):
+        top = min(bw if math.isfinite(bw) else band_hi_hz, band_hi_hz, p.rate_hz)
+        made = _stretch(p, top, h, settle)
+        if made is not None:
+            stretches.append(made[0])
+            span = made[1] if span is None else span
+    if not stretches:
+        return None
     fitted = {}
     for kind, cand in candidates.items():
-        start = cand[0]
-        if kind not in _LAG_KEYS:
+        if kind not in LAG_KEYS:
             continue
         try:
-            fitted[kind] = _refine(kind, start, pred, ys, use)
+            res = refine_params(kind, [getattr(cand[0], k) for k in _keys(kind)], stretches)
         except (ValueError, np.linalg.LinAlgError):  # a degenerate start (non-finite residuals): that family is out
             continue
+        if kind == "second_order" and res.x[_keys(kind).index("zeta")] >= BOUNDS["zeta"][1] * 0.99:
+            continue                     # a second order at the damping bound is a first order with a far pole
+        fitted[kind] = res
     if not fitted:
         return None
-    best_kind = min(fitted, key=lambda k: float(np.sum(fitted[k][1] ** 2)))
-    n = np.count_nonzero(use)
-    n_eff = min(_effective_n(fitted[best_kind][1]), 2.0 * band_hi_hz * n / fs)
-    scored = {}
-    for kind, (m, r) in fitted.items():
-        sse = float(np.sum(r**2))
-        k = len(m.params()) + 3 + int(m.accel_s2 > 0)          # lag, delay, gain, offset (, accel)
-        degenerate = kind == "second_order" and m.zeta >= _BOUNDS["zeta"][1] * 0.99
-        bic = n_eff * math.log(max(sse, 1e-300) / n) + k * math.log(n_eff)
-        scored[kind] = (m, sse, math.inf if degenerate else bic)
-    kind = chosen if chosen in scored else best_kind
-    # another family only when it explains clearly more: small systematic differences between the
-    # sensor and every model family (sampling, hold, quantisation, large angles) must not decide
-    rivals = [k for k in scored if scored[k][1] < _SWITCH_SSE_RATIO * scored[kind][1] and math.isfinite(scored[k][2])]
-    if rivals:
-        kind = min(rivals, key=lambda k: scored[k][2])
-    m, sse, _ = scored[kind]
+    _cross_start(fitted, stretches)
+    n = sum(int(np.count_nonzero(st.use)) for st in stretches)
+    best_kind = min(fitted, key=lambda k: float(np.sum(fitted[k].fun ** 2)))
+    dur = sum(int(np.count_nonzero(st.use)) / st.fs for st in stretches)
+    n_eff = min(_effective_n(fitted[best_kind].fun), 2.0 * band_hi_hz * dur)
+    holdout = choose_by_holdout(fitted, stretches, fold_masks(stretches), chosen)
+    kind = holdout.chosen
+    res = fitted[kind]
+    m = _clean(model_of(kind, res.x))
+    scored = {k: (_clean(model_of(k, r.x)), float(np.sum(r.fun ** 2)), holdout.sse.get(k, math.nan))
+              for k, r in fitted.items()}
+    sse = float(np.sum(res.fun ** 2))
+    floor = 0.5 * max(max(holds), 1.0 / min(p.rate_hz for p in preps))
+    intervals = model_intervals(kind, res, stretches, _keys(kind), BOUNDS, delay_floor_s=floor)
+    for other in holdout.plausible:      # families that predict (nearly) as well: their split is as plausible
+        if other != kind:
+            intervals = union(intervals, model_intervals(other, fitted[other], stretches, _keys(other), BOUNDS,
+                                                         delay_floor_s=floor))
     return TimeDomainFit(
         model=m, candidates=scored, rms_residual_deg=math.sqrt(sse / n), n_effective=n_eff,
-        span_s=(i0 / fs, i1 / fs),
+        span_s=span, holdout=holdout, intervals=intervals,
     )

@@ -106,6 +106,14 @@ def table(rows: list[dict], duration_s: float) -> str:
     b_ok = [r for r in ok if abs(r["got"]["bandwidth_hz"] / r["truth"]["bandwidth_hz"] - 1) <= 0.15]
     fo = [r for r in ok if r["kind"] == "first_order"]
     warned = [r for r in ok if r["warned"]]
+    late = [r for r in ok if r["case"] >= 12]
+    cells = []
+    for name in ("delay_s", "bandwidth_hz", "group_delay_s", "gyro_scale"):
+        have = [r for r in late if r["iv"].get(name) is not None]
+        cover = [r for r in have if r["iv"][name][0] <= r["truth"][name] <= r["iv"][name][1]]
+        cells.append(f"{name} {len(cover)} / {len(have)}")
+    lines += ["", f"The model-error floors of the intervals were set on cases 0-11; on cases 12-{len(rows) - 1} alone: "
+              + ", ".join(cells) + "."]
     lines += ["", "| target | cases |", "|---|---:|",
               f"| pure delay within 2 samples | {len(d_ok)} / {len(ok)} |",
               f"| bandwidth within 15 % | {len(b_ok)} / {len(ok)} |",

@@ -148,7 +148,8 @@ def main() -> None:
     if args.output:
         from tiltlog.io.atomic import atomic_write
 
-        atomic_write(Path(args.output), text)
+        with atomic_write(Path(args.output)) as fh:
+            fh.write(text)
     print(text)
 
 

@@ -30,12 +30,13 @@ def clipping_log(sensor, update_hz, seed=4, rail=28.0):
 
 @pytest.mark.parametrize("kind", sorted(SENSORS))
 @pytest.mark.parametrize("update_hz", [None, 37.0])
-def test_ref_method_equals_run_method_with_every_correction(kind, update_hz):
+@pytest.mark.parametrize("gyro_scale", [1.0, 0.9])
+def test_ref_method_equals_run_method_with_every_correction(kind, update_hz, gyro_scale):
     sensor = SENSORS[kind]
     log, rail = clipping_log(sensor, update_hz)
     assert np.any(np.abs(log.gyro_dps) >= rail)          # the rebuild has work to do
     p = FilterParams(A1_deg2=0.3, q_angle_deg2=1e-4, q_bias_dps2=1e-6, delay_samples=7, A2_deg2=2.0,
-                     gyro_lag_s=0.01, gyro_range_dps=rail)
+                     gyro_lag_s=0.01, gyro_range_dps=rail, gyro_scale=gyro_scale)
     methods = ["model"] if kind != "first_order" else ["gyro", "cf", "kf", "mkf", "paper", "horizon", "model"]
     for name in methods:
         fast = run_method(name, log, p, sensor=sensor).theta_deg

@@ -198,6 +198,9 @@ def export_filter(paramset: ParamSet, method: str | None = None, single: bool = 
     dt = 1.0 / rate
     p = resolve_params(method, _Grid(rate), identified, paramset)
     sensor = identified.sensor if method == "model" else None
+    if p.gyro_scale != 1.0:
+        raise ParamsError(f"export does not apply a gyro scale yet (gyro_scale = {p.gyro_scale:.4g}, identified off "
+                          f"beyond its interval): divide the gyro by it in the firmware, or set gyro_scale = 1 in [{method}]")
     src = _sources(method, paramset, rate)
     blocks = [b for b in (inputs.clip_block(p.gyro_range_dps, dt, src["gyro_range_dps"], single),
                           inputs.gyro_lag_block(p.gyro_lag_s, dt, src["gyro_lag_s"])) if b is not None]

@@ -1,7 +1,8 @@
 """Literal per-sample twins of the input corrections, and of a method as ``fuse`` runs it.
 
 The gyro is corrected before any method sees it -- the peaks where it sat on its rail rebuilt
-(:func:`ref_repair_clipped`), then its own lag undone (:func:`ref_compensate_gyro_lag`) -- and
+(:func:`ref_repair_clipped`), then its own lag undone (:func:`ref_compensate_gyro_lag`), then its
+scale divided out (``gyro_scale``) -- and
 ``model`` also takes the identified dynamic acceleration out of the tilt
 (:func:`ref_remove_dynamic_acceleration`). :func:`ref_method` composes them with the per-sample
 filters of :mod:`tiltlog.filters.reference` exactly as :func:`tiltlog.filters.run_method` composes
@@ -185,6 +186,9 @@ def ref_method(name, tilt, gyro, new, dt, params, sensor=None, slope_window_s=0.
         gyro, corr = ref_rebuild_clipped(gyro, dt, p.gyro_range_dps, max(2, int(round(slope_window_s / dt))))
     rate = ref_compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
     u = rate + corr
+    if p.gyro_scale != 1.0:   # the reading is scale x rate: each sample divided by it
+        rate = np.array([r / p.gyro_scale for r in rate])
+        u = np.array([v / p.gyro_scale for v in u])
     N = p.delay_samples
     kf = (p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2)
     if name == "gyro":

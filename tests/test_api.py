@@ -58,7 +58,7 @@ def test_identify_frame_and_dict(log, short_csv):
     assert list(bode.columns) == ["f_hz", "magnitude_db", "phase_deg", "coherence", "model_magnitude_db",
                                   "model_phase_deg"]
     assert (bode["coherence"].between(0, 1)).all()
-    two = tiltlog.identify([log, tiltlog.load(short_csv)])
+    two = tiltlog.identify([log, tiltlog.load(short_csv)], separately=True)
     assert len(two.to_frame()) == 2 and len(two.to_dict()["logs"]) == 2
     with pytest.raises(ParamsError):
         tiltlog.identify([])

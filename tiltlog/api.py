@@ -89,7 +89,7 @@ def as_paramset(params):
 # ------------------------------------------------------------------------------------------- identify
 @dataclass(frozen=True, eq=False)
 class IdentifyResult:
-    """The identification of one or several logs (one :class:`Identification` each).
+    """The identification of one or several logs (one :class:`Identification` each, or one for all).
 
     ``identification`` is the first (the only one for a single log); ``to_frame()`` has one row
     per log (``log`` and the scalar figures of ``identify --json``: ``delay_s``, ``group_delay_s``,
@@ -137,8 +137,11 @@ class IdentifyResult:
         })
 
 
-def identify(log_or_logs: Log | Sequence[Log]) -> IdentifyResult:
-    """Identify the tilt sensor (delay, Bode fit, bandwidth) and check the gyro, per log.
+def identify(log_or_logs: Log | Sequence[Log], *, separately: bool = False) -> IdentifyResult:
+    """Identify the tilt sensor (delay, Bode fit, bandwidth, 90 % intervals) and check the gyro.
+
+    Several logs of one rig get **one** sensor model fitted to all of them (``tiltlog identify A B``;
+    each needs an encoder); ``separately=True`` identifies each log on its own (one row each).
 
     Raises
     ------
@@ -150,7 +153,9 @@ def identify(log_or_logs: Log | Sequence[Log]) -> IdentifyResult:
     logs = [log_or_logs] if isinstance(log_or_logs, Log) else list(log_or_logs)
     if not logs or not all(isinstance(x, Log) for x in logs):
         raise ParamsError("identify takes a Log or a non-empty sequence of Logs (tiltlog.load(path))")
-    return IdentifyResult(tuple(run_identify(x) for x in logs), tuple(x.source for x in logs))
+    if separately or len(logs) == 1:
+        return IdentifyResult(tuple(run_identify(x) for x in logs), tuple(x.source for x in logs))
+    return IdentifyResult((run_identify(logs),), (" + ".join(x.source for x in logs),))
 
 
 # ----------------------------------------------------------------------------------------------- fuse

@@ -9,41 +9,48 @@ Pipeline (each step its own module):
 3. :func:`~tiltlog.sysid.frequency.measure_response` -- Welch H1 and coherence.
 4. :func:`~tiltlog.sysid.fit.fit_sensor_model` -- "lag + pure delay" families, chosen by BIC.
 5. :func:`~tiltlog.sysid.refine.refine_in_time_domain` -- against an encoder, the families'
-   parameters refined on the tilt predicted sample by sample (short logs, narrow-band motion).
+   parameters refined on the tilt predicted sample by sample (short logs, narrow-band motion),
+   the family chosen by held-out prediction (:mod:`~tiltlog.sysid.holdout`), 90 % intervals
+   (:mod:`~tiltlog.sysid.intervals`); the excited band and whether it separates pure delay and
+   lag (:mod:`~tiltlog.sysid.band`).
 6. :func:`~tiltlog.sysid.gyro.check_gyro` -- bias, saturation, sign, unit.
 7. :func:`~tiltlog.sysid.gyro_lag.estimate_gyro_lag` -- the gyro's own first-order lag
    against the encoder (``gyro_lag_s``; the ``model`` filter compensates it).
+8. :func:`~tiltlog.sysid.gyro_scale.estimate_gyro_scale` -- the gyro's scale against the
+   encoder, with its interval (``model`` divides it out when 1 lies outside the interval).
+
+Several logs of one rig (``identify([a, b, ...])``, each with an encoder) get one sensor model:
+each log's Bode fit is measured, the one with the most significant bins gives the start values,
+and the time-domain refinement runs over all of them jointly (a gain and an offset per log);
+gyro lag (from the log whose spectrum used most bins) and gyro scale (one slope) are pooled too. Bias, saturation and the
+correlation delay are the first log's (they are each log's own).
 
 Two delays, never to be confused: ``delay_s`` is the model's *pure* delay (what the
 delay-compensating filters need as N); ``group_delay_s`` is pure delay plus the lag's own
 low-frequency group delay (what a plain cross-correlation of angles sees). A held tilt's
 ~half update period belongs to the pure delay (it is what the sensor as logged does).
-
-The parameter file
-------------------
-:meth:`Identification.to_dict` is the ``identify --json`` object and the ``[identified]``
-table of ``params.toml`` (keys whose value is ``None`` are unknown; a TOML writer drops
-them). :meth:`Identification.from_dict` reads it back as an :class:`IdentifiedSensor`,
-which has the same figures (``model``, ``delay_s``, ``delay_samples``, ``group_delay_s``,
-``bandwidth_hz``, ...) without the measurement.
+The result types live in :mod:`tiltlog.sysid.identification`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from tiltlog.errors import NotIdentifiable
 from tiltlog.log import Log
+from tiltlog.sysid.band import excited_band, separation_warning
 from tiltlog.sysid.delay import DelayEstimate, estimate_delay
-from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band
+from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band, significant_coherence
 from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measure_response
 from tiltlog.sysid.gyro import GyroCheck, check_gyro
-from tiltlog.sysid.gyro_lag import GyroLag, estimate_gyro_lag
-from tiltlog.sysid.refine import TimeDomainFit, refine_in_time_domain
-from tiltlog.sysid.model import SensorModel
+from tiltlog.sysid.gyro_lag import estimate_gyro_lag
+from tiltlog.sysid.gyro_scale import estimate_gyro_scale
+from tiltlog.sysid.identification import Identification, IdentifiedSensor
+from tiltlog.sysid.refine import refine_in_time_domain
 from tiltlog.sysid.signals import prepare
 
 __all__ = [
@@ -57,211 +64,12 @@ __all__ = [
     "MIN_DURATION_S",
 ]
 
-#: Shortest log identify accepts (three 10 s Welch segments with overlap, plus margin).
-MIN_DURATION_S = 30.0
+#: Shortest log identify accepts (five half-overlapping Welch segments of a third of it; wider intervals).
+MIN_DURATION_S = 10.0
 _MIN_QUALITY = 0.2
 _MIN_SEGMENT_S = 8.0
-
-
-def _finite_or_none(x):
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-class _Figures:
-    """Figures derived from ``model`` and ``sample_rate_hz`` (shared by both result types)."""
-
-    model: SensorModel
-    sample_rate_hz: float
-
-    @property
-    def delay_s(self) -> float:
-        """Pure delay in seconds (the model's delay term)."""
-        return float(self.model.delay_s)
-
-    @property
-    def delay_samples(self) -> int:
-        """Pure delay in samples of the base rate, ``N = round(delay_s * rate)``."""
-        return int(round(self.delay_s * self.sample_rate_hz))
-
-    @property
-    def group_delay_s(self) -> float:
-        """Low-frequency group delay in seconds: pure delay plus the lag's own group delay."""
-        return float(self.model.group_delay_s)
-
-    @property
-    def group_delay_samples(self) -> int:
-        """Group delay in samples of the base rate."""
-        return int(round(self.group_delay_s * self.sample_rate_hz))
-
-    @property
-    def bandwidth_hz(self) -> float:
-        """-3 dB frequency of the sensor's lag in Hz (inf when no lag was identified)."""
-        return float(self.model.bandwidth_hz)
-
-
-@dataclass(frozen=True)
-class IdentifiedSensor(_Figures):
-    """The identification as stored in a parameter file (no measurement attached).
-
-    Attributes
-    ----------
-    sample_rate_hz : float
-        Base rate of the log it came from (the rate ``delay_samples`` counts in).
-    model : SensorModel
-        The tilt sensor model; ``model.delay_s`` is the pure delay.
-    quality : float
-        0..1, see :attr:`Identification.quality`.
-    gyro_bias_dps : float or None
-    gyro_saturation_fraction : float
-    reference : str
-    warnings : tuple of str
-    """
-
-    sample_rate_hz: float
-    model: SensorModel
-    quality: float = float("nan")
-    gyro_bias_dps: float | None = None
-    gyro_saturation_fraction: float = 0.0
-    reference: str = ""
-    warnings: tuple[str, ...] = ()
-
-    def to_dict(self) -> dict:
-        """The same keys as :meth:`Identification.to_dict` that this object holds."""
-        return {
-            "sample_rate_hz": float(self.sample_rate_hz),
-            "reference": self.reference,
-            "delay_s": float(self.delay_s),
-            "delay_samples": self.delay_samples,
-            "group_delay_s": float(self.group_delay_s),
-            "group_delay_samples": self.group_delay_samples,
-            "bandwidth_hz": _finite_or_none(self.bandwidth_hz),
-            "model": self.model.to_dict(),
-            "gyro_bias_dps": _finite_or_none(self.gyro_bias_dps),
-            "gyro_saturation_fraction": float(self.gyro_saturation_fraction),
-            "quality": _finite_or_none(self.quality),
-            "warnings": list(self.warnings),
-        }
-
-
-@dataclass(frozen=True, eq=False)
-class Identification(_Figures):
-    """Everything :func:`identify` learnt from a log.
-
-    Attributes
-    ----------
-    sample_rate_hz : float
-        The log's base rate.
-    delay : DelayEstimate
-        Correlation delay (start value of the fit; the model's delay when there is no fit).
-    fit : BodeFit or None
-        The Bode fit; None only when no frequency response could be measured against the
-        gyro (then the model is a pure delay equal to the correlation delay, with a warning).
-    gyro : GyroCheck
-    warnings : tuple of str
-        Identification and gyro warnings, one sentence each.
-    reference : str
-        ``"encoder"`` or ``"gyro"``.
-    gyro_lag : GyroLag or None
-        The gyro's own lag (against the encoder).
-    refined : TimeDomainFit or None
-        The Bode fit refined in the time domain against the encoder; when present, its model is
-        the identified one.
-    """
-
-    sample_rate_hz: float
-    delay: DelayEstimate
-    fit: BodeFit | None
-    gyro: GyroCheck
-    warnings: tuple[str, ...] = ()
-    reference: str = "encoder"
-    gyro_lag: GyroLag | None = None
-    refined: TimeDomainFit | None = None
-
-    @property
-    def gyro_lag_s(self) -> float:
-        """The gyro's own first-order lag in seconds (NaN without an encoder)."""
-        return float("nan") if self.gyro_lag is None else float(self.gyro_lag.lag_s)
-
-    @property
-    def model(self) -> SensorModel:
-        """The identified sensor model (``delay_s`` is the pure delay)."""
-        if self.refined is not None:
-            return self.refined.model
-        if self.fit is not None:
-            return self.fit.model
-        return SensorModel("none", delay_s=self.delay.delay_s)
-
-    @property
-    def response(self) -> FrequencyResponse | None:
-        """The measured frequency response (None without a fit)."""
-        return None if self.fit is None else self.fit.response
-
-    @property
-    def quality(self) -> float:
-        """0..1: the smaller of the correlation peak and the median coherence over the fit band."""
-        if self.fit is None or self.fit.used is None:
-            return float(self.delay.quality)
-        return float(min(self.delay.quality, np.median(self.fit.response.coherence[self.fit.used])))
-
-    def summary(self) -> IdentifiedSensor:
-        """The figures a parameter file keeps."""
-        return IdentifiedSensor(
-            sample_rate_hz=self.sample_rate_hz,
-            model=self.model,
-            quality=self.quality,
-            gyro_bias_dps=self.gyro.bias_dps,
-            gyro_saturation_fraction=self.gyro.saturation_fraction,
-            reference=self.reference,
-            warnings=self.warnings,
-        )
-
-    def to_dict(self) -> dict:
-        """The ``identify --json`` object (JSON-safe: unknown numbers are ``None``)."""
-        d = self.summary().to_dict()
-        fit = self.fit
-        d.update(
-            {
-                "correlation_delay_s": float(self.delay.delay_s),
-                "correlation_quality": float(self.delay.quality),
-                "gain": None if fit is None else float(fit.gain),
-                "band_hz": None if fit is None else [float(fit.band_hz[0]), float(fit.band_hz[1])],
-                "gyro_bias_rest_dps": _finite_or_none(self.gyro.bias_rest_dps),
-                "gyro_bias_source": self.gyro.bias_source,
-                "gyro_rest_fraction": float(self.gyro.rest_fraction),
-                "gyro_saturation_dps": _finite_or_none(self.gyro.saturation_dps),
-                "gyro_sign_ok": bool(self.gyro.sign_ok),
-                "gyro_unit_ratio": _finite_or_none(self.gyro.unit_ratio),
-                "gyro_lag_s": _finite_or_none(self.gyro_lag_s),
-                "time_domain_residual_deg": None if self.refined is None else _finite_or_none(self.refined.rms_residual_deg),
-            }
-        )
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> IdentifiedSensor:
-        """Read a :meth:`to_dict` object (or a params.toml ``[identified]`` table) back.
-
-        Raises
-        ------
-        NotIdentifiable
-            Never; a malformed table raises ``KeyError``/``ValueError`` for the params reader to
-            turn into a :class:`~tiltlog.errors.ParamsError`.
-        """
-        m = dict(d["model"])
-        if "delay_s" not in m:
-            m["delay_s"] = d["delay_s"]
-        return IdentifiedSensor(
-            sample_rate_hz=float(d["sample_rate_hz"]),
-            model=SensorModel.from_dict(m),
-            quality=float(d["quality"]) if d.get("quality") is not None else float("nan"),
-            gyro_bias_dps=None if d.get("gyro_bias_dps") is None else float(d["gyro_bias_dps"]),
-            gyro_saturation_fraction=float(d.get("gyro_saturation_fraction") or 0.0),
-            reference=str(d.get("reference", "")),
-            warnings=tuple(d.get("warnings", ())),
-        )
+#: Fewest significant bins whose Bode fit may start a time-domain fit (against an encoder).
+_MIN_BINS_FOR_TIME_DOMAIN = 3
 
 
 def _check_inputs(log: Log) -> None:
@@ -317,26 +125,27 @@ def _measure(prep, reference: str, delay: DelayEstimate, segment_s: float) -> Fr
             segment_s /= 2
 
 
-def identify(log: Log, segment_s: float | None = None) -> Identification:
-    """Identify the tilt sensor's delay and frequency characteristic and check the gyro.
+@dataclass(frozen=True, eq=False)
+class _FrequencyStage:
+    """One log's steps before the time-domain fit."""
 
-    Parameters
-    ----------
-    log : Log
-        The log; the encoder is the reference when present, else the gyro.
-    segment_s : float or None
-        Welch segment length in seconds (default: a fifth of the log, 10-120 s).
+    prep: object
+    reference: str
+    delay: DelayEstimate
+    fit: BodeFit | None
+    hold_s: float
+    warnings: tuple[str, ...]
+    narrow: NotIdentifiable | None   # the Bode fit had too little band: start values only
 
-    Returns
-    -------
-    Identification
+    @property
+    def n_significant(self) -> int:
+        if self.fit is None or self.fit.used is None:
+            return 0
+        strict = significant_coherence(self.fit.response.n_segments)
+        return int(np.count_nonzero(self.fit.used & (self.fit.response.coherence >= strict)))
 
-    Raises
-    ------
-    NotIdentifiable
-        When the log is too short, a channel is constant, the tilt does not follow the
-        reference, or the motion excites too little band -- the message says which.
-    """
+
+def _frequency_stage(log: Log, segment_s: float | None) -> _FrequencyStage:
     _check_inputs(log)
     prep = prepare(log)
     reference = "encoder" if log.has_encoder else "gyro"
@@ -349,12 +158,19 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
     warnings: list[str] = []
     seg = default_segment_s(log.duration_s) if segment_s is None else float(segment_s)
     hold_s = 1.0 / prep.tilt_update_hz if prep.tilt_update_hz < 0.9 * log.sample_rate_hz else 0.0
-    fit = None
+    fit, narrow = None, None
     try:
         resp = _measure(prep, reference, delay, seg)
-        fit = fit_sensor_model(
-            resp, select_band(resp, prep.tilt_update_hz, seg), hold_s=hold_s, delay_guess_s=delay.delay_s
-        )
+        used = select_band(resp, prep.tilt_update_hz, seg)
+        try:
+            fit = fit_sensor_model(resp, used, hold_s=hold_s, delay_guess_s=delay.delay_s)
+        except NotIdentifiable as exc:
+            if reference != "encoder":
+                raise
+            # a short or slow log: the few coherent bins give start values, the time domain decides
+            fit = fit_sensor_model(resp, used, hold_s=hold_s, delay_guess_s=delay.delay_s,
+                                   min_bins=_MIN_BINS_FOR_TIME_DOMAIN)
+            narrow = exc
     except NotIdentifiable as exc:
         if reference == "encoder" or prep.saturation_fraction == 0.0:
             raise
@@ -362,22 +178,86 @@ def identify(log: Log, segment_s: float | None = None) -> Identification:
             f"no frequency response against the saturated gyro ({exc}); the model is a pure delay equal to "
             f"the correlation delay, bandwidth unknown"
         )
+    return _FrequencyStage(prep, reference, delay, fit, hold_s, tuple(warnings), narrow)
+
+
+def _union(bands) -> tuple[float, float] | None:
+    bands = [b for b in bands if b is not None]
+    return (min(b[0] for b in bands), max(b[1] for b in bands)) if bands else None
+
+
+def identify(logs: Log | Sequence[Log], segment_s: float | None = None) -> Identification:
+    """Identify the tilt sensor's delay and frequency characteristic and check the gyro.
+
+    Parameters
+    ----------
+    logs : Log or sequence of Log
+        The log; the encoder is the reference when present, else the gyro. Several logs of one
+        rig (each with an encoder) are fitted jointly: one sensor model for all of them (a slow
+        run and a fast run together excite the whole band).
+    segment_s : float or None
+        Welch segment length in seconds (default: a fifth of the log, 10-120 s; a third of a
+        log shorter than 30 s).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    NotIdentifiable
+        When a log is too short (under 10 s), a channel is constant, the tilt does not follow the
+        reference, or the motion excites too little band -- the message says which.
+    """
+    seq = [logs] if isinstance(logs, Log) else list(logs)
+    if not seq:
+        raise NotIdentifiable("no log to identify")
+    if len(seq) > 1 and not all(lg.has_encoder for lg in seq):
+        raise NotIdentifiable("identifying several logs together needs an encoder in every one")
+    stages = [_frequency_stage(lg, segment_s) for lg in seq]
+    first = stages[0]
+    reference = first.reference
+    fitted = [st for st in stages if st.fit is not None]
+    primary = max(fitted, key=lambda st: st.n_significant) if fitted else first
+    fit = primary.fit
+    warnings: list[str] = []
+    for k, st in enumerate(stages):
+        warnings.extend(st.warnings if len(stages) == 1 else [f"log {k + 1}: {w}" for w in st.warnings])
     refined = None
     if fit is not None and reference == "encoder":
-        refined = refine_in_time_domain(prep, fit.candidates, fit.model.kind, band_hi_hz=fit.band_hz[1],
-                                        hold_s=hold_s)
+        refined = refine_in_time_domain([st.prep for st in stages], fit.candidates, fit.model.kind,
+                                        band_hi_hz=max(st.fit.band_hz[1] for st in fitted),
+                                        hold_s=[st.hold_s for st in stages])
+    if refined is None and primary.narrow is not None:
+        raise primary.narrow
+    band = _union(excited_band(st.fit) for st in fitted)
     if fit is not None:
-        warnings.extend(_fit_warnings(fit, reference, delay.delay_s, refined))
+        warnings.extend(_fit_warnings(fit, reference, first.delay.delay_s, refined))
+        if primary.narrow is not None:
+            warnings.append(f"{primary.narrow}: the Bode fit gave start values only; the time-domain fit against "
+                            f"the encoder decided (see the intervals)")
+    if refined is not None:
+        w = separation_warning(refined, band)
+        if w:
+            warnings.append(w)
     gyro = check_gyro(
-        prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=delay.sign
+        first.prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=first.delay.sign
     )
+    gyro_lag = scale = None
+    if reference == "encoder":
+        lags = [estimate_gyro_lag(st.prep) for st in stages]
+        gyro_lag = max(lags, key=lambda g: (math.isfinite(g.lag_s), g.n_bins))
+        scale = estimate_gyro_scale([st.prep for st in stages], gyro_lag.lag_s)
     return Identification(
-        sample_rate_hz=float(log.sample_rate_hz),
-        delay=delay,
+        sample_rate_hz=float(seq[0].sample_rate_hz),
+        delay=first.delay,
         fit=fit,
         gyro=gyro,
         warnings=tuple(warnings) + gyro.warnings,
         reference=reference,
-        gyro_lag=estimate_gyro_lag(prep) if reference == "encoder" else None,
+        gyro_lag=gyro_lag,
         refined=refined,
+        gyro_scale=scale,
+        excited_band_hz=band,
+        n_logs=len(seq),
     )

@@ -10,7 +10,7 @@ from tiltlog.filters import delayed_horizon, modified_kalman
 from tiltlog.filters._periodic import periodic_reference
 from tiltlog.filters._transient import solve_small
 from tiltlog.filters._linear import discrete_noise_sum, riccati_step
-from tiltlog.filters.kalman import angle_bias_model
+from tiltlog.filters.angle_bias import angle_bias_model
 from tiltlog.sysid.model import SensorModel
 
 

@@ -15,7 +15,7 @@ from filters_sim import simulate
 from tiltlog.filters import delayed_horizon, kalman, model_kalman
 from tiltlog.filters._engine import _period, kalman_updates
 from tiltlog.filters._irregular import irregular_updates
-from tiltlog.filters.kalman import angle_bias_model
+from tiltlog.filters.angle_bias import angle_bias_model
 from tiltlog.filters.lagmodel import lag_state_model
 from tiltlog.sysid.model import SensorModel
 

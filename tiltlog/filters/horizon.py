@@ -21,7 +21,7 @@ import numpy as np
 from tiltlog.errors import ParamsError
 from tiltlog.filters._engine import angle_bias_block, fill_linear, fill_states, kalman_updates, prior_at
 from tiltlog.filters.base import as_signal_pair
-from tiltlog.filters.kalman import angle_bias_model, check_kalman_params, check_mask
+from tiltlog.filters.angle_bias import angle_bias_model, check_kalman_params, check_mask
 from tiltlog.filters.simple import gyro_angle_increments
 
 __all__ = ["delayed_horizon", "horizon_core"]

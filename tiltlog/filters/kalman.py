@@ -13,34 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from tiltlog.errors import ParamsError
+from tiltlog.filters.angle_bias import angle_bias_model, check_kalman_params, check_mask
+from tiltlog.filters.horizon import delayed_horizon
 
-__all__ = ["angle_bias_model", "kalman", "check_mask", "check_kalman_params"]
-
-
-def angle_bias_model(dt_s: float, q_angle_deg2: float, q_bias_dps2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(F, Q, H)`` of the eq. 24-25 model with the eq. 1 bias sign."""
-    F = np.array([[1.0, -dt_s], [0.0, 1.0]])
-    Q = np.diag([float(q_angle_deg2), float(q_bias_dps2)])
-    H = np.array([1.0, 0.0])
-    return F, Q, H
-
-
-def check_mask(tilt_new, n: int) -> np.ndarray:
-    """``tilt_new`` as a boolean array of length n (all True when None)."""
-    if tilt_new is None:
-        return np.ones(n, dtype=bool)
-    m = np.asarray(tilt_new, dtype=bool)
-    if m.shape != (n,):
-        raise ParamsError(f"tilt_new must have shape ({n},), got {m.shape}")
-    return m
-
-
-def check_kalman_params(A1_deg2: float, q_angle_deg2: float, q_bias_dps2: float) -> None:
-    """Kalman methods need strictly positive variances (a steady-state gain must exist)."""
-    for name, v in (("A1_deg2", A1_deg2), ("q_angle_deg2", q_angle_deg2), ("q_bias_dps2", q_bias_dps2)):
-        if not (np.isfinite(v) and v > 0):
-            raise ParamsError(f"{name} must be finite and > 0 for the Kalman filters, got {v!r}")
+# the model and checks live in angle_bias (kept importable from here for existing callers)
+__all__ = ["kalman", "angle_bias_model", "check_mask", "check_kalman_params"]
 
 
 def kalman(tilt_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, A1_deg2: float, q_angle_deg2: float,
@@ -68,7 +45,5 @@ def kalman(tilt_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, A1_deg2: flo
     theta_deg, bias_dps : numpy.ndarray
         Posterior angle and bias at every sample, shape (n,) each.
     """
-    from tiltlog.filters.horizon import delayed_horizon
-
     return delayed_horizon(tilt_deg, gyro_dps, dt_s, A1_deg2, q_angle_deg2, q_bias_dps2, 0,
                            tilt_new=tilt_new, p0_bias_dps2=p0_bias_dps2)

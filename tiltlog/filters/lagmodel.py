@@ -33,7 +33,7 @@ from scipy.signal import lfilter, lfilter_zi, oaconvolve
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import as_signal_pair
 from tiltlog.filters.horizon import horizon_core
-from tiltlog.filters.kalman import angle_bias_model, check_kalman_params, check_mask
+from tiltlog.filters.angle_bias import angle_bias_model, check_kalman_params, check_mask
 from tiltlog.filters.simple import gyro_angle_increments
 from tiltlog.sysid.model import SensorModel
 

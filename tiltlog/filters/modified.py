@@ -37,7 +37,7 @@ from tiltlog.filters._linear import affine_run, lti_run, matrix_powers, riccati_
 from tiltlog.filters.base import as_signal_pair
 from tiltlog.filters.complementary import complementary
 from tiltlog.filters.horizon import horizon_core
-from tiltlog.filters.kalman import angle_bias_model, check_kalman_params, check_mask
+from tiltlog.filters.angle_bias import angle_bias_model, check_kalman_params, check_mask
 from tiltlog.filters.simple import gyro_angle_increments
 
 __all__ = ["modified_kalman", "paper_scheme"]

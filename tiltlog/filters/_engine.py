@@ -60,8 +60,9 @@ def kalman_updates(d: np.ndarray, F: np.ndarray, Q: np.ndarray, H: np.ndarray, R
         Measurement variance.
     P_first : numpy.ndarray
         Prior covariance at the first update, shape (dim, dim).
-    gaps : numpy.ndarray
-        ``idx_j - idx_{j-1}`` for ``j = 1..U-1``, shape (U-1,), integers >= 1.
+    gaps : numpy.ndarray or int
+        ``idx_j - idx_{j-1}`` for ``j = 1..U-1``, shape (U-1,), integers >= 1; or one integer
+        when the spacing is constant.
     C : numpy.ndarray
         Output rows, shape (k, dim).
 
@@ -76,8 +77,15 @@ def kalman_updates(d: np.ndarray, F: np.ndarray, Q: np.ndarray, H: np.ndarray, R
     dim = F.shape[0]
     if U == 0:
         return np.zeros((C.shape[0], 0))
-    gaps = np.asarray(gaps, dtype=np.int64)
-    pat, j0 = _repeating_tail(gaps) if gaps.size else (np.array([1]), 0)
+    if np.ndim(gaps) == 0:                 # one constant gap
+        g = int(gaps)
+        if g < 1:
+            raise ValueError(f"update gaps must be >= 1, got {g}")
+        pat, j0 = np.array([g], dtype=np.int64), 0
+        gaps = np.full(U - 1, g, dtype=np.int64) if U < 2 * pat.size else None
+    else:
+        gaps = np.asarray(gaps, dtype=np.int64)
+        pat, j0 = _repeating_tail(gaps) if gaps.size else (np.array([1]), 0)
     if pat is None or j0 > _PREFIX_MAX or U - j0 < 2 * pat.size:
         return C @ irregular_updates(d, F, Q, H, R, P_first, gaps).T
     out = np.empty((C.shape[0], U))

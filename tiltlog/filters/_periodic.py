@@ -19,7 +19,7 @@ import scipy.linalg
 from scipy.signal import lfilter
 
 from tiltlog.filters._linear import discrete_noise_sum, riccati_step, steady_state
-from tiltlog.filters._transient import DROP_TOL, transient, transient_length
+from tiltlog.filters._transient import DROP_TOL, GainSwitch, free_response, transient, transient_length
 
 __all__ = ["periodic_reference", "periodic_updates"]
 
@@ -101,10 +101,19 @@ def periodic_updates(d, F, Q, H, R, P_first, e_init, pat, C):
     Jb = transient_length(Phi_per, B) if np.abs(D0).max() > 0 else 0
     steady = _SteadyRun(d, ref, e_init)
     out = steady.outputs(C, B)
+    switch = None
+    if Jb:
+        Ap = [ref["IKH"][r] @ ref["Fg"][(r - 1) % p] for r in range(p)]
+        switch = GainSwitch.build(d, ref, D0, Psi, Ap, e_init, H, R, C)
     while Jb:
         Jc = min(Jb * p, U)
-        corr_out, bound = transient(d[:Jc], ref, D0, Psi, steady.outputs(np.eye(dim), Jb)[:, :Jc].T, e_init,
-                                     H, R, C, Jb, Jc)
+        corr_out, bound, stop, delta = transient(d[:Jc], ref, D0, Psi, steady.outputs(np.eye(dim), Jb)[:, :Jc].T,
+                                                 e_init, H, R, C, Jb, Jc, switch=switch)
+        if delta is not None:       # gains converged at `stop`: the exact correction only propagates from there
+            out[:, :stop] = corr_out
+            W = np.stack([C @ ref["IKH"][r] @ Psi[r] for r in range(p)])
+            out[:, stop:] += free_response(Phi_per, delta, W, B - stop // p)[:, :U - stop]
+            break
         if Jc == U or bound < DROP_TOL:
             out[:, :Jc] = corr_out
             break
@@ -163,6 +172,11 @@ class _SteadyRun:
         nb = nblocks
         Y = self.Y[:, :nb]
         cplx = np.iscomplexobj(Y)
+        if p == 1:                       # one product: the outputs are C Z y_m
+            W = C @ self.Z
+            if cplx:
+                return np.ascontiguousarray((W @ Y).real[:, :self.U])
+            return (W @ Y)[:, :self.U]
         out = np.empty((C.shape[0], nb, p))
         Yprev = None
         if p > 1:

@@ -17,11 +17,13 @@ dropped remainder is checked to be below 1e-12 deg, else the window grows).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tiltlog.filters._linear import matrix_powers
 
-__all__ = ["transient", "transient_length", "solve_small", "DROP_TOL"]
+__all__ = ["transient", "transient_length", "solve_small", "free_response", "GainSwitch", "DROP_TOL"]
 
 #: The transient correction is evaluated while some entry of Phi_j is above this.
 _TRANSIENT_TOL = 1e-15
@@ -33,13 +35,19 @@ DROP_TOL = 1e-12
 _CHUNK = 1 << 15
 
 
-def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc):
+def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc, switch=None):
     """Closed-form start-up correction on the first ``Jc`` updates (see the module docstring).
 
-    Returns ``C e+_j`` of the exact filter there and a bound on the part dropped after ``Jc``.
+    Returns ``(out, bound, stop, delta)``: ``C e+_j`` of the exact filter on updates ``[0, stop)``
+    and a bound on the part dropped after ``Jc``.  With ``switch`` (a :class:`GainSwitch`), the
+    evaluation stops early at the end of the first chunk after which the gains equal the
+    reference ones to within ``switch``'s proven bound: then ``stop < Jc`` and ``delta`` is the
+    prior error-state correction at update ``stop`` (it only propagates from there, see
+    :func:`free_response`); else ``stop = Jc`` and ``delta`` is None.
     """
     dim, p = D0.shape[0], len(Psi) - 1
     Sb, PbH, Fg = ref["S"], ref["P"] @ H, ref["Fg"]
+    Hnz = [(a, float(H[a])) for a in range(dim) if H[a] != 0.0]
     # reference priors e-_i = Fg[phase(i-1)] e+_{i-1}
     e_pr = np.empty((Jc, dim))
     e_pr[0] = e_init
@@ -47,7 +55,7 @@ def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc):
         e_pr[r + 1::p] = e_post_ss[r:Jc - 1:p] @ Fg[r].T
     nu = d - e_pr @ H
     Phi_per = Psi[p]
-    Lb = min(Jb, max(1, _CHUNK // p))
+    Lb = min(Jb, max(1, _CHUNK // p), max(16, -(-Jb // 8)))
     base = matrix_powers(Phi_per, Lb)                    # Phi_per^m, m < Lb
     Psi_s = np.stack(Psi[:p])                            # (p, dim, dim)
     O_c = np.zeros((dim, dim))
@@ -65,7 +73,9 @@ def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc):
         else:                                            # Phi_{m p + r} = Psi_r Phi_per^m
             Phi = np.einsum("rab,mbc->mrac", Psi_s, pw).reshape(nb * p, dim, dim)
         Phi = Phi[:L]
-        h = np.tensordot(Phi, H, axes=([1], [0]))        # (L, dim): H Phi_i
+        h = Hnz[0][1] * Phi[:, Hnz[0][0], :]             # (L, dim): H Phi_i
+        for a, w in Hnz[1:]:
+            h = h + w * Phi[:, a, :]
         ph = np.arange(i0, i1) % p
         hw = h / Sb[ph][:, None]
         O = np.empty((L, dim, dim))
@@ -84,7 +94,7 @@ def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc):
         M[:, range(dim), range(dim)] += 1.0              # I + O_i D0
         rhs = np.stack([z, h], axis=2)                   # (L, dim, 2)
         sol = solve_small(M, rhs)
-        Xv = np.tensordot(sol, D0, axes=([1], [1]))      # (L, 2, dim): D0 sol
+        Xv = (sol.transpose(0, 2, 1).reshape(L * 2, dim) @ D0.T).reshape(L, 2, dim)   # D0 sol
         Xz_last = Xv[-1, 0]
         corr = Phi[:, :, 0] * Xv[:, 0, 0][:, None]
         phc = Phi[:, :, 0] * Xv[:, 1, 0][:, None]
@@ -98,11 +108,124 @@ def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc):
         ep += K * inn[:, None]
         out[:, i0:i1] = C @ ep.T
         shift = shift @ np.linalg.matrix_power(Phi_per, nb)
+        if switch is not None and i1 < Jc and i1 % p == 0:
+            XJ = D0 @ np.linalg.inv(np.eye(dim) + O_c @ D0)           # X at update i1
+            XJ = 0.5 * (XJ + XJ.T)
+            delta = shift @ (XJ @ z_c)                                # Phi_J X_J z_J
+            if switch.bound(shift, XJ, delta) < DROP_TOL:
+                return out[:, :i1], 0.0, i1, delta
     # Dropped after Jc: the state correction Phi_i X_i z_i (and its effect (I - K H) on e+, a
     # factor <= 2), with ||Phi_i|| <= ||Phi_per^Jb|| (decaying) and X_i z_i converged; the
     # gain correction Phi_i X_i h_i^T is second order in Phi_i.
     bound = 2.0 * np.abs(C).sum(axis=1).max() * dim * np.abs(shift).max() * np.abs(Xz_last).max()
-    return out, bound
+    return out, bound, Jc, None
+
+
+class GainSwitch:
+    """When the exact filter's gains have converged to the reference (periodic steady) ones.
+
+    After update ``J`` (a period boundary) the exact filter is the reference filter plus a
+    prior correction ``delta_J`` that only propagates (``free_response``), up to the effect of
+    the remaining gain differences ``dK_i = K_i - Kb_i``.  That effect on the posterior state is
+    ``eps_j = A+_j eps_{j-1} + dK_j nu_j`` (``A+`` the reference's posterior closed loop, ``nu``
+    the exact innovations), so for every later update
+
+    ``|C eps_j| <= ||C|| G+ nu_max sum_{i>=J} ||dK_i||``
+
+    with (2-norms) ``G+ >= ||A+_j .. A+_i||`` for every span, ``P_i - Pb_i = Phi_i X_i Phi_i^T``,
+    ``X_i = X_J (I + (O_i - O_J) X_J)^-1`` so ``||X_i|| <= ||X_J|| / (1 - o)`` with
+    ``o >= ||O_i - O_J|| ||X_J||`` (``||O_i - O_J|| <= ||H||^2 sum ||Phi_l||^2 / min Sb``; no sign
+    condition on ``D0 = P_first - Pb_0``),
+    ``||Phi_i|| <= ||Psi_r|| kappa rho^m ||Phi_J||`` (``Phi_per = V diag(lambda) V^-1``,
+    ``kappa = cond(V)``, ``rho`` its spectral radius), and
+    ``||dK_i|| <= ||(P_i - Pb_i) H^T|| (1 + ||Pb_i H^T|| ||H|| / Sb_i) / R``.
+    ``nu_max`` bounds ``|d_i| + ||H|| ||e-_i||`` from the reference filter's own bound
+    (``kappa+ / (1 - rho+)`` times the largest drive) plus the correction.  Not available
+    (``None`` from :meth:`build`) when ``Phi_per`` is not safely diagonalisable (the full
+    closed-form window is then used).
+    """
+
+    def __init__(self, tail, nu_fixed, nu_per_delta, obs):
+        self._tail, self._nu0, self._nud, self._obs = tail, nu_fixed, nu_per_delta, obs
+
+    @classmethod
+    def build(cls, d, ref, D0, Psi, Ap, e_init, H, R, C):
+        """The constants of the bound; None when it does not apply.
+
+        ``Psi`` are the prior closed-loop products over one period (``Psi[p] = Phi_per``),
+        ``Ap`` the reference's posterior closed loops ``(I - Kb_r H) F^g`` of the p phases.
+        """
+        dim, p = D0.shape[0], len(Psi) - 1
+        heads, tails = [np.eye(dim)], [np.eye(dim)]
+        for r in range(p):
+            heads.append(Ap[r] @ heads[-1])
+            tails.append(tails[-1] @ Ap[p - 1 - r])
+        kap, rho = _modal(Psi[p])
+        kap_p, rho_p = _modal(heads[p])
+        if kap is None or kap_p is None:
+            return None
+        n2 = np.linalg.norm
+        psi2 = sum(n2(Psi[r], 2) ** 2 for r in range(p))
+        hn = n2(H)
+        PbH = ref["P"] @ H
+        cK = max((1.0 + n2(PbH[r]) * hn / ref["S"][r]) / R for r in range(p))
+        # any span of posterior steps: inside one period (at most p - 1 steps), or a period's tail,
+        # whole periods (kappa+ rho+^m <= kappa+) and a period's head
+        inside = max(1.0, max(n2(a, 2) for a in Ap)) ** (p - 1)
+        G = max(inside, max(n2(t, 2) for t in tails) * kap_p * max(n2(h, 2) for h in heads))
+        tail = n2(C, 2) * G * cK * hn * psi2 * kap ** 2 / (1.0 - rho ** 2)
+        Kmax = max(n2(k) for k in ref["K"])
+        Fmax = max(n2(f, 2) for f in ref["Fg"])
+        x0 = n2(np.linalg.solve(ref["Fg"][p - 1], e_init)) if np.any(e_init) else 0.0
+        e_ss = Fmax * G * (x0 + Kmax * np.abs(d).max() * p / (1.0 - rho_p))
+        nu_fixed = np.abs(d).max() + hn * (e_ss + 1.0)         # + 1: the dropped part itself, far below
+        nu_per_delta = hn * kap * max(n2(Psi[r], 2) for r in range(p + 1))
+        obs = hn ** 2 * psi2 * kap ** 2 / ((1.0 - rho ** 2) * float(np.min(ref["S"])))
+        return cls(tail, nu_fixed, nu_per_delta, obs)
+
+    def bound(self, Phi_J, X_J, delta_J) -> float:
+        """The bound on ``|C eps|`` if the exact evaluation stopped at ``J`` (inf when none is proven)."""
+        phi2 = np.linalg.norm(Phi_J, 2) ** 2
+        x = np.linalg.norm(X_J, 2)
+        o = self._obs * x * phi2             # ||(O_i - O_J) X_J|| for every later i
+        if not o < 0.5:
+            return math.inf
+        nu = self._nu0 + self._nud * np.linalg.norm(delta_J)
+        return float(self._tail * nu * x / (1.0 - o) * phi2)
+
+
+def _modal(A):
+    """``(cond(V), spectral radius)`` of ``A = V diag(lambda) V^-1``; ``(None, None)`` when that is unsafe."""
+    w, V = np.linalg.eig(A)
+    rho = float(np.abs(w).max())
+    if not rho < 1.0:
+        return None, None
+    kap = float(np.linalg.cond(V))
+    if not np.isfinite(kap) or kap > 1e8:
+        return None, None
+    return kap, rho
+
+
+def free_response(Phi_per, delta, W, nblocks):
+    """``W_r Phi_per^m delta`` for blocks ``m < nblocks`` and phases ``r``, shape (k, nblocks p).
+
+    ``W`` (p, k, dim) maps the prior correction at phase 0 of a block to the outputs at each
+    phase.  Stops early (zeros after) once ``Phi_per^m`` is negligible (:func:`transient_length`).
+    """
+    p, k, dim = W.shape
+    M = transient_length(Phi_per, nblocks)
+    V = np.empty((M, dim))
+    V[0] = delta
+    filled, At = 1, np.array(Phi_per, dtype=float).T
+    while filled < M:
+        m = min(filled, M - filled)
+        V[filled:filled + m] = V[:m] @ At
+        filled += m
+        At = At @ At
+    out = np.zeros((k, nblocks, p))
+    for r in range(p):
+        out[:, :M, r] = W[r] @ V.T
+    return out.reshape(k, nblocks * p)
 
 
 def solve_small(M, rhs):

@@ -96,7 +96,7 @@ def modified_kalman(y_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, A1_deg
         return theta, bias
     d = y[k[1:]] - theta_ol[k[:-1]]
     FN = np.linalg.matrix_power(F, N)
-    alpha, beta = kalman_updates(d, F, Q, H, float(A1_deg2), P0, np.full(J - 1, N), FN)
+    alpha, beta = kalman_updates(d, F, Q, H, float(A1_deg2), P0, N, FN)
     # e at k_{j+1} is the one-step prediction F^N e+_j (rows: angle, bias); zero at k_0 = 0
     a, b = fill_linear(np.concatenate([[0.0], alpha]), np.concatenate([[0.0], beta]), k, n, float(F[0, 1]))
     theta += a

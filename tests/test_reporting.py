@@ -1,8 +1,8 @@
-"""``report`` overlapped on two cores writes exactly what the serial path writes, and falls back cleanly.
+"""``report`` with its figures drawn in a worker pool writes exactly what the serial path writes, and falls back
+cleanly (saying so on stderr).
 
-The serial path (``TILTLOG_SERIAL=1``) is the reference: the parallel one (forked log reads, the
-``model`` method in a child, figures drawn in children) must give byte-identical files, and so must
-every fallback (no fork, a child that dies).
+The serial path (``TILTLOG_SERIAL=1``) is the reference: the parallel one (figures drawn by pool workers)
+must give byte-identical files, and so must every fallback (no pool possible, a worker that dies).
 """
 
 from __future__ import annotations
@@ -11,21 +11,18 @@ import os
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
 import tiltlog.parallel as parallel
 import tiltlog.report.write as write
-from tiltlog.analysis import analyse
 from tiltlog.cli import cli
-from tiltlog.io import load_log
-from tiltlog.parallel import fork_enabled
+from tiltlog.parallel import parallel_unavailable
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
 PARENT = os.getpid()
 
-needs_fork = pytest.mark.skipif(not fork_enabled(), reason="forking is not available here")
+needs_pool = pytest.mark.skipif(parallel_unavailable() is not None, reason="no worker pool here (one CPU or no fork)")
 
 
 def report(out: Path, *logs: Path, ok: bool = True):
@@ -66,9 +63,18 @@ def serial(logs, tmp_path_factory):
     return files(one), files(two)
 
 
-@needs_fork
-def test_parallel_report_writes_the_serial_files(logs, serial, tmp_path):
-    report(tmp_path / "one", logs[0])
+@needs_pool
+def test_parallel_report_writes_the_serial_files(logs, serial, tmp_path, monkeypatch):
+    pids = tmp_path / "pids"
+    render = write.render_png
+
+    def recording(fig, dpi=110):                   # inherited by the forked workers
+        with open(pids, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        return render(fig, dpi)
+
+    monkeypatch.setattr(write, "render_png", recording)
+    res = report(tmp_path / "one", logs[0])
     report(tmp_path / "two", *logs)
     one, two = files(tmp_path / "one"), files(tmp_path / "two")
     assert one == serial[0]
@@ -76,20 +82,29 @@ def test_parallel_report_writes_the_serial_files(logs, serial, tmp_path):
     assert {"delay.png", "gyro_drift.png", "bode.png", "comparison.png", "errors.png"} <= set(one)
     assert "fast.mcap_errors.png" in two and "swing.csv_bode.png" in two
     assert not [n for n in one if n.endswith(".tmp")]
+    drawn_by = [int(x) for x in pids.read_text().split()]
+    assert len(drawn_by) == 5 + 10                  # every figure drawn once
+    assert PARENT not in drawn_by                   # ... and all of them in workers
+    assert "drawn in this process" not in res.stderr
     assert_no_children_left()
 
 
-def test_report_without_fork_writes_the_serial_files(logs, serial, tmp_path, monkeypatch):
-    def no_fork():
-        raise OSError(11, "Resource temporarily unavailable")
-
-    monkeypatch.setattr(parallel.os, "fork", no_fork)
-    report(tmp_path, logs[0])
+def test_report_without_a_pool_writes_the_serial_files_and_says_so(logs, serial, tmp_path, monkeypatch):
+    monkeypatch.setattr(parallel, "usable_cpus", lambda: 1)
+    res = report(tmp_path, logs[0])
     assert files(tmp_path) == serial[0]
+    assert "tiltlog: warning: figures drawn in this process (1 usable CPU)" in res.stderr
 
 
-@needs_fork
-def test_figure_children_that_die_are_drawn_here(logs, serial, tmp_path, monkeypatch):
+def test_serial_when_asked_says_nothing(logs, serial, tmp_path, monkeypatch):
+    monkeypatch.setenv("TILTLOG_SERIAL", "1")
+    res = report(tmp_path, logs[0])
+    assert files(tmp_path) == serial[0]
+    assert "drawn in this process" not in res.stderr
+
+
+@needs_pool
+def test_figure_workers_that_die_are_drawn_here(logs, serial, tmp_path, monkeypatch):
     render = write.render_png
 
     def dies_in_children(fig, dpi=110):
@@ -98,32 +113,10 @@ def test_figure_children_that_die_are_drawn_here(logs, serial, tmp_path, monkeyp
         return render(fig, dpi)
 
     monkeypatch.setattr(write, "render_png", dies_in_children)
-    report(tmp_path, logs[0])
+    res = report(tmp_path, logs[0])
     assert files(tmp_path) == serial[0]
+    assert "figures drawn in this process (a figure worker died)" in res.stderr
     assert_no_children_left()
-
-
-@needs_fork
-def test_a_loader_or_model_child_that_dies_is_redone_here(logs, serial, tmp_path, monkeypatch):
-    import tiltlog.analysis as analysis
-    import tiltlog.io as io
-
-    load, run_one = io.load_log, analysis.run_one
-
-    def load_dies_in_child(*args, **kwargs):
-        if os.getpid() != PARENT:
-            os._exit(3)
-        return load(*args, **kwargs)
-
-    def run_one_dies_in_child(*args, **kwargs):
-        if os.getpid() != PARENT:
-            os._exit(4)
-        return run_one(*args, **kwargs)
-
-    monkeypatch.setattr(io, "load_log", load_dies_in_child)
-    monkeypatch.setattr(analysis, "run_one", run_one_dies_in_child)
-    report(tmp_path, logs[0])
-    assert files(tmp_path) == serial[0]
 
 
 def test_a_bad_log_is_a_one_line_error(tmp_path):
@@ -134,17 +127,3 @@ def test_a_bad_log_is_a_one_line_error(tmp_path):
     assert "tiltlog: error:" in res.stderr and "line 3" in res.stderr
     assert not (tmp_path / "out" / "report.md").exists()
     assert_no_children_left()
-
-
-def test_model_in_the_background_gives_the_same_analysis(logs):
-    log = load_log(logs[0])
-    partial = []
-    fg = analyse(log)
-    bg = analyse(log, background=("model",), on_partial=partial.append)
-    assert list(bg.results) == list(fg.results)
-    for m, r in fg.results.items():
-        np.testing.assert_array_equal(bg.results[m].estimate.theta_deg, r.estimate.theta_deg)
-        assert bg.results[m].errors == r.errors and bg.results[m].bandwidth == r.bandwidth
-    assert bg.recommended == fg.recommended
-    assert len(partial) == 1 and list(partial[0].results) == ["tilt", "gyro"]
-    assert partial[0].identified == fg.identified and partial[0].recommended == ""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 from tiltlog.errors import ParamsError
 from tiltlog.filters import METHODS, Estimate, FilterParams, run_method
@@ -22,7 +22,6 @@ from tiltlog.metrics import (
     error_metrics,
     evaluation_window,
 )
-from tiltlog.parallel import ForkedCall
 from tiltlog.paramset import Identified, ParamSet, resolve_params
 
 __all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "gyro_check",
@@ -164,24 +163,14 @@ def analyse(
     paramset: ParamSet | None = None,
     methods: Sequence[str] = METHODS,
     skip_s: float = DEFAULT_SKIP_S,
-    on_partial: Callable[[LogAnalysis], None] | None = None,
-    background: Sequence[str] = (),
 ) -> LogAnalysis:
     """Identify ``log`` (unless ``paramset`` has ``[identified]``), run ``methods`` and measure them.
 
     Without an encoder the error metrics are None and the recommendation is by design (``model``
     when a sensor model is known, else ``horizon``).
 
-    ``on_partial``, when given, is called once with a partial analysis as soon as the
-    identification and the "before" references (``tilt`` and ``gyro``, those of them in
-    ``methods``) are done, before the next method runs (when ``methods`` list the references
-    first, as ``report`` does; else at the end): its ``results`` hold only what ran so far,
-    ``recommended`` and ``reason`` are empty. ``report`` draws the figures that need no more
-    (delay, gyro drift, Bode) from it while the fused methods run.
-
-    The methods in ``background`` run (and are measured) in a forked child process while the
-    others run here (:class:`tiltlog.parallel.ForkedCall`; here instead where forking is not
-    available): ``report`` runs ``model``, the slowest, beside the rest. The results are the same.
+    Sequential and pure: a command that wants a second core runs whole calls in a pool around it
+    (see :mod:`tiltlog.reporting`).
     """
     from tiltlog.errors import NotIdentifiable
     from tiltlog.sysid.identify import identify
@@ -209,31 +198,11 @@ def analyse(
     results: dict[str, MethodResult] = {}
     defaults: dict[str, FilterParams] = {}
     meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window) if log.has_encoder else None
-    references = {m for m in ("tilt", "gyro") if m in methods}
     runnable = [m for m in methods if not (m == "model" and identified is None)]  # else reported unavailable
-    pending: dict[str, ForkedCall] = {}
-    try:
-        for m in methods:
-            if m not in references and not pending and background:
-                # the first fused method: fork the background ones now (before on_partial forks its own work)
-                pending = {b: ForkedCall(run_one, b, log, identified, paramset, window=window, meter=meter)
-                           for b in dict.fromkeys(background) if b in runnable and b not in references}
-                background = ()
-            if on_partial is not None and m not in references and references <= results.keys():
-                _call_partial(on_partial, log, ident, identified, window, results, ident_error, paramset)
-                on_partial = None
-            if m not in runnable:
-                continue
-            call = pending.pop(m, None)
-            results[m] = call.result() if call is not None else run_one(m, log, identified, paramset, window=window,
-                                                                        meter=meter)
-            if paramset is not None and m in paramset.methods:
-                defaults[m] = resolve_params(m, log, identified, None)
-    finally:
-        for call in pending.values():
-            call.cancel()
-    if on_partial is not None:
-        _call_partial(on_partial, log, ident, identified, window, results, ident_error, paramset)
+    for m in runnable:
+        results[m] = run_one(m, log, identified, paramset, window=window, meter=meter)
+        if paramset is not None and m in paramset.methods:
+            defaults[m] = resolve_params(m, log, identified, None)
 
     gyro = gyro_check(log, ident)
     recommended, reason = _recommend(log, results, paramset, gyro)
@@ -250,13 +219,6 @@ def analyse(
         defaults=defaults,
         gyro_check=gyro,
     )
-
-
-def _call_partial(on_partial, log, ident, identified, window, results, ident_error, paramset) -> None:
-    on_partial(LogAnalysis(
-        log=log, identification=ident, identified=identified, window=window, results=dict(results),
-        recommended="", reason="", identify_error=ident_error, paramset=paramset,
-    ))
 
 
 def gyro_check(log: Log, identification=None):

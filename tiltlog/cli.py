@@ -423,15 +423,13 @@ def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
     encoder, before = raw tilt, after = each method), with the bandwidth before and after.
     """
     from tiltlog.report.write import report_members
-    from tiltlog.reporting import LogPrefetch, run_report
+    from tiltlog.reporting import run_report
 
     _outputs([*log_paths, params_path], _out(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
-    # the first log is read in a child process while the analysis stack (scipy, matplotlib) imports here
-    with LogPrefetch(log_paths, functools.partial(load, quiet=True)) as logs:
-        methods = _methods_option(methods)
-        paramset = _read_paramset(params_path)
-        metrics = run_report(logs, out_dir, paramset=paramset, methods=methods, skip_s=skip_s,
-                             progress=_progress, warn=warn, fmt=fmt)
+    methods = _methods_option(methods)
+    paramset = _read_paramset(params_path)
+    metrics = run_report(log_paths, functools.partial(load, quiet=True), out_dir, paramset=paramset, methods=methods,
+                         skip_s=skip_s, progress=_progress, warn=warn, fmt=fmt)
     for entry in metrics["logs"]:
         rec = entry["recommended"]
         m = entry["methods"].get(rec, {})

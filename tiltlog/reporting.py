@@ -1,121 +1,99 @@
-"""``tiltlog report`` end to end: read, analyse, draw and write, overlapped on two cores.
+"""``tiltlog report`` end to end: read, analyse, draw and write -- with the figures drawn in a worker pool.
 
 Command-level orchestration (like :mod:`tiltlog.regression`, it touches files and filters at
-once). Where :func:`tiltlog.parallel.fork_enabled` allows it, the slow steps overlap:
+once). The domain runs sequentially: each log is read and analysed here
+(:func:`tiltlog.analysis.analyse`). Concurrency stays at this edge: once a log's analysis exists, its
+figures -- independent pure calls, :func:`tiltlog.report.write.render_figures` -- are handed to a
+standard pool (:func:`tiltlog.parallel.worker_pool`: fork start method, so the workers inherit the
+analysis instead of unpickling it; BLAS limited to one thread in each worker) and are drawn while
+the next log is read and analysed here. Only the figures' bytes come back; this process writes
+every file (atomically, :func:`tiltlog.report.write.write_report`).
 
-* :class:`LogPrefetch` reads the first log in a child process while the parent imports the
-  analysis stack (scipy) and matplotlib, and each next log while the current one is analysed;
-* the slowest method (``model``) runs in a child beside the others;
-* each figure is drawn in its own (niced) child: those that need only the identification and the
-  "before" references (delay, gyro drift, Bode) while the fused methods run, the others
-  (comparison, errors) once every method has run.
-
-Children only compute and send back (a :class:`~tiltlog.log.Log`, PNG bytes); the parent writes
-every file (atomically, :func:`tiltlog.report.write.write_report`). Without forking, or when a
-child fails, the same calls run in the parent: the files are the same either way.
-
-This module imports nothing heavy at import time: the prefetch must fork before scipy and
-matplotlib are imported for the reading to overlap with the importing.
+Without a pool (one CPU, no ``fork``: said on stderr; ``TILTLOG_SERIAL=1``: silently) or when a
+worker dies (said on stderr), the figures are drawn here instead. The files are the same either way.
+A log that cannot be read or analysed does not stop the batch (see :func:`run_report`).
 """
 
 from __future__ import annotations
 
 import os
+from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Callable, Sequence
 
 from tiltlog.messages import name_once as _name_once, without_name as _without_name
-from tiltlog.parallel import ForkedCall
+from tiltlog.parallel import worker_pool
 
-if TYPE_CHECKING:  # not at run time: scipy and matplotlib must not be imported before the first fork
+if TYPE_CHECKING:
     from tiltlog.log import Log
     from tiltlog.paramset import ParamSet
 
-__all__ = ["LogPrefetch", "run_report"]
+__all__ = ["run_report"]
+
+#: The analyses the figure workers draw from: set before a pool forks, read in the workers.
+_ANALYSES: dict[int, object] = {}
 
 
-class LogPrefetch:
-    """Logs read ahead in child processes: the first at once, each next one when its predecessor is taken.
+def _draw(index: int, key: str, fmt: str) -> dict[str, bytes]:
+    """In a worker: one figure of the ``index``-th log's analysis, as ``fmt`` bytes."""
+    from tiltlog.report.write import render_figures
 
-    Parameters
-    ----------
-    paths : sequence of str
-        The logs, in the order :meth:`get` takes them.
-    load : callable
-        ``load(path) -> Log``; runs in a child (it must not print: the caller prints the log's
-        warnings).
-
-    Notes
-    -----
-    Use it as a context manager (or call :meth:`close`): a read nobody takes is stopped.
-    """
-
-    def __init__(self, paths: Sequence[str], load: Callable[[str], Log]) -> None:
-        self.paths = list(paths)
-        self._load = load
-        self._pending: dict[int, ForkedCall] = {}
-        self._start(0)
-
-    def _start(self, i: int) -> None:
-        if i < len(self.paths) and i not in self._pending:
-            self._pending[i] = ForkedCall(self._load, self.paths[i])
-
-    def get(self, i: int) -> Log:
-        """The ``i``-th log (waits for its read; starts reading the next one).
-
-        Raises
-        ------
-        TiltlogError
-            What reading the log raised.
-        """
-        self._start(i)
-        log = self._pending.pop(i).result()
-        self._start(i + 1)
-        return log
-
-    def close(self) -> None:
-        """Stop the reads nobody took."""
-        for call in self._pending.values():
-            call.cancel()
-        self._pending.clear()
-
-    def __enter__(self) -> LogPrefetch:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
+    return render_figures(_ANALYSES[index], (key,), fmt)
 
 
-class _BackgroundFigures:
-    """Figures of each log's analysis, drawn in children as their inputs become ready."""
+class _Figures:
+    """Figures of each log's analysis, drawn by a fork pool started once that analysis exists."""
 
-    def __init__(self) -> None:
-        self._calls: dict[int, list[ForkedCall]] = {}
+    def __init__(self, warn: Callable[[str], None]) -> None:
+        self._warn = warn
+        self._pools: list = []
+        self._futures: dict[int, list[Future]] = {}
+        self._serial = False
 
-    def start(self, index: int, analysis, keys: Sequence[str], fmt: str = "png") -> None:
-        from tiltlog.report.write import render_figures
+    def start(self, index: int, analysis, fmt: str) -> None:
+        """Hand the figures of ``analysis`` (the ``index``-th log's) to a new pool, unless there is none."""
+        from tiltlog.report.write import figure_makers
 
-        # niced: the figures wait for nothing, the analysis of the next methods (or log) is on the critical path
-        self._calls.setdefault(index, []).append(ForkedCall(render_figures, analysis, tuple(keys), fmt, nice=19))
+        if self._serial:
+            return
+        keys = list(figure_makers(analysis))
+        _ANALYSES[index] = analysis
+        # niced: nothing waits for the figures before the last log is analysed here
+        pool, why = worker_pool(len(keys), nice=10)
+        if pool is None:
+            self._fall_back(why)
+            return
+        self._pools.append(pool)
+        self._futures[index] = [pool.submit(_draw, index, k, fmt) for k in keys]
+        pool.shutdown(wait=False)           # the workers exit once these are drawn
 
     def collect(self, index: int) -> dict[str, bytes]:
+        """The bytes of the ``index``-th log's figures (``{}``: draw them here)."""
         out: dict[str, bytes] = {}
-        for call in self._calls.pop(index, []):
-            out.update(call.result())
+        try:
+            for fut in self._futures.pop(index, []):
+                out.update(fut.result())
+        except BrokenProcessPool:
+            self._fall_back("a figure worker died")
+            return {}
         return out
 
-    def cancel_log(self, index: int) -> None:
-        for call in self._calls.pop(index, []):
-            call.cancel()
+    def _fall_back(self, why: str | None) -> None:
+        if why is not None and not self._serial:
+            self._warn(f"figures drawn in this process ({why})")
+        self._serial = True
 
-    def cancel(self) -> None:
-        for calls in self._calls.values():
-            for call in calls:
-                call.cancel()
-        self._calls.clear()
+    def close(self) -> None:
+        for pool in self._pools:
+            pool.shutdown(wait=True, cancel_futures=True)
+        self._pools.clear()
+        self._futures.clear()
+        _ANALYSES.clear()
 
 
 def run_report(
-    logs: LogPrefetch,
+    paths: Sequence[str],
+    load: Callable[[str], Log],
     out_dir: str | os.PathLike,
     *,
     paramset: ParamSet | None = None,
@@ -125,12 +103,14 @@ def run_report(
     warn: Callable[[str], None] = lambda message: None,
     fmt: str = "png",
 ) -> dict:
-    """Analyse every log of ``logs`` and write the report into ``out_dir``; the ``metrics.json`` object.
+    """Analyse every log of ``paths`` and write the report into ``out_dir``; the ``metrics.json`` object.
 
     Parameters
     ----------
-    logs : LogPrefetch
-        The logs (labelled by their paths).
+    paths : sequence of str
+        The logs (their labels in the report).
+    load : callable
+        ``load(path) -> Log`` (it must not print: the log's warnings go to ``warn``).
     out_dir : str or os.PathLike
         The report directory (created when missing).
     paramset : ParamSet, optional
@@ -143,7 +123,8 @@ def run_report(
         The figures' format.
     progress, warn : callable
         Receive progress lines and warnings (a log's own warnings, the identification's and the
-        gyro checks', an identification failure).
+        gyro checks', an identification failure, figures drawn here because no worker pool could
+        be used).
 
     Returns
     -------
@@ -157,41 +138,25 @@ def run_report(
     TiltlogError
         When no log at all could be reported (then nothing is written).
     """
-    from tiltlog.errors import TiltlogError
     from tiltlog.analysis import analyse
+    from tiltlog.errors import TiltlogError
     from tiltlog.filters import METHODS
-    from tiltlog.report.write import EARLY_FIGURES, figure_makers, write_report
+    from tiltlog.report.write import write_report
 
     methods = tuple(METHODS if methods is None else methods)
-    figures = _BackgroundFigures()
+    figures = _Figures(warn)
     try:
         analyses, labels, failed = [], [], {}
-        n = len(logs.paths)
-        for i, path in enumerate(logs.paths):
+        n = len(paths)
+        for i, path in enumerate(paths):
             progress(f"[{i + 1}/{n}] loading {path}")
             try:
-                log = logs.get(i)
+                log = load(path)
+                for w in log.warnings:
+                    warn(_name_once(path, w))
+                progress(f"[{i + 1}/{n}] identifying and running {len(methods)} methods on {log.n_samples} samples")
+                analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s)
             except TiltlogError as exc:
-                failed[path] = _without_name(path, str(exc))
-                if n > 1:  # a single log's error is the command's error
-                    warn(f"{_name_once(path, str(exc))} -- left out of the report")
-                continue
-            for w in log.warnings:
-                warn(_name_once(path, w))
-            progress(f"[{i + 1}/{n}] identifying and running {len(methods)} methods on {log.n_samples} samples")
-            started: set[str] = set()
-
-            def draw_early(partial, i=i, started=started):
-                for key in EARLY_FIGURES:
-                    if key in figure_makers(partial):
-                        figures.start(i, partial, (key,), fmt)
-                        started.add(key)
-
-            try:
-                analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s, on_partial=draw_early,
-                                   background=("model",))
-            except TiltlogError as exc:
-                figures.cancel_log(i)
                 failed[path] = _without_name(path, str(exc))
                 if n > 1:  # a single log's error is the command's error
                     warn(f"{_name_once(path, str(exc))} -- left out of the report")
@@ -203,17 +168,15 @@ def run_report(
             if analysis.identified is None:
                 warn(f"{path}: not identified ({analysis.identify_error}); model skipped, delay-based methods ran "
                      "with N = 0 -- pass --params from a longer log of the same rig")
-            for key in figure_makers(analysis):
-                if key not in started:
-                    figures.start(i, analysis, (key,), fmt)
             analyses.append(analysis)
             labels.append((i, path))
+            figures.start(i, analysis, fmt)
         if not analyses:
             raise TiltlogError(_name_once(*next(iter(failed.items()))) if len(failed) == 1 else
                                f"none of the {n} logs could be reported: "
                                + "; ".join(_name_once(p, m) for p, m in failed.items()))
         rendered = [figures.collect(i) for i, _ in labels]
         return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
-                            failed=failed, order=logs.paths, fmt=fmt)
+                            failed=failed, order=list(paths), fmt=fmt)
     finally:
-        figures.cancel()
+        figures.close()

@@ -5,6 +5,11 @@ Usage::
     python benchmarks/bench_fuse.py [--json] [--repeat 3] [--seconds 3600] [--rate 1000] [--tilt-rate HZ]
                                     [--A2 DEG2] [--sensor first_order|second_order|moving_average]
                                     [--irregular]
+    python benchmarks/bench_fuse.py --table [--repeat 5]
+
+``--table`` times every method on two logs -- the tilt new at every sample (an accelerometer tilt
+logged at full rate) and held at 75 Hz -- and prints one table of M samples/s (medians) with the
+load average, for the issue notes.
 
 Each method runs once to warm up, then ``--repeat`` times; the median is reported.
 The log is built in memory (a swinging angle, a sensor lag -- first order of 0.5 s by
@@ -101,7 +106,12 @@ def main(argv=None) -> None:
                     help="sensor lag of the synthetic log (and of the model method)")
     ap.add_argument("--irregular", action="store_true",
                     help="realistic, non-periodic tilt-update mask (jitter, repeated values, rests)")
+    ap.add_argument("--table", action="store_true",
+                    help="every method on an every-sample and a 75 Hz held-tilt log, one table")
     args = ap.parse_args(argv)
+    if args.table:
+        table(args)
+        return
     log, sensor = synthetic_log(args.seconds, args.rate, args.tilt_rate, sensor_kind=args.sensor,
                                 irregular=args.irregular)
     params = default_params(log, sensor=sensor)
@@ -124,6 +134,41 @@ def main(argv=None) -> None:
         else:
             print(f"{m:8s} {args.sensor:15s} {log.n_samples:>9d} samples  {sec:8.4f} s  {rec['samples_per_s'] / 1e6:8.1f} M samples/s",
                   flush=True)
+
+
+def _median_time(m, log, params, sensor, repeat):
+    run_method(m, log, params, sensor=sensor)            # warm run
+    times = []
+    for _ in range(max(repeat, 1)):
+        t0 = time.perf_counter()
+        run_method(m, log, params, sensor=sensor)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def table(args) -> None:
+    """M samples/s of every method, tilt new every sample and held at 75 Hz (medians of ``--repeat``)."""
+    import os
+
+    cases = {"every sample": None, "held 75 Hz": 75.0}
+    logs = {k: synthetic_log(args.seconds, args.rate, r, sensor_kind=args.sensor) for k, r in cases.items()}
+    load0 = os.getloadavg()[0]
+    rows = {}
+    for m in args.methods.split(","):
+        rows[m] = {}
+        for k, (log, sensor) in logs.items():
+            params = default_params(log, sensor=sensor)
+            rows[m][k] = log.n_samples / _median_time(m, log, params, sensor, args.repeat) / 1e6
+    load1 = os.getloadavg()[0]
+    if args.json:
+        print(json.dumps({"M_samples_per_s": rows, "loadavg_1min": [load0, load1], "repeat": args.repeat}))
+        return
+    n = next(iter(logs.values()))[0].n_samples
+    print(f"{n} samples ({args.seconds:g} s at {args.rate:g} Hz), sensor {args.sensor}, median of {args.repeat}; "
+          f"load average {load0:.1f} -> {load1:.1f}")
+    print(f"{'method':8s} " + " ".join(f"{k:>14s}" for k in cases) + "   (M samples/s)")
+    for m, r in rows.items():
+        print(f"{m:8s} " + " ".join(f"{r[k]:14.1f}" for k in cases))
 
 
 if __name__ == "__main__":

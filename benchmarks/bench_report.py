@@ -1,12 +1,16 @@
-"""Benchmark: ``tiltlog report`` on a 1 h, 1 kHz CSV log against a bare ``pandas.read_csv`` process.
+"""Benchmark: ``tiltlog report`` on 1 h, 1 kHz CSV logs against a bare ``pandas.read_csv`` process.
 
-Target (issue 5): the whole report (all methods, all figures) within 10x the time a bare
-``python -c`` process takes to ``pandas.read_csv`` the same file; a 10-minute log feels instant.
+Targets (issues 5, 15): the whole report (all methods, all figures) within 10x the time a bare
+``python -c`` process takes to ``pandas.read_csv`` the same file when the tilt is new at every
+sample, within 8x when it is held at 75 Hz -- in the default environment (no ``OMP_NUM_THREADS``)
+and with ``OMP_NUM_THREADS=1``.
 
-    python benchmarks/bench_report.py [--runs 3] [--json]
+    python benchmarks/bench_report.py [--runs 5] [--json] [--short]
 
-The logs are simulated once into /tmp (a 1 h, 1 kHz ``fast`` rig and a 10 min, 100 Hz ``swing``
-rig) and reused. Each figure is the median of ``--runs`` whole-process runs, interleaved.
+The two 1 h logs are written once into the temp directory (from ``bench_fuse.synthetic_log``) and
+reused; ``--short`` adds a 10 min, 100 Hz ``swing`` rig log. Each figure is the median of ``--runs``
+whole-process runs, every case interleaved; the load average before and after is printed (the
+machine may be shared).
 """
 
 from __future__ import annotations
@@ -21,66 +25,99 @@ import tempfile
 import time
 from pathlib import Path
 
-LONG = Path(tempfile.gettempdir()) / "tiltlog_bench_report_1h_1khz.csv"
+#: 1 h at 1 kHz, the tilt held at 75 Hz (a magnetometer/inclinometer tilt polled in the gyro loop).
+HELD = Path(tempfile.gettempdir()) / "tiltlog_bench_report_1h_1khz_held75.csv"
 SHORT = Path(tempfile.gettempdir()) / "tiltlog_bench_report_10min_100hz.csv"
+#: 1 h at 1 kHz with an accelerometer-style tilt: a new tilt value at every sample.
+EVERY = Path(tempfile.gettempdir()) / "tiltlog_bench_report_1h_1khz_every.csv"
+
+
+def _write_synthetic(path: Path, tilt_rate_hz: float | None, seed: int) -> None:
+    """A 1 h, 1 kHz log from :func:`bench_fuse.synthetic_log` (array operations only: seconds, not the
+    rig simulator's many minutes), written as CSV: tilt, gyro and encoder on the 1 kHz clock."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_fuse import synthetic_log
+
+    from tiltlog.io.writers import write_channels
+    from tiltlog.log import RawChannel
+
+    log, _ = synthetic_log(3600.0, 1000.0, tilt_rate_hz, seed=seed)
+    t = log.t_s
+    write_channels(path, {"tilt": RawChannel("tilt", t, log.tilt_deg), "gyro": RawChannel("gyro", t, log.gyro_dps),
+                          "encoder": RawChannel("encoder", t, log.encoder_deg)}, "csv")
 
 
 def make_logs() -> None:
     from tiltlog.simulate import RigConfig, simulate
 
-    if not LONG.exists():
-        print(f"simulating {LONG} (once) ...", file=sys.stderr)
-        cfg = RigConfig(profile="fast", duration_s=3600.0, seed=11, gyro_rate_hz=1000.0, encoder_rate_hz=1000.0,
-                        truth_rate_hz=1000.0, sim_rate_hz=4000.0)
-        rec = simulate(cfg)
-        channels = {k: v for k, v in rec.channels.items() if k != "truth"}
-        from tiltlog.io.writers import write_channels
-
-        write_channels(LONG, channels, "csv")
+    for path, rate, seed in ((EVERY, None, 13), (HELD, 75.0, 14)):
+        if not path.exists():
+            print(f"writing {path} (once) ...", file=sys.stderr)
+            _write_synthetic(path, rate, seed)
     if not SHORT.exists():
         rec = simulate(RigConfig(profile="swing", duration_s=600.0, seed=12))
         rec.write(SHORT, "csv")
 
 
-def timed(cmd: list[str]) -> float:
+def timed(cmd: list[str], env: dict[str, str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     return time.perf_counter() - t0
+
+
+def environments() -> dict[str, dict[str, str]]:
+    """``default``: the caller's environment without any BLAS / OpenMP thread variable (what users have);
+    ``omp1``: the same with ``OMP_NUM_THREADS=1``."""
+    base = {k: v for k, v in os.environ.items()
+            if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TILTLOG_SERIAL")}
+    return {"default": base, "omp1": {**base, "OMP_NUM_THREADS": "1"}}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--short", action="store_true", help="also time the 10 min, 100 Hz rig log")
     args = ap.parse_args()
     make_logs()
     tiltlog = [sys.executable, "-m", "tiltlog.cli"]
     out = tempfile.mkdtemp(prefix="tiltlog_bench_report_")
-    cases = {
-        "read_csv_1h": [sys.executable, "-c", f"import pandas; pandas.read_csv({str(LONG)!r})"],
-        "report_1h": [*tiltlog, "report", str(LONG), "-o", os.path.join(out, "long")],
-        "report_10min": [*tiltlog, "report", str(SHORT), "-o", os.path.join(out, "short")],
-    }
+    envs = environments()
+    cases: dict[str, tuple[list[str], dict[str, str]]] = {}
+    for log_name, path in (("every", EVERY), ("held75", HELD)):
+        cases[f"read_csv_{log_name}"] = ([sys.executable, "-c", f"import pandas; pandas.read_csv({str(path)!r})"],
+                                         envs["default"])
+        for env_name, env in envs.items():
+            cases[f"report_{log_name}_{env_name}"] = (
+                [*tiltlog, "report", str(path), "-o", os.path.join(out, f"{log_name}_{env_name}")], env)
+    if args.short:
+        cases["report_10min_default"] = ([*tiltlog, "report", str(SHORT), "-o", os.path.join(out, "short")],
+                                         envs["default"])
+    load_before = os.getloadavg()
     times: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(args.runs):
-        for name, cmd in cases.items():
-            times[name].append(timed(cmd))
+        for name, (cmd, env) in cases.items():          # interleaved: the load hits every case alike
+            times[name].append(timed(cmd, env))
+    load_after = os.getloadavg()
     med = {k: statistics.median(v) for k, v in times.items()}
-    ratio = med["report_1h"] / med["read_csv_1h"]
-    result = {
-        "rows_1h": 3_600_000,
-        "read_csv_1h_s": round(med["read_csv_1h"], 3),
-        "report_1h_s": round(med["report_1h"], 3),
-        "report_1h_over_read_csv": round(ratio, 2),
-        "report_10min_s": round(med["report_10min"], 3),
-        "runs": times,
-    }
+    result = {"runs": args.runs, "loadavg_before": load_before, "loadavg_after": load_after,
+              "median_s": {k: round(v, 3) for k, v in med.items()}, "ratio": {}, "times": times}
+    for log_name in ("every", "held75"):
+        for env_name in envs:
+            key = f"report_{log_name}_{env_name}"
+            result["ratio"][key] = round(med[key] / med[f"read_csv_{log_name}"], 2)
     if args.json:
         print(json.dumps(result))
-    else:
-        print(f"bare pandas.read_csv process, 1 h @ 1 kHz: {med['read_csv_1h']:.2f} s (median of {args.runs})")
-        print(f"tiltlog report, 1 h @ 1 kHz:              {med['report_1h']:.2f} s  -> {ratio:.1f}x (target <= 10x)")
-        print(f"tiltlog report, 10 min @ 100 Hz:          {med['report_10min']:.2f} s")
+        return
+    print(f"load average before {load_before[0]:.1f}, after {load_after[0]:.1f} (1 min); median of {args.runs} runs")
+    print(f"{'log (1 h, 1 kHz)':18s} {'read_csv s':>10s} {'report s (default)':>19s} {'ratio':>6s} "
+          f"{'report s (OMP=1)':>17s} {'ratio':>6s}")
+    for log_name, target in (("every", 10), ("held75", 8)):
+        rc = med[f"read_csv_{log_name}"]
+        d, o = med[f"report_{log_name}_default"], med[f"report_{log_name}_omp1"]
+        print(f"{log_name:18s} {rc:10.2f} {d:19.2f} {d / rc:6.1f} {o:17.2f} {o / rc:6.1f}   (target <= {target}x)")
+    if args.short:
+        print(f"10 min @ 100 Hz rig log, default environment: {med['report_10min_default']:.2f} s")
 
 
 if __name__ == "__main__":

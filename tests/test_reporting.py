@@ -66,14 +66,14 @@ def serial(logs, tmp_path_factory):
 @needs_pool
 def test_parallel_report_writes_the_serial_files(logs, serial, tmp_path, monkeypatch):
     pids = tmp_path / "pids"
-    render = write.render_png
+    render = write.render_figure
 
-    def recording(fig, dpi=110):                   # inherited by the forked workers
+    def recording(fig, fmt="png", dpi=110):        # inherited by the forked workers
         with open(pids, "a") as f:
             f.write(f"{os.getpid()}\n")
-        return render(fig, dpi)
+        return render(fig, fmt, dpi)
 
-    monkeypatch.setattr(write, "render_png", recording)
+    monkeypatch.setattr(write, "render_figure", recording)
     res = report(tmp_path / "one", logs[0])
     report(tmp_path / "two", *logs)
     one, two = files(tmp_path / "one"), files(tmp_path / "two")
@@ -105,14 +105,14 @@ def test_serial_when_asked_says_nothing(logs, serial, tmp_path, monkeypatch):
 
 @needs_pool
 def test_figure_workers_that_die_are_drawn_here(logs, serial, tmp_path, monkeypatch):
-    render = write.render_png
+    render = write.render_figure
 
-    def dies_in_children(fig, dpi=110):
+    def dies_in_children(fig, fmt="png", dpi=110):
         if os.getpid() != PARENT:
             os._exit(9)
-        return render(fig, dpi)
+        return render(fig, fmt, dpi)
 
-    monkeypatch.setattr(write, "render_png", dies_in_children)
+    monkeypatch.setattr(write, "render_figure", dies_in_children)
     res = report(tmp_path, logs[0])
     assert files(tmp_path) == serial[0]
     assert "figures drawn in this process (a figure worker died)" in res.stderr

@@ -12,7 +12,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import tiltlog.filters._periodic as periodic
-from filters_reference import ref_horizon, ref_kf, ref_mkf, ref_model, ref_paper
+from tiltlog.filters.reference import ref_horizon, ref_kf, ref_mkf, ref_model, ref_paper
 from filters_sim import simulate
 from tiltlog.filters import delayed_horizon, kalman, model_kalman, modified_kalman, paper_scheme
 from tiltlog.filters._transient import GainSwitch

@@ -83,7 +83,8 @@ def test_parallel_report_writes_the_serial_files(logs, serial, tmp_path, monkeyp
     assert "fast.mcap_errors.png" in two and "swing.csv_bode.png" in two
     assert not [n for n in one if n.endswith(".tmp")]
     drawn_by = [int(x) for x in pids.read_text().split()]
-    assert len(drawn_by) == 5 + 10                  # every figure drawn once
+    n_figures = sum(1 for d in (one, two) for name in d if name.endswith(".png"))
+    assert len(drawn_by) == n_figures               # every figure drawn once
     assert PARENT not in drawn_by                   # ... and all of them in workers
     assert "drawn in this process" not in res.stderr
     assert_no_children_left()

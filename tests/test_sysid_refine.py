@@ -8,7 +8,8 @@ import pytest
 from tiltlog.simulate import RigConfig, simulate
 from tiltlog.sysid.identify import identify
 from tiltlog.sysid.model import SensorModel
-from tiltlog.sysid.refine import _effective_n, _Predictor
+from tiltlog.sysid.output_error import _Predictor
+from tiltlog.sysid.refine import _effective_n
 
 
 @pytest.mark.parametrize("model", [

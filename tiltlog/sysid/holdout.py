@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tiltlog.sysid.output_error import refine_params, residuals
+
 __all__ = ["HoldOut", "N_FOLDS", "MIN_GAIN", "PLAUSIBLE_MARGIN", "fold_masks", "choose_by_holdout"]
 
 #: Contiguous blocks per log; each is held out once.
@@ -104,7 +106,6 @@ def choose_by_holdout(fitted: dict, stretches, folds, preferred: str) -> HoldOut
     -------
     HoldOut
     """
-    from tiltlog.sysid.refine import refine_params, residuals
 
     fold_sse: dict[str, np.ndarray] = {}
     for kind, res in fitted.items():

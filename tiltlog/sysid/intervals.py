@@ -38,6 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from tiltlog.sysid.output_error import model_of
+
 __all__ = ["Intervals", "LEVEL", "BLOCK_S", "LAG_FLOOR_REL", "ARM_FLOOR_M", "model_intervals", "block_sandwich",
            "union"]
 
@@ -175,7 +177,6 @@ def model_intervals(kind: str, res, stretches, keys: tuple[str, ...], bounds: di
     Intervals or None
         None when the Jacobian is degenerate.
     """
-    from tiltlog.sysid.refine import model_of
 
     jac = np.asarray(res.jac, dtype=float)
     if jac.shape[0] != res.fun.size or not np.all(np.isfinite(jac)):

@@ -114,6 +114,50 @@ def test_cli_export_equals_fuse_inputs_on_the_sample_logs(log_name, fast_params,
             assert err <= bound, f"{log_name} {method} {exported.real}: {err:.3g} deg > {bound:g}"
 
 
+@pytest.fixture(scope="module")
+def scaled_exports(fast_params, tmp_path_factory):
+    """The fast log's params file with ``gyro_scale = 0.9`` in [model] and [mkf], exported through the CLI."""
+    d = tmp_path_factory.mktemp("scaled")
+    p = d / "scaled.toml"
+    p.write_text(fast_params.read_text() + "\n[model]\ngyro_scale = 0.9\n\n[mkf]\ngyro_scale = 0.9\n")
+    jobs = {}
+    for method, single in (("model", False), ("model", True), ("mkf", False)):
+        out = d / f"{method}_{single}"
+        res = CliRunner().invoke(cli, ["export", "--params", str(p), "--method", method, "-o", str(out)]
+                                 + (["--float"] if single else []))
+        assert res.exit_code == 0, res.output
+        jobs[method, single] = (export_filter(ParamSet.from_tables(read_params(p), source=str(p)), method,
+                                              single=single), out)
+    exes = build_all(jobs)
+    return p, {k: (jobs[k][0], exes[k]) for k in jobs}
+
+
+def test_a_gyro_scale_is_exported_and_equals_fuse(scaled_exports, tmp_path):
+    p, builds = scaled_exports
+    for (method, single), (exported, exe) in builds.items():
+        assert exported.params.gyro_scale == 0.9
+        assert "static const double TL_GYRO_SCALE = 0.90000000000000002;" in exported.source or single
+        assert f"gyro_scale = 0.9  (from {p} [{method}])" in exported.header
+        est = tmp_path / f"{method}.csv"
+        res = CliRunner().invoke(cli, ["fuse", str(ROOT / "sample_logs" / "fast.csv"), "--params", str(p),
+                                       "--method", method, "-o", str(est), "--inputs"])
+        assert res.exit_code == 0, res.output
+        df = pd.read_csv(est)
+        _, theta = replay(exe, df.gyro_dps, df.tilt_deg, df.tilt_new)
+        err = np.max(np.abs(theta - df.theta_deg.to_numpy()))
+        assert err <= (FLOAT_BOUND_DEG[method] if single else DOUBLE_TOL_DEG), f"{method} {exported.real}: {err:.3g}"
+        # the scale matters here: the same filter without it is far off
+        unscaled = fuse_log(read_log_for_test(), method=method, paramset=ParamSet.from_tables(
+            {**read_params(p), method: {}}, source="unscaled")).result.estimate.theta_deg
+        assert np.max(np.abs(unscaled - df.theta_deg.to_numpy())) > 100 * DOUBLE_TOL_DEG
+
+
+def read_log_for_test():
+    from tiltlog.io import load_log
+
+    return load_log(str(ROOT / "sample_logs" / "fast.csv"))
+
+
 def test_the_fast_log_exercises_every_correction(fast_params):
     exported = export_filter(ParamSet.from_tables(read_params(fast_params), source=str(fast_params)), "model")
     assert math.isfinite(exported.params.gyro_range_dps) and exported.params.gyro_lag_s > 0
@@ -158,9 +202,11 @@ def rig(sensor, update_hz, seed, seconds=20.0, amp_deg=14.0):
     return dataclasses.replace(log, gyro_dps=np.clip(log.gyro_dps, -RAIL, RAIL))
 
 
-def paramset_for(sensor, tables):
+def paramset_for(sensor, tables, scale=None):
     ident = {"sample_rate_hz": 100.0, "delay_s": sensor.delay_s, "group_delay_s": sensor.group_delay_s,
              "gyro_lag_s": 0.008, "gyro_saturation_dps": RAIL, "model": sensor.to_dict()}
+    if scale is not None:   # identified off 1 beyond its interval: `model` divides it out
+        ident.update(gyro_scale=scale, gyro_scale_low=scale - 0.01, gyro_scale_high=scale + 0.01)
     return ParamSet.from_tables({"identified": ident, **tables}, source="sim.toml")
 
 
@@ -182,14 +228,20 @@ CASES = {
                                    {"gyro_range_dps": RAIL, "gyro_lag_s": 0.008}),
     "kf_irregular": (SensorModel("first_order", delay_s=0.1, tau_s=0.3), 37.0, "kf", {}),
     "cf_periodic": (SensorModel("first_order", delay_s=0.1, tau_s=0.3), 25.0, "cf", {"beta_rad_s": 2.0}),
+    "model_identified_gyro_scale": (SensorModel("first_order", delay_s=0.12, tau_s=0.25, accel_s2=0.004), 37.0,
+                                    "model", {}),
+    "horizon_gyro_scale_clipping": (SensorModel("first_order", delay_s=0.1, tau_s=0.3), 25.0, "horizon",
+                                    {"gyro_range_dps": RAIL, "gyro_lag_s": 0.008, "gyro_scale": 1.1}),
 }
+#: Cases whose [identified] table says the gyro reads 0.9x the rate.
+SCALED = {"model_identified_gyro_scale": 0.9}
 
 
 @pytest.fixture(scope="module")
 def sim_builds(tmp_path_factory):
     jobs, sets = {}, {}
     for name, (sensor, _, method, table) in CASES.items():
-        sets[name] = paramset_for(sensor, {method: table} if table else {})
+        sets[name] = paramset_for(sensor, {method: table} if table else {}, SCALED.get(name))
         jobs[name] = (export_filter(sets[name], method), tmp_path_factory.mktemp(name))
     exes = build_all(jobs)
     return {k: (sets[k], jobs[k][0], exes[k]) for k in jobs}
@@ -204,6 +256,10 @@ def test_export_equals_fuse_on_simulated_rigs(name, sim_builds):
     est = fuse_log(log, method=method, paramset=ps).result.estimate
     size, theta = replay(exe, log.gyro_dps, log.tilt_deg, log.tilt_new)
     assert size == exported.state_bytes
+    assert ("TL_GYRO_SCALE" in exported.source) == (exported.params.gyro_scale != 1.0)
+    if name in SCALED:
+        assert exported.params.gyro_scale == SCALED[name]
+        assert "gyro_scale = 0.9  (from [identified] gyro_scale (1 outside its 90 % interval" in exported.header
     np.testing.assert_allclose(theta, est.theta_deg, rtol=0, atol=DOUBLE_TOL_DEG, err_msg=name)
 
 

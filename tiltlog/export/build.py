@@ -102,6 +102,12 @@ def _sources(method: str, paramset: ParamSet, rate_hz: float) -> dict[str, str]:
             out[k] = "from [identified] gyro_lag_s"
         elif k == "gyro_range_dps" and method == "model" and paramset.identified is not None:
             out[k] = "from [identified] gyro_saturation_dps"
+        elif k == "gyro_scale" and method == "model" and paramset.identified is not None \
+                and paramset.identified.figures.get("gyro_scale") is not None:
+            f = paramset.identified.figures
+            out[k] = ("from [identified] gyro_scale (1 outside its 90 % interval "
+                      f"{f.get('gyro_scale_low')!r}..{f.get('gyro_scale_high')!r})"
+                      if paramset.identified.gyro_scale != 1.0 else "1: [identified] gyro_scale's 90 % interval holds 1")
         else:
             out[k] = f"default, tiltlog.filters.default_params at {rate_hz:g} Hz"
     return out
@@ -198,12 +204,11 @@ def export_filter(paramset: ParamSet, method: str | None = None, single: bool = 
     dt = 1.0 / rate
     p = resolve_params(method, _Grid(rate), identified, paramset)
     sensor = identified.sensor if method == "model" else None
-    if p.gyro_scale != 1.0:
-        raise ParamsError(f"export does not apply a gyro scale yet (gyro_scale = {p.gyro_scale:.4g}, identified off "
-                          f"beyond its interval): divide the gyro by it in the firmware, or set gyro_scale = 1 in [{method}]")
     src = _sources(method, paramset, rate)
     blocks = [b for b in (inputs.clip_block(p.gyro_range_dps, dt, src["gyro_range_dps"], single),
                           inputs.gyro_lag_block(p.gyro_lag_s, dt, src["gyro_lag_s"])) if b is not None]
+    b = inputs.gyro_scale_block(p.gyro_scale, src["gyro_scale"])
+    blocks += [b] if b is not None else []
     if method == "model":
         b = inputs.dynamic_acceleration_block(sensor, dt)
         blocks += [b] if b is not None else []
@@ -323,7 +328,7 @@ $T tiltlog_filter_step(tiltlog_filter *f, $T gyro_dps, $T tilt_deg, int tilt_new
 
 def _inputs_then_core(blocks) -> str:
     pre = [b for b in blocks if b.name in ("clip", "gyro_lag")]
-    post = [b for b in blocks if b.name not in ("clip", "gyro_lag")]
+    post = [b for b in blocks if b.name not in ("clip", "gyro_lag")]   # gyro_scale first: it divides u and rate
     return "".join(b.step for b in pre) + "    u = rate + corr;\n" + "".join(b.step for b in post)
 
 

@@ -2,7 +2,8 @@
 
 In the step function they run in ``run_method``'s order: the clipped peaks rebuilt (``rate`` and the
 integral correction ``corr``), the gyro's lag undone (``rate``), then ``u = rate + corr`` drives the
-filter; for ``model`` the dynamic acceleration is taken out of the tilt ``y`` with ``rate``.
+filter, both divided by the gyro's scale when it is not 1; for ``model`` the dynamic acceleration is
+taken out of the tilt ``y`` with ``rate``.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from scipy import signal
 from tiltlog.export.cgen import Block, Const, Field
 from tiltlog.filters.gyro_lag import CLIP_SLOPE_WINDOW_S, _OMEGA_MIN_STRETCH
 
-__all__ = ["clip_block", "gyro_lag_block", "dynamic_acceleration_block"]
+__all__ = ["clip_block", "gyro_lag_block", "gyro_scale_block", "dynamic_acceleration_block"]
 
 _CLIP_HELPERS = r"""
 static $T tl_clampr($T v, $T lo, $T hi) { return v < lo ? lo : (v > hi ? hi : v); }
@@ -181,6 +182,23 @@ def gyro_lag_block(lag_s: float, dt_s: float, source: str) -> Block | None:
     return Block("gyro_lag", (Field("real", "lag_prev", (), 1, "previous rebuilt rate, deg/s"),),
                  (Const("TL_GYRO_LAG_RATIO", lag_s / dt_s, f"gyro_lag_s / Ts = {lag_s!r} s / Ts; gyro_lag_s {source}"),),
                  step, ops=3, ops_note="gyro-lag compensation ~3")
+
+
+def gyro_scale_block(scale: float, source: str) -> Block | None:
+    """``u = (rate + corr) / scale`` and ``rate / scale`` as :func:`ref_method` (None when ``scale`` is 1).
+
+    Runs after ``u = rate + corr``: the rebuilt, lag-compensated rate and the integral corrections
+    are both divided, and so is the rate the dynamic acceleration differentiates.
+    """
+    if scale == 1.0:
+        return None
+    step = r"""
+    /* --- gyro scale divided out (ref_method: the reading is gyro_scale x rate) */
+    u = u / TL_GYRO_SCALE;
+    rate = rate / TL_GYRO_SCALE;
+"""
+    return Block("gyro_scale", (), (Const("TL_GYRO_SCALE", scale, f"the gyro reads this times the rate: gyro_scale, {source}"),),
+                 step, ops=2, ops_note="gyro scale ~2")
 
 
 def dynamic_acceleration_block(sensor, dt_s: float) -> Block | None:

@@ -132,6 +132,42 @@ def _loaded(analysis) -> list[str]:
     return lines
 
 
+_CHOSEN_BY = {
+    "held_out": "held-out prediction (blocked cross-validation in time, one-standard-error rule)",
+    "bic": "the Bode fits' BIC (no time-domain comparison)",
+    "none": "nothing to choose (no frequency response: a pure delay)",
+}
+
+
+def _iv(d: dict, key: str, spec: str, scale: float = 1.0, unit: str = "") -> str:
+    """The 90 % interval of ``key`` from ``d["intervals"]`` as ``lo-hi unit``, else '-'."""
+    r = (d.get("intervals") or {}).get(key)
+    if not r and key == "gyro_scale":       # a params file keeps this one as two scalars
+        r = (d.get("gyro_scale_low"), d.get("gyro_scale_high"))
+    if not r or r[0] is None or r[1] is None:
+        return "-"
+    return f"{format(r[0] * scale, spec)}-{format(r[1] * scale, spec)}{unit}"
+
+
+def _family(d: dict, kind: str) -> str:
+    chosen = d.get("family_chosen_by") or ("held_out" if d.get("family_equivalent") else "")
+    text = kind.replace("_", " ")
+    if chosen:
+        text += f", chosen by {_CHOSEN_BY.get(chosen, chosen)}"
+    rivals = [k.replace("_", " ") for k in (d.get("family_equivalent") or []) if k != kind]
+    if chosen == "held_out" and d.get("family_equivalent") is not None:
+        text += ("; as good: " + ", ".join(rivals)) if rivals else "; no other family predicts as well"
+    return text
+
+
+def _delay_lag_warning(d: dict) -> str | None:
+    from tiltlog.sysid.band import SEPARATION_WARNING_START
+
+    if d.get("delay_lag_warning"):
+        return d["delay_lag_warning"]
+    return next((w for w in d.get("warnings") or [] if w.startswith(SEPARATION_WARNING_START)), None)
+
+
 def _identification(analysis) -> list[str]:
     if analysis.identified is None:
         return [
@@ -142,29 +178,46 @@ def _identification(analysis) -> list[str]:
     ident = analysis.identified
     fs = analysis.log.sample_rate_hz
     sm = ident.sensor
+    d = identify_dict(analysis)
     params = ", ".join(f"{k} = {v:.4g}" for k, v in sm.params().items())
+    lag_iv = "; ".join(f"{k} {_iv(d, k, '.4g')}" for k in sm.params() if _iv(d, k, ".4g") != "-") or "-"
     src = f" (from {analysis.paramset.source})" if analysis.identification is None and analysis.paramset else ""
+    band = d.get("excited_band_hz")
     lines = [
-        "| quantity | value |",
-        "|---|---|",
-        f"| sensor model{src} | {sm.kind.replace('_', ' ')}{' (' + params + ')' if params else ''} + pure delay |",
-        f"| pure delay | {1e3 * ident.delay_s:.1f} ms = {ident.delay_samples(fs)} samples |",
-        f"| group delay at low frequency | {1e3 * ident.group_delay_s:.1f} ms = {ident.group_delay_samples(fs)} samples (what the delay-only filters compensate) |",
-        f"| -3 dB bandwidth of the tilt sensor | {sm.bandwidth_hz:.3g} Hz |",
+        "| quantity | value | 90 % interval |",
+        "|---|---|---|",
+        f"| sensor model{src} | {sm.kind.replace('_', ' ')}{' (' + params + ')' if params else ''} + pure delay | {lag_iv} |",
+        f"| lag family | {_family(d, sm.kind)} | - |",
+        "| excited band | " + (f"{band[0]:.3g}-{band[1]:.3g} Hz (coherence significant)" if band else "-") + " | - |",
+        f"| pure delay | {1e3 * ident.delay_s:.1f} ms = {ident.delay_samples(fs)} samples | "
+        f"{_iv(d, 'delay_s', '.1f', 1e3, ' ms')} |",
+        f"| group delay at low frequency | {1e3 * ident.group_delay_s:.1f} ms = {ident.group_delay_samples(fs)} samples "
+        f"(what the delay-only filters compensate) | {_iv(d, 'group_delay_s', '.1f', 1e3, ' ms')} |",
+        f"| -3 dB bandwidth of the tilt sensor | {sm.bandwidth_hz:.3g} Hz | {_iv(d, 'bandwidth_hz', '.3g', 1.0, ' Hz')} |",
         "| dynamic acceleration | "
         + (f"accelerometer ~{100 * sm.lever_arm_m:.1f} cm from the pivot (r/g = {sm.accel_s2:.3g} s²); "
-           "`model` takes it out with the gyro |" if sm.accel_s2 > 0 else "not seen |"),
-        f"| gyro lag | {1e3 * ident.gyro_lag_s:.1f} ms (`model` compensates it) |",
+           "`model` takes it out with the gyro" if sm.accel_s2 > 0 else "not seen")
+        + f" | {_iv(d, 'lever_arm_m', '.1f', 100.0, ' cm')} |",
+        f"| gyro lag | {1e3 * ident.gyro_lag_s:.1f} ms (`model` compensates it) | {_iv(d, 'gyro_lag_s', '.1f', 1e3, ' ms')} |",
     ]
+    if d.get("gyro_scale") is not None:
+        what = ("off beyond its interval: `model` divides it out" if ident.gyro_scale != 1.0
+                else "1 within its interval: left alone")
+        lines.append(f"| gyro scale | {d['gyro_scale']:.4f}x the encoder's rate ({what}) | {_iv(d, 'gyro_scale', '.4f')} |")
     if math.isfinite(ident.gyro_range_dps):
-        lines.append(f"| gyro clipping | at ±{ident.gyro_range_dps:.4g} °/s (`model` rebuilds the clipped peaks) |")
-    d = identify_dict(analysis)
+        lines.append(f"| gyro clipping | at ±{ident.gyro_range_dps:.4g} °/s (`model` rebuilds the clipped peaks) | - |")
     if "gyro_bias_dps" in d and d["gyro_bias_dps"] is not None:
-        lines.append(f"| gyro bias | {d['gyro_bias_dps']:+.3f} °/s |")
+        lines.append(f"| gyro bias | {d['gyro_bias_dps']:+.3f} °/s | - |")
     if "quality" in d and d["quality"] is not None:
-        lines.append(f"| fit quality | {d['quality']:.3f} |")
+        lines.append(f"| fit quality | {d['quality']:.3f} | - |")
+    if src and not d.get("intervals"):
+        lines.append("\nThe params file keeps no intervals but the gyro scale's: `tiltlog identify` on the log shows them.")
+    split = _delay_lag_warning(d)
+    if split:
+        lines.append(f"\n> **Pure delay or lag?** {split[0].upper() + split[1:]}")
     for w in d.get("warnings", []) or []:
-        lines.append(f"\n> warning: {w}")
+        if w != split:
+            lines.append(f"\n> warning: {w}")
     return lines
 
 

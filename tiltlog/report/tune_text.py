@@ -34,6 +34,16 @@ def tuning_dict(result, log_label: str, validate_labels: list[str]) -> dict:
     }
 
 
+def _scale_line(scales: dict) -> str:
+    """Which gyro scale each method ran with (the gyro reads scale x rate; the rate is divided by it)."""
+    off = {m: v for m, v in scales.items() if v != 1.0}
+    if not off:
+        return "gyro scale used: 1 by every method (the gyro's rate as logged)"
+    shown = ", ".join(f"{v:.4g} by {m}" for m, v in off.items())
+    rest = [m for m in scales if m not in off]
+    return f"gyro scale used: {shown}" + (f"; 1 by {', '.join(rest)}" if rest else "") + " (the rate divided by it)"
+
+
 def format_tuning(result, log_label: str, validate_labels: list[str]) -> str:
     """A table a person reads: RMS at the start, tuned, and held out, per method."""
     lines = [f"tuned on {log_label}" + (f"; held out: {', '.join(validate_labels)}" if validate_labels else ""), ""]
@@ -56,8 +66,11 @@ def format_tuning(result, log_label: str, validate_labels: list[str]) -> str:
             shown += f", gyro lag {1e3 * p['gyro_lag_s']:.1f} ms"
         if math.isfinite(p["gyro_range_dps"]):
             shown += f", gyro rail ±{p['gyro_range_dps']:.4g} deg/s"
+        if p["gyro_scale"] != 1.0:     # not searched either: the rate is divided by it
+            shown += f", gyro scale {p['gyro_scale']:.4g}"
         mark = " <- recommended" if m == result.recommended else ""
         lines.append(f"{m:<8} {t.rms_start_deg:>10.3f} {t.rms_tuned_deg:>10.3f} {held:>10}  {shown}{mark}")
+    lines.append(_scale_line({m: t.tuned.gyro_scale for m, t in result.methods.items()}))
     pd = result.paper_default_rms_deg
     held = (f", held-out {sum(result.paper_default_held_out_deg) / len(result.paper_default_held_out_deg):.3f}"
             if result.paper_default_held_out_deg else "")

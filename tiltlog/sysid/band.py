@@ -15,7 +15,10 @@ import numpy as np
 
 from tiltlog.sysid.fit import BodeFit, significant_coherence
 
-__all__ = ["excited_band", "separation_warning", "SPLIT_WIDTH_FRACTION"]
+__all__ = ["excited_band", "separation_warning", "SPLIT_WIDTH_FRACTION", "SEPARATION_WARNING_START"]
+
+#: How :func:`separation_warning`'s message begins (to find it among an identification's warnings).
+SEPARATION_WARNING_START = "pure delay and lag cannot be told apart"
 
 #: A pure-delay interval wider than this fraction of the group delay does not pin the split.
 SPLIT_WIDTH_FRACTION = 0.25
@@ -81,6 +84,6 @@ def separation_warning(refined, band_hz: tuple[float, float] | None) -> str | No
         return None
     bw = min(m.bandwidth_hz, rival_bw)
     where = f" ({band_hz[0]:.2g}-{band_hz[1]:.2g} Hz)" if band_hz is not None else ""
-    return (f"pure delay and lag cannot be told apart in the excited band{where}: {'; '.join(reasons)}; "
+    return (f"{SEPARATION_WARNING_START} in the excited band{where}: {'; '.join(reasons)}; "
             f"the group delay ({1e3 * m.group_delay_s:.0f} ms) is known, its split is not -- record a faster run, "
             f"motion up to {_record_up_to_hz(bw, m.group_delay_s, band_hz[1] if band_hz else math.nan):g} Hz")

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tiltlog.sysid.band import SEPARATION_WARNING_START
 from tiltlog.sysid.delay import DelayEstimate
 from tiltlog.sysid.fit import BodeFit
 from tiltlog.sysid.frequency import FrequencyResponse
@@ -206,6 +207,19 @@ class Identification(_Figures):
             return float(self.delay.quality)
         return float(min(self.delay.quality, np.median(self.fit.response.coherence[self.fit.used])))
 
+    @property
+    def family_chosen_by(self) -> str:
+        """How the lag family was chosen: ``"held_out"`` (blocked cross-validation in time), ``"bic"``
+        (the Bode fits' BIC only), ``"none"`` (no fit: a pure delay)."""
+        if self.refined is not None and self.refined.holdout is not None:
+            return "held_out"
+        return "bic" if self.fit is not None else "none"
+
+    @property
+    def delay_lag_warning(self) -> str | None:
+        """The warning that the excited band does not split pure delay from lag (None when it does)."""
+        return next((w for w in self.warnings if w.startswith(SEPARATION_WARNING_START)), None)
+
     def summary(self) -> IdentifiedSensor:
         """The figures a parameter file keeps."""
         return IdentifiedSensor(
@@ -247,6 +261,8 @@ class Identification(_Figures):
                 else list(self.refined.holdout.equivalent),
                 "family_plausible": None if self.refined is None or self.refined.holdout is None
                 else list(self.refined.holdout.plausible),
+                "family_chosen_by": self.family_chosen_by,
+                "delay_lag_warning": self.delay_lag_warning,
                 "n_logs": int(self.n_logs),
             }
         )

@@ -1,0 +1,141 @@
+"""What the report says about the identification: 90 % intervals, excited band, family, the delay/lag warning.
+
+report.md's identification table and metrics.json's ``identify`` entry (against its JSON Schema), and the
+gyro scale in ``tune``'s text. Logs: the shipped swing log, and a slow run whose pure delay and lag cannot be
+told apart (the warning must be shown once, set apart from the other warnings).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import tiltlog
+from tiltlog.filters import FilterParams
+from tiltlog.log import Log
+from tiltlog.report.markdown import metrics_dict, render_markdown
+from tiltlog.report.schema import validate
+from tiltlog.report.tune_text import format_tuning
+from tiltlog.sysid.band import SEPARATION_WARNING_START
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _row(md: str, name: str) -> list[str]:
+    (line,) = [ln for ln in md.splitlines() if ln.startswith(f"| {name} |")]
+    return [c.strip() for c in line.strip("|").split("|")]
+
+
+@pytest.fixture(scope="module")
+def swing():
+    return tiltlog.analyse(tiltlog.load(ROOT / "sample_logs" / "swing.csv"))
+
+
+@pytest.fixture(scope="module")
+def slow():
+    """A pure-delay tilt on two slow sinusoids (0.1, 0.17 Hz): the group delay is known, its split is not."""
+    fs, n = 100.0, 3000
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(5)
+    theta = 15 * np.sin(2 * np.pi * 0.1 * t) + 5 * np.sin(2 * np.pi * 0.17 * t)
+    tilt = np.round((15 * np.sin(2 * np.pi * 0.1 * (t - 0.4)) + 5 * np.sin(2 * np.pi * 0.17 * (t - 0.4))
+                     + rng.normal(0, 0.1, n)) / 0.1) * 0.1
+    gyro = np.gradient(theta) * fs + rng.normal(0, 0.2, n)
+    return tiltlog.analyse(Log.from_arrays(tilt, gyro, fs, encoder_deg=np.round(theta / 0.02) * 0.02))
+
+
+def test_the_table_shows_every_interval_the_identification_has(swing):
+    md = render_markdown([swing], ["swing"], [{}])
+    d = swing.identify_dict()
+    iv = d["intervals"]
+    assert _row(md, "quantity") == ["quantity", "value", "90 % interval"]
+    for name, key, scale, spec, unit in (("pure delay", "delay_s", 1e3, ".1f", " ms"),
+                                         ("group delay at low frequency", "group_delay_s", 1e3, ".1f", " ms"),
+                                         ("-3 dB bandwidth of the tilt sensor", "bandwidth_hz", 1.0, ".3g", " Hz"),
+                                         ("gyro lag", "gyro_lag_s", 1e3, ".1f", " ms"),
+                                         ("gyro scale", "gyro_scale", 1.0, ".4f", "")):
+        lo, hi = iv[key]
+        assert _row(md, name)[2] == f"{format(lo * scale, spec)}-{format(hi * scale, spec)}{unit}", name
+    if swing.identified.sensor.accel_s2 > 0:
+        lo, hi = iv["lever_arm_m"]
+        assert _row(md, "dynamic acceleration")[2] == f"{100 * lo:.1f}-{100 * hi:.1f} cm"
+    for k in swing.identified.sensor.params():
+        assert f"{k} {iv[k][0]:.4g}-{iv[k][1]:.4g}" in _row(md, "sensor model")[2]
+    band = d["excited_band_hz"]
+    assert _row(md, "excited band")[1] == f"{band[0]:.3g}-{band[1]:.3g} Hz (coherence significant)"
+    fam = _row(md, "lag family")[1]
+    assert d["family_chosen_by"] == "held_out" and "chosen by held-out prediction" in fam
+    assert fam.startswith(swing.identified.sensor.kind.replace("_", " "))
+    # each delay row states the value the interval is about, inside it
+    assert iv["delay_s"][0] <= swing.identified.delay_s <= iv["delay_s"][1]
+
+
+def test_metrics_json_carries_them_and_meets_its_schema(swing, slow):
+    m = metrics_dict([swing, slow], ["swing", "slow"])
+    assert validate(m) == []
+    a, b = (e["identify"] for e in m["logs"])
+    for key in ("delay_s", "group_delay_s", "bandwidth_hz", "gyro_lag_s", "gyro_scale"):
+        lo, hi = a["intervals"][key]
+        assert lo < hi and math.isfinite(lo)
+    assert a["interval_level"] == 0.9 and len(a["excited_band_hz"]) == 2
+    assert a["family_chosen_by"] == "held_out" and a["family_equivalent"]
+    assert a["delay_lag_warning"] is None
+    assert b["delay_lag_warning"].startswith(SEPARATION_WARNING_START) and b["delay_lag_warning"] in b["warnings"]
+    # what the schema refuses
+    bad = dict(m, logs=[dict(m["logs"][0], identify=dict(a, family_chosen_by="guess",
+                                                          intervals={"delay_s": [0.1, 0.2, 0.3]}))])
+    errs = validate(bad)
+    assert any("family_chosen_by" in e for e in errs) and any("intervals.delay_s: 3 items" in e for e in errs)
+
+
+def test_the_delay_lag_warning_is_shown_once_and_set_apart(slow, swing):
+    w = slow.identify_dict()["delay_lag_warning"]
+    assert w and "record a faster run" in w
+    md = render_markdown([slow], ["slow"], [{}])
+    assert md.count("> **Pure delay or lag?** " + w[0].upper() + w[1:]) == 1
+    assert md.count(w[1:]) == 1                                  # not repeated among the warnings
+    assert "Pure delay or lag?" not in render_markdown([swing], ["swing"], [{}])
+
+
+def test_a_report_from_a_params_file_shows_the_same_intervals(swing, tmp_path):
+    from click.testing import CliRunner
+
+    from tiltlog.cli import cli
+
+    p = tmp_path / "p.toml"
+    res = CliRunner().invoke(cli, ["identify", str(ROOT / "sample_logs" / "swing.csv"), "-o", str(p)])
+    assert res.exit_code == 0, res.output
+    again = tiltlog.analyse(tiltlog.load(ROOT / "sample_logs" / "swing.csv"), p, methods=["kf"])
+    assert again.identification is None
+    md, ref = render_markdown([again], ["swing"], [{}]), render_markdown([swing], ["swing"], [{}])
+    for name in ("pure delay", "group delay at low frequency", "gyro lag", "gyro scale"):
+        assert _row(md, name)[1] == _row(ref, name)[1], name
+    # params.toml keeps scalars only (ParamSet.to_tables): the gyro scale's interval, the family's choice
+    assert _row(md, "gyro scale")[2] == _row(ref, "gyro scale")[2]
+    assert _row(md, "pure delay")[2] == "-" and "keeps no intervals" in md
+    assert _row(md, "lag family")[1].endswith("chosen by held-out prediction (blocked cross-validation in time, "
+                                              "one-standard-error rule)")
+    assert validate(metrics_dict([again], ["swing"])) == []
+
+
+def _tuned(method, **params):
+    p = FilterParams(**params)
+    return SimpleNamespace(start=p, tuned=p, rms_start_deg=1.0, rms_tuned_deg=0.5, held_out_rms_deg=[],
+                           held_out_mean_deg=math.nan, evaluations=10, score_deg=0.5)
+
+
+def test_tune_text_shows_the_gyro_scale_used():
+    res = SimpleNamespace(start=SimpleNamespace(sources={}), paper_default_rms_deg=2.0, paper_default_held_out_deg=[],
+                          recommended="model",
+                          methods={"kf": _tuned("kf"), "model": _tuned("model", gyro_scale=0.9)})
+    text = format_tuning(res, "log.csv", [])
+    (model_row,) = [ln for ln in text.splitlines() if ln.startswith("model ")]
+    (kf_row,) = [ln for ln in text.splitlines() if ln.startswith("kf ")]
+    assert "gyro scale 0.9" in model_row and "gyro scale" not in kf_row
+    assert "gyro scale used: 0.9 by model; 1 by kf (the rate divided by it)" in text
+    res.methods["model"] = _tuned("model")
+    assert "gyro scale used: 1 by every method" in format_tuning(res, "log.csv", [])

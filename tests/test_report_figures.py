@@ -141,3 +141,48 @@ def test_validator_catches_what_breaks_the_schema():
     assert any("has_encoder: str is not boolean" in e for e in errs)
     assert any("methods.kf.rms_deg: str is not number or null" in e for e in errs)
     assert any("methods.kf: missing key 'max_deg'" in e for e in errs)
+
+
+FAST = SWING.parent / "fast.csv"
+
+
+def test_delay_figure_zooms_where_the_sensor_follows_and_its_legend_covers_no_data():
+    """On the fast log the fastest motion (1.5 Hz) lies above the tilt sensor's 0.74 Hz bandwidth: there the
+    tilt barely moves and no shift lines it up. The delay figure zooms where the sensor moves most instead."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from tiltlog.report.figures import delay_window, plot_delay
+
+    a = tiltlog.analyse(tiltlog.load(FAST), methods=["kf"])
+    n = a.identified.group_delay_samples(a.log.sample_rate_hz)
+
+    def agreement(sl):
+        moved = a.log.tilt_deg[sl.start + n: sl.stop + n]
+        return np.corrcoef(moved, a.log.encoder_deg[sl.start: sl.start + moved.size])[0, 1]
+
+    zoom, dwin = zoom_window(a), delay_window(a)
+    assert agreement(zoom) < 0.7 < 0.9 < agreement(dwin)
+    fig = plot_delay(a)
+    (ax,) = fig.axes
+    t = a.log.t_s
+    assert ax.lines[0].get_xdata()[0] == pytest.approx(t[dwin.start])
+    assert ax.lines[0].get_xdata()[-1] == pytest.approx(t[dwin.stop - 1])
+    assert _labels(ax) == ["encoder", "tilt", f"tilt moved back by the group delay ({1e3 * a.identified.group_delay_s:.0f} ms)"]
+    assert ax.get_legend() is None and len(fig.legends) == 1
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    leg, box = fig.legends[0].get_window_extent(renderer), ax.get_tightbbox(renderer)
+    assert leg.y1 < box.y0                                  # under the axes and their time label
+    assert leg.x0 >= 0 and leg.x1 <= fig.bbox.x1
+
+
+def test_gyro_drift_legend_is_under_the_axes(analysis):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from tiltlog.report.figures import plot_gyro_drift
+
+    fig = plot_gyro_drift(analysis)
+    (ax,) = fig.axes
+    assert ax.get_legend() is None and [t.get_text() for t in fig.legends[0].get_texts()] == [
+        "encoder", "integrated gyro - encoder (drift)", "integrated gyro"]
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    assert fig.legends[0].get_window_extent(renderer).y1 < ax.get_tightbbox(renderer).y0

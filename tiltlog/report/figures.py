@@ -11,7 +11,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 __all__ = ["plot_delay", "plot_gyro_drift", "plot_comparison", "plot_errors", "plot_gyro_bias", "envelope",
-           "zoom_window", "fused_methods"]
+           "zoom_window", "delay_window", "fused_methods"]
 
 #: Points per drawn line at most (min/max envelope beyond).
 MAX_POINTS = 4000
@@ -70,6 +70,38 @@ def zoom_window(analysis, span_s: float | None = None) -> slice:
     return slice(start, start + span)
 
 
+def delay_window(analysis, span_s: float | None = None) -> slice:
+    """A window where the tilt sensor itself moves most (its range over ~1 s, moved back by the group delay).
+
+    The fastest reference motion (:func:`zoom_window`) can lie above the sensor's bandwidth, where its
+    output barely moves and no shift lines it up with the reference; the delay shows where it follows.
+    """
+    log = analysis.log
+    ident = analysis.identified
+    if ident is None:
+        return zoom_window(analysis, span_s)
+    fs = log.sample_rate_hz
+    n = log.n_samples
+    gd = ident.group_delay_s
+    span = int((float(np.clip(10 * gd, 4.0, 12.0)) if span_s is None else span_s) * fs)
+    if n <= span:
+        return slice(0, n)
+    lag = ident.group_delay_samples(fs)
+    w = analysis.window
+    lo, hi = (w.start, w.stop) if w.stop - w.start > 2 else (0, n)
+    hi = min(hi, n - lag)
+    if hi - lo < 2:
+        return zoom_window(analysis, span_s)
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    moved = log.tilt_deg[lo + lag : hi + lag]       # on the reference's time
+    k = max(1, min(int(fs), moved.size))
+    reach = maximum_filter1d(moved, k) - minimum_filter1d(moved, k)
+    centre = lo + int(np.argmax(reach))
+    start = int(np.clip(centre - span // 2, 0, n - span))
+    return slice(start, start + span)
+
+
 def _line(ax, t, y, name, **kw):
     tt, yy = envelope(t, y)
     return ax.plot(tt, yy, label=name, color=_COLORS.get(name), lw=kw.pop("lw", 1.0), **kw)[0]
@@ -85,6 +117,20 @@ def _new_fig(nrows: int = 1, height: float = 4.0, sharex: bool = True) -> tuple[
     return fig, list(axes)
 
 
+def _legend_below(fig, ax, own: bool, ncol: int = 3) -> None:
+    """The legend under the axes, over no data: on our own one-axes layout the figure grows to hold it."""
+    if not own:
+        ax.legend(loc="best", fontsize="small")
+        return
+    rows = -(-len(ax.get_legend_handles_labels()[1]) // ncol)
+    extra = 0.25 + 0.22 * rows                        # inches: the row(s) of the legend, below the time label
+    w, h = fig.get_size_inches()
+    fig.set_size_inches(w, h + extra)
+    fig.subplots_adjust(top=1 - 0.4 / (h + extra), bottom=(0.5 + extra) / (h + extra))
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.02), ncol=ncol,
+               fontsize="small", frameon=False)
+
+
 def _title(ax, text: str, own: bool) -> None:
     # On our own layouts (nothing above the axes) the title goes where matplotlib would put it, y = 1,
     # given: found automatically it costs measuring every tick label (0.1 s a figure).
@@ -92,11 +138,11 @@ def _title(ax, text: str, own: bool) -> None:
 
 
 def plot_delay(analysis, ax=None) -> Figure:
-    """Paper Fig. 3: encoder and raw tilt sensor, zoomed where the lag shows, the group delay annotated."""
+    """Paper Fig. 3: encoder and raw tilt sensor, zoomed where the sensor moves most, the group delay annotated."""
     log = analysis.log
     own = ax is None
     fig, (ax,) = _new_fig() if ax is None else (ax.figure, [ax])
-    sl = zoom_window(analysis)
+    sl = delay_window(analysis)
     t = log.t_s[sl]
     if log.encoder_deg is not None:
         _line(ax, t, log.encoder_deg[sl], "encoder", lw=1.5)
@@ -124,7 +170,7 @@ def plot_delay(analysis, ax=None) -> Figure:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("angle [deg]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
+    _legend_below(fig, ax, own)
     return fig
 
 
@@ -144,7 +190,7 @@ def plot_gyro_drift(analysis, ax=None) -> Figure:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("angle [deg]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
+    _legend_below(fig, ax, own)
     return fig
 
 

@@ -31,12 +31,13 @@ def write_custom(path, topics: dict, latency_ns=0):
         sid = w.register_schema("x/Sample", "jsonschema", b"{}")
         for topic, (t, v, key, stamped) in topics.items():
             cid = w.register_channel(topic, "json", sid)
-            for ti, vi in zip(t.tolist(), v.tolist()):
+            for k, (ti, vi) in enumerate(zip(t.tolist(), v.tolist())):
                 ns = round(ti * 1e9)
+                lat = latency_ns(k) if callable(latency_ns) else latency_ns
                 msg = {key: vi}
                 if stamped:
                     msg["header"] = {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}}
-                w.add_message(cid, log_time=ns + latency_ns, data=json.dumps(msg).encode(), publish_time=ns + 2 * latency_ns)
+                w.add_message(cid, log_time=ns + lat, data=json.dumps(msg).encode(), publish_time=ns + 2 * lat)
         w.finish()
 
 
@@ -78,17 +79,24 @@ def test_time_sources(tmp_path):
     t = np.arange(0, 4, 0.002)
     p = tmp_path / "c.mcap"
     write_custom(p, {"/gyro": (t, np.sin(t), "value", True), "/tilt": (t[::7], np.cos(t[::7]), "value", True)},
-                 latency_ns=5_000_000)
+                 latency_ns=lambda k: 5_000_000 + 1_000 * k)  # a latency that grows by 1 us a message
     hdr, ts_h, _ = read_channels(p)
     log_, ts_l, _ = read_channels(p, time_source="log")
     pub, ts_p, _ = read_channels(p, time_source="publish")
     assert (ts_h, ts_l, ts_p) == ("header", "log", "publish")
-    # t_s counts from each reading's integer origin t0_ns (the earliest chosen stamp)
+    k = np.arange(t.size)
+    # times count from the first message (the common origin is subtracted in integer ns) ...
+    assert hdr["gyro"].t_s[0] == 0.0 and log_["gyro"].t_s[0] == 0.0
+    assert_allclose(hdr["gyro"].t_s, np.round(t * 1e9) / 1e9, atol=1e-12)
+    assert_allclose(log_["gyro"].t_s - hdr["gyro"].t_s, 1e-6 * k, atol=1e-12)
+    assert_allclose(pub["gyro"].t_s - hdr["gyro"].t_s, 2e-6 * k, atol=1e-12)
+
+    # ... which is kept as t0_ns: the source clock is t0_ns + t_s
     def absolute(ch):
         return ch.t_s + ch.t0_ns * 1e-9
 
-    assert_allclose(absolute(log_["gyro"]) - absolute(hdr["gyro"]), 0.005, atol=1e-9)
-    assert_allclose(absolute(pub["gyro"]) - absolute(hdr["gyro"]), 0.010, atol=1e-9)
+    assert_allclose(absolute(log_["gyro"]) - absolute(hdr["gyro"]), 0.005 + 1e-6 * k, atol=1e-9)
+    assert_allclose(absolute(pub["gyro"]) - absolute(hdr["gyro"]), 0.010 + 2e-6 * k, atol=1e-9)
     with pytest.raises(UnitError, match="--time-source bogus|time source 'bogus'"):
         read_channels(p, time_source="bogus")
 

@@ -17,6 +17,7 @@ from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
 import tiltlog.io.mcap as mcap_reader
+import tiltlog.io.mcap_scan as mcap_scan
 from test_io_helpers import make_raw
 from tiltlog.errors import TiltlogError
 from tiltlog.io import cdr, read_channels
@@ -344,7 +345,7 @@ def test_scan_keeps_what_the_stream_reader_yields(hand_built, tmp_path, which):
         p.write_bytes(case)
         want, reason = old_scan(p)
         try:
-            topics, got_reason, count = mcap_reader._scan(p)
+            topics, got_reason, count = mcap_scan._scan(p)
         except TiltlogError:
             assert not want
             continue

@@ -155,8 +155,7 @@ def test_motion_too_slow_for_the_sensor_identifies_the_group_delay_and_warns():
 
 def test_on_the_rig_simulator():
     """tiltlog.simulate (another engineer's simulator, not written for these tests): CMPS10-like sensor."""
-    simulate = pytest.importorskip("tiltlog.simulate")
-    pytest.importorskip("tiltlog.io.align")
+    from tiltlog import simulate
     cfg = simulate.RigConfig(profile="swing", duration_s=240.0, seed=1, tilt_filter="moving_average",
                              gyro_rate_hz=200.0, encoder_rate_hz=200.0, lever_arm_m=0.0)
     rec = simulate.simulate(cfg)

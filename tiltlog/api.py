@@ -44,8 +44,8 @@ def _items(arg, what: str) -> list[str]:
 
 def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None = None,  # noqa: A002 (CLI name)
          unit: Mapping[str, str] | Sequence[str] | None = None, rate: float | None = None,
-         time_source: str | None = None) -> Log:
-    """Read a CSV or MCAP log onto one grid, as every command does (``--map``, ``--unit``, ``--rate``).
+         time_source: str | None = None, decimal: str | None = None) -> Log:
+    """Read a CSV or MCAP log (or a rosbag2 directory) onto one grid, as every command does.
 
     Parameters
     ----------
@@ -60,6 +60,8 @@ def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None 
         Base rate of the grid in Hz (default: the gyro's).
     time_source : {None, "header", "log", "publish"}
         MCAP timestamps.
+    decimal : {None, ".", ","}
+        CSV decimal mark (None: detected).
 
     Returns
     -------
@@ -69,7 +71,7 @@ def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None 
     from tiltlog.io import load_log
     from tiltlog.io.spec import parse_spec
 
-    spec = parse_spec(_items(map, "map"), _items(unit, "unit"))
+    spec = parse_spec(_items(map, "map"), _items(unit, "unit"), decimal)
     return load_log(path, spec, rate_hz=rate, time_source=time_source)
 
 

@@ -90,7 +90,8 @@ def warn(message: str) -> None:
 
 
 def channel_options(func):
-    """The channel-spec options (``--map``, ``--unit``, ``--rate``, ``--time-source``), passed raw as ``channels``."""
+    """The channel-spec options (``--map``, ``--unit``, ``--rate``, ``--time-source``, ``--decimal``), passed raw
+    as ``channels``."""
 
     @click.option(
         "--map",
@@ -116,10 +117,12 @@ def channel_options(func):
         default=None,
         help="MCAP timestamps: header.stamp (default when present), log time or publish time.",
     )
+    @click.option("--decimal", type=click.Choice([".", ","]), default=None,
+                  help="CSV decimal mark (default: detected; ',' needs ';' or tab separators).")
     @functools.wraps(func)
-    def wrapper(*args, map_items, unit_items, rate_hz, time_source, **kwargs):
+    def wrapper(*args, map_items, unit_items, rate_hz, time_source, decimal, **kwargs):
         kwargs["channels"] = {"map": list(map_items), "unit": list(unit_items), "rate_hz": rate_hz,
-                              "time_source": time_source}
+                              "time_source": time_source, "decimal": decimal}
         return func(*args, **kwargs)
 
     return wrapper
@@ -133,19 +136,21 @@ def log_options(func):
     def wrapper(*args, channels, **kwargs):
         from tiltlog.io.spec import parse_spec
 
-        parse_spec(channels["map"], channels["unit"])  # a bad --map / --unit fails before any file is read
+        parse_spec(channels["map"], channels["unit"], channels.get("decimal"))  # a bad option fails before any file is read
         kwargs["load"] = functools.partial(_load, map_items=channels["map"], unit_items=channels["unit"],
-                                           rate_hz=channels["rate_hz"], time_source=channels["time_source"])
+                                           rate_hz=channels["rate_hz"], time_source=channels["time_source"],
+                                           decimal=channels.get("decimal"))
         return func(*args, **kwargs)
 
     return wrapper
 
 
-def _load(path: str, *, map_items, unit_items, rate_hz, time_source, quiet: bool = False):
+def _load(path: str, *, map_items, unit_items, rate_hz, time_source, decimal=None, quiet: bool = False):
     from tiltlog.api import load
 
     _STATE.current = str(path)  # errors without a file name get this one
-    log = load(path, map=list(map_items), unit=list(unit_items), rate=rate_hz, time_source=time_source)
+    log = load(path, map=list(map_items), unit=list(unit_items), rate=rate_hz, time_source=time_source,
+               decimal=decimal)
     if not quiet:
         for w in log.warnings:
             warn(name_once(str(path), w))
@@ -189,21 +194,39 @@ def cli() -> None:
 
 
 @cli.command()
-@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@click.argument("log_path", metavar="LOG", type=click.Path())
 @log_options
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
-def info(log_path: str, as_json: bool, load) -> None:
+@click.option("--all", "list_all", is_flag=True,
+              help="Also list every topic and numeric field (or CSV column) with its rate, count and range.")
+def info(log_path: str, as_json: bool, list_all: bool, load) -> None:
     """What is in LOG: channels, sources, units, rates, gaps, held samples, saturation, warnings."""
-    from tiltlog.report.info import format_summary, log_summary
+    from tiltlog.report.info import format_listing, format_summary, listing_dicts, log_summary
 
-    log = load(log_path, quiet=True)  # warnings are part of the summary
+    listing = None
+    if list_all:
+        from tiltlog.io.inventory import list_log
+
+        from tiltlog.io.spec import parse_spec
+
+        kw = getattr(load, "keywords", {})
+        listing = list_log(log_path, parse_spec(kw.get("map_items", ()), kw.get("unit_items", ()), kw.get("decimal")))
+    try:
+        log = load(log_path, quiet=True)  # warnings are part of the summary
+    except TiltlogError:
+        if listing is None:
+            raise
+        click.echo(format_listing(listing))  # what is there helps most when the channels are not found
+        raise
     summary = log_summary(log)
+    if listing is not None:
+        summary["all"] = listing_dicts(listing)
     if as_json:
         for w in log.warnings:
             warn(name_once(log_path, w))
         _print_json(summary)
     else:
-        click.echo(format_summary(summary))
+        click.echo(format_summary(summary) + ("" if listing is None else "\n" + format_listing(listing)))
 
 
 def _progress(message: str) -> None:
@@ -221,7 +244,7 @@ def _read_paramset(path: str | None):
 
 # ---------------------------------------------------------------------------------------------- identify
 @cli.command()
-@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path())
 @log_options
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 @click.option("-o", "--output", "params_out", type=click.Path(dir_okay=False), default=None,
@@ -283,7 +306,7 @@ def _delay_option(value: str | None):
 
 
 @cli.command()
-@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@click.argument("log_path", metavar="LOG", type=click.Path())
 @log_options
 @click.option("--method", "method", default=None,
               help="tilt, gyro, cf, kf, mkf, paper, horizon or model. Default: the params file's "
@@ -411,7 +434,7 @@ def _print_schema(ctx, _param, value) -> None:
 
 
 @cli.command()
-@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path())
 @log_options
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Directory for report.md, metrics.json and the PNG figures.")
@@ -460,7 +483,7 @@ def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
 
 # ---------------------------------------------------------------------------------------------- check
 @cli.command()
-@click.argument("log_paths", metavar="[LOG...]", nargs=-1, type=click.Path(dir_okay=False))
+@click.argument("log_paths", metavar="[LOG...]", nargs=-1, type=click.Path())
 @click.option("--expected", "expected_path", required=True, type=click.Path(dir_okay=False),
               help="Golden metrics (e.g. sample_logs/expected.json).")
 @click.option("--update", is_flag=True, help="Rewrite the expected file with the fresh metrics (deliberately); "
@@ -484,11 +507,11 @@ def check(log_paths, expected_path, update, channels) -> None:
 
 # ---------------------------------------------------------------------------------------------- tune
 @cli.command()
-@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@click.argument("log_path", metavar="LOG", type=click.Path())
 @log_options
 @click.option("--methods", "methods", default=None,
               help="Comma-separated methods to tune (default: cf, kf, mkf, paper, horizon, model).")
-@click.option("--validate", "validate_paths", multiple=True, type=click.Path(dir_okay=False),
+@click.option("--validate", "validate_paths", multiple=True, type=click.Path(),
               help="Another log of the same rig to measure the tuned parameters on (held out). Repeatable.")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
               help="Take [identified] from this params.toml instead of identifying LOG.")

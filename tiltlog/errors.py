@@ -13,6 +13,7 @@ __all__ = [
     "LogTooShort",
     "NotIdentifiable",
     "ParamsError",
+    "UnusableChannel",
 ]
 
 
@@ -42,3 +43,7 @@ class NotIdentifiable(TiltlogError):
 
 class ParamsError(TiltlogError):
     """A parameter file or parameter value is invalid."""
+
+
+class UnusableChannel(TiltlogError):
+    """A channel was found but holds no signal (constant, e.g. a gyro mapped to an axis that does not move)."""

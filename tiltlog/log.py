@@ -40,7 +40,10 @@ class RawChannel:
     name : str
         One of :data:`CHANNELS`.
     t_s : numpy.ndarray
-        Timestamps in seconds, shape (n,), any origin (absolute epoch seconds are fine).
+        Timestamps in seconds, shape (n,). The readers count them from the log's first
+        timestamp, subtracted while times are still integers (ns, integer clock ticks, or the
+        decimal digits of a float-seconds column; see :mod:`tiltlog.io.timecol`), so that no
+        result depends on when the log was recorded. Other producers may use any origin.
     values : numpy.ndarray
         Values in internal units (deg or deg/s), shape (n,).
     source : str
@@ -84,6 +87,9 @@ class ChannelInfo:
         Robust spread (1.4826 * MAD) of the channel's own time steps.
     min, max : float
         Value range in internal units.
+    problem : str
+        Empty, or one sentence saying why the channel cannot be used and how to fix it
+        (a constant channel: see :func:`tiltlog.io.sanity.channel_problem`).
     """
 
     name: str
@@ -96,6 +102,7 @@ class ChannelInfo:
     jitter_s: float = 0.0
     min: float = float("nan")
     max: float = float("nan")
+    problem: str = ""
 
 
 @dataclass(frozen=True)

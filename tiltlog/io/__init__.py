@@ -26,7 +26,8 @@ def read_channels(
     Parameters
     ----------
     path : str or os.PathLike
-        A CSV or MCAP file (format decided by content, not by name).
+        A CSV or MCAP file (format decided by content, not by name), or a rosbag2
+        directory (``metadata.yaml`` + ``.mcap`` files).
     spec : ChannelSpec, optional
         ``--map`` / ``--unit`` choices.
     time_source : {None, "header", "log", "publish"}
@@ -51,9 +52,15 @@ def read_channels(
     from tiltlog.io.csv import read_csv_channels
     from tiltlog.io.mcap import is_mcap, read_mcap_channels
 
+    from tiltlog.io.rosbag2 import is_bag_dir
+
     p = Path(path)
     if not p.exists():
         raise LogFormatError(f"{path}: no such file")
+    if p.is_dir():
+        if not is_bag_dir(p):
+            raise LogFormatError(f"{path}: a directory, but not a rosbag2 (no metadata.yaml, no .mcap files)")
+        return read_mcap_channels(path, spec, time_source)
     if not p.is_file():
         raise LogFormatError(f"{path}: not a file")
     if p.stat().st_size == 0:

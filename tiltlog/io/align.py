@@ -42,6 +42,7 @@ import numpy as np
 
 from tiltlog.errors import ChannelNotFound, LogTooShort
 from tiltlog.io.clean import monotonic_keep
+from tiltlog.io.sanity import channel_problem
 from tiltlog.log import ChannelInfo, Gap, Log, RawChannel
 
 __all__ = ["align_channels", "gyro_saturation", "new_samples", "MIN_SAMPLES", "MIN_DURATION_S"]
@@ -210,10 +211,12 @@ def _info(ch: RawChannel, t: np.ndarray, v: np.ndarray) -> tuple[ChannelInfo, np
         changed = np.concatenate(([True], v[1:] != v[:-1]))
         held = float(v.size - np.count_nonzero(changed)) / v.size
         period = _update_period(t, changed, step)[0] if held else step
+    lo, hi = float(v.min()), float(v.max())
     info = ChannelInfo(
         name=ch.name, source=ch.source, unit=ch.unit, rate_hz=rate, n_samples=int(v.size),
         held_fraction=held, update_rate_hz=rate if held == 0.0 else 1.0 / period,
-        jitter_s=float(1.4826 * np.median(np.abs(d - step))), min=float(v.min()), max=float(v.max()),
+        jitter_s=float(1.4826 * np.median(np.abs(d - step))), min=lo, max=hi,
+        problem=channel_problem(ch.name, ch.source, int(v.size), lo, hi),
     )
     return info, new, step
 
@@ -290,6 +293,7 @@ def align_channels(
     data = {name: _clean(ch, out_warnings) for name, ch in raw.items() if ch is not None}
     facts = {name: _info(raw[name], t, v) for name, (t, v) in data.items()}
     infos = {name: f[0] for name, f in facts.items()}
+    out_warnings += [info.problem for info in infos.values() if info.problem]
     spanning = [c for c in ("tilt", "gyro", "encoder") if c in data]
     start = max(float(data[c][0][0]) for c in spanning)
     end = min(float(data[c][0][-1]) for c in spanning)

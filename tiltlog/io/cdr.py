@@ -29,10 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-try:  # the parser the generic decoder uses; without it there is no fast path
-    from mcap_ros2._dynamic import TimeDefinition, _for_each_msgdef
-except ImportError:  # pragma: no cover - other mcap_ros2 versions
-    _for_each_msgdef = None
+from tiltlog.io.mcap_private import TimeDefinition
+from tiltlog.io.mcap_private import for_each_msgdef as _for_each_msgdef
 
 __all__ = ["FAST_TYPES", "Layout", "compile_layout", "has_stamp", "read_at", "read_fields"]
 

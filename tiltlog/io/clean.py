@@ -42,7 +42,7 @@ def _isolated_drops(t: np.ndarray, back: np.ndarray) -> list[int] | None:
 
 
 def monotonic_keep(
-    t: np.ndarray, where: Callable[[int], str], what: str
+    t: np.ndarray, where: Callable[[int], str], what: str, per_unit: float = 1.0
 ) -> tuple[np.ndarray | None, list[str]]:
     """Which samples to keep so that ``t`` is strictly increasing.
 
@@ -54,6 +54,9 @@ def monotonic_keep(
         ``where(i)`` describes sample ``i`` for people, e.g. ``"line 57"``.
     what : str
         What the timestamps belong to, e.g. ``"column 'time_s'"`` or ``"topic /imu/data"``.
+    per_unit : float
+        Ticks per unit of the column, for the values an error shows (integer ticks from
+        :mod:`tiltlog.io.timecol`).
 
     Returns
     -------
@@ -83,7 +86,8 @@ def monotonic_keep(
         if drops is None:
             i = int(back[0])
             raise LogFormatError(
-                f"time goes backwards in {what} at {where(i)} ({t[i - 1]!r} then {t[i]!r}; "
+                f"time goes backwards in {what} at {where(i)} ({float(t[i - 1]) / per_unit:.15g} then "
+                f"{float(t[i]) / per_unit:.15g}; "
                 f"{back.size} backward step(s) in all) -- not a few isolated samples, so the log "
                 "cannot be put in order safely"
             )

@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv as _csv
 import math
 import mmap
+from fractions import Fraction
 import os
 import re
 from typing import Callable
@@ -33,10 +34,12 @@ import pandas as pd
 
 from tiltlog.errors import ChannelNotFound, LogFormatError
 from tiltlog.io.clean import monotonic_keep
+from tiltlog.io.csv_sniff import CsvLayout, sniff_layout, unit_token
 from tiltlog.io.spec import ChannelSpec, discover_columns, to_internal
+from tiltlog.io.timecol import relative_seconds, ticks_from_float, ticks_from_text
 from tiltlog.log import RawChannel
 
-__all__ = ["read_csv_channels", "infer_time_unit", "sniff_csv", "US_WRAP"]
+__all__ = ["read_csv_channels", "infer_time_unit", "US_WRAP"]
 
 #: Period of a wrapping 32-bit microsecond counter, in microseconds.
 US_WRAP = 2**32
@@ -47,48 +50,6 @@ _TIME_DIVISOR = {"s": 1, "ms": 1_000, "us": 1_000_000, "ns": 1_000_000_000}
 def _is_data(line: str) -> bool:
     s = line.strip()
     return bool(s) and not s.startswith("#")
-
-
-def sniff_csv(path: str | os.PathLike) -> tuple[str, list[str], int, int, bool]:
-    """Find the delimiter, the column names, the header's line number (1-based), the
-    byte offset where the header line ends, and whether cells start with spaces.
-
-    Raises
-    ------
-    LogFormatError
-        Empty file, binary data, or no header line.
-    """
-    with open(path, "rb") as f:
-        head = f.read(_HEAD_BYTES)
-    if not head.strip():
-        raise LogFormatError(f"{path}: empty file")
-    if b"\x00" in head:
-        raise LogFormatError(f"{path}: binary data, not a CSV / text log (and not an MCAP: no MCAP magic)")
-    try:
-        text = head.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        if exc.start < len(head) - 4:  # not just a multi-byte character cut at the end of the block
-            raise LogFormatError(f"{path}: not a text log (invalid UTF-8 at byte {exc.start})") from None
-        text = head[: exc.start].decode("utf-8")
-    lines = text.splitlines()
-    header_idx = next((i for i, line in enumerate(lines) if _is_data(line)), None)
-    if header_idx is None:
-        raise LogFormatError(f"{path}: no header line (only comments or blank lines)")
-    header = lines[header_idx]
-    nxt = next((line for line in lines[header_idx + 1 :] if _is_data(line)), "")
-    best, best_count = ",", 0
-    for delim in (",", ";", "\t"):
-        c = header.count(delim)
-        if c > best_count and (not nxt or nxt.count(delim) == c):
-            best, best_count = delim, c
-    if best_count == 0:
-        for delim in (",", ";", "\t"):
-            if header.count(delim) > best_count:
-                best, best_count = delim, header.count(delim)
-    names = next(_csv.reader([header], delimiter=best, skipinitialspace=True))
-    header_end = len("".join(lines[: header_idx + 1]).encode()) + header_idx + 1
-    spaced = (best + " ") in header or (best + " ") in nxt
-    return best, [n.strip() for n in names], header_idx + 1, header_end, spaced
 
 
 def infer_time_unit(t: np.ndarray) -> tuple[str, float]:
@@ -117,15 +78,15 @@ def infer_time_unit(t: np.ndarray) -> tuple[str, float]:
 class _Lines:
     """Maps a data-row index to its 1-based line number in the file (built lazily, on error paths)."""
 
-    def __init__(self, path, header_line: int):
-        self.path, self.header_line, self._map = path, header_line, None
+    def __init__(self, path, header_line: int, skip: int | None = None, encoding: str = "utf-8"):
+        self.path, self.header_line, self._map, self.skip, self.encoding = path, header_line, None, skip, encoding
 
     def __call__(self, row: int) -> str:
         if self._map is None:
             nums = []
-            with open(self.path, encoding="utf-8", errors="replace") as f:
+            with open(self.path, encoding=self.encoding, errors="replace") as f:
                 for num, line in enumerate(f, start=1):
-                    if num > self.header_line and _is_data(line):
+                    if num > self.header_line and num != self.skip and _is_data(line):
                         nums.append(num)
             self._map = np.asarray(nums, dtype=np.int64)
         return f"line {int(self._map[row])}" if 0 <= row < self._map.shape[0] else f"data row {row + 1}"
@@ -153,12 +114,17 @@ def _has_nan_tokens(path, start: int) -> bool:
         return _NAN_RE.search(mm, start) is not None
 
 
-def _read_frame(path, delim: str, header_line: int, header_end: int, spaced: bool, **extra) -> pd.DataFrame:
+def _read_frame(path, lay: CsvLayout, **extra) -> pd.DataFrame:
     """Parse with the C engine, adding only the options this file needs (each costs parse time)."""
-    opts = dict(sep=delim, header=0, engine="c", skiprows=header_line - 1)
-    if _scan(path, b"#", header_end):
+    skip = lay.skip_lines
+    opts = dict(sep=lay.delimiter, header=0, engine="c", skiprows=skip if lay.unit_line else len(skip))
+    if lay.encoding != "utf-8":
+        opts["encoding"] = lay.encoding
+    if lay.decimal != ".":
+        opts["decimal"] = lay.decimal
+    if _scan(path, b"#", lay.header_end):
         opts["comment"] = "#"
-    if spaced:
+    if lay.spaced:
         opts["skipinitialspace"] = True
     opts.update(extra)
     try:
@@ -209,16 +175,25 @@ def _numeric(path, frame: pd.DataFrame, col: int, where: Callable[[int], str],
     )
 
 
-def _time_seconds(raw: np.ndarray, unit: str) -> tuple[np.ndarray, int | None]:
-    """Seconds, and the integer-ns origin they count from when one was subtracted (else None)."""
-    div = _TIME_DIVISOR[unit]
-    if raw.dtype.kind in "iu":
-        t0_ns = None
-        if raw.size and int(np.abs(raw).max()) > 2**53:
-            t0_ns = int(raw[0]) * (1_000_000_000 // div)
-            raw = raw - raw[0]  # keep integer precision; the origin goes to RawChannel.t0_ns
-        return (raw.astype(np.float64) / div if div != 1 else raw.astype(np.float64)), t0_ns
-    return (raw / div if div != 1 else raw.astype(np.float64, copy=False)), None
+def _time_ticks(path, lay: CsvLayout, frame: pd.DataFrame, col: int, traw: np.ndarray, n: int,
+                rows: np.ndarray | None) -> tuple[np.ndarray, int, bool, str]:
+    """The time column as exact integer ticks, ticks per column unit, whether exact, and a note.
+
+    See :mod:`tiltlog.io.timecol`. Not exact (the float values, a note): exponent notation.
+    """
+    if traw.dtype.kind in "iu":
+        return traw.astype(np.int64, copy=False), 1, True, ""
+    if traw.size == 0:
+        return traw, 1, True, ""
+    got = ticks_from_float(traw)
+    if got is None:
+        cells = _read_frame(path, lay, usecols=[col], dtype=str, keep_default_na=False).iloc[:n, 0]
+        cells = cells if rows is None else cells.iloc[rows]
+        got = ticks_from_text(cells, lay.decimal)
+    if got is None:
+        return traw, 1, False, ("not plain decimal numbers (exponent notation?); its times are only as exact "
+                                "as float64 at their size")
+    return got[0], got[1], True, ""
 
 
 def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) -> tuple[dict[str, RawChannel], str, list[str]]:
@@ -248,8 +223,10 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
         No time column, or a mapped column missing (the message lists the columns).
     """
     spec = spec or ChannelSpec()
-    delim, names, header_line, header_end, spaced = sniff_csv(path)
-    found = discover_columns(names, spec)
+    lay = sniff_layout(path, spec.decimal)
+    delim, names, header_line, header_end = lay.delimiter, lay.names, lay.header_line, lay.header_end
+    stated = {c: u for c, u in ((c, unit_token(t)) for c, t in lay.units.items()) if u is not None}
+    found = discover_columns(names, spec, stated)
     listing = ", ".join(repr(n) for n in names)
     if "time" not in found:
         raise ChannelNotFound(f"{path}: no time column (t, time, time_s, time_ms, t_us, ...); columns are {listing}; "
@@ -259,9 +236,11 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
         raise ChannelNotFound(f"{path}: no {' or '.join(missing)} column; columns are {listing}; "
                               f"name it with --map {missing[0]}=COLUMN")
     pos = {col: names.index(col) for col, _ in found.values()}
-    frame = _read_frame(path, delim, header_line, header_end, spaced)
+    frame = _read_frame(path, lay)
     warnings: list[str] = []
-    where = _Lines(path, header_line)
+    where = _Lines(path, header_line, lay.unit_line, "utf-8" if lay.encoding == "utf-8-sig" else lay.encoding)
+    if lay.encoding == "cp1252":
+        warnings.append(f"{path}: not UTF-8; read as Windows-1252 text (as Excel saves a plain CSV)")
     if len(frame) == 0:
         raise LogFormatError(f"{path}: header only, no data rows (line {header_line} is the header)")
     if frame.shape[1] != len(names):
@@ -288,7 +267,7 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     has_nan = [c for c, v in arrays.items() if c not in explicit_nan and np.isnan(v).any()]
     if has_nan and _has_nan_tokens(path, header_end):
         # slow path, only for files that spell NaN out: empty cells (no sample) vs "nan" (a failed sample)
-        text = _read_frame(path, delim, header_line, header_end, spaced, usecols=[pos[c] for c in has_nan],
+        text = _read_frame(path, lay, usecols=[pos[c] for c in has_nan],
                            dtype=str, keep_default_na=False, na_values=[""])
         for c in has_nan:
             tok = text[names[pos[c]]].str.strip().str.lower().isin(_NAN_TOKENS).to_numpy()
@@ -311,25 +290,37 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     def row(i: int) -> int:
         return int(i if rows is None else rows[i])
 
+    traw, per_unit, exact, msg = _time_ticks(path, lay, frame, pos[tcol], traw, n, rows)
+    if msg:
+        warnings.append(f"{path}: column {tcol!r}: {msg}")
     inferred = ""
     if not tunit:
-        tunit, step = infer_time_unit(traw)
+        tunit, step = infer_time_unit(traw[:200_001] / per_unit)
         inferred = f", inferred from its median step {step:g}"
         if tunit != "s":
             warnings.append(f"{path}: time column {tcol!r} taken to be in {tunit} (median step {step:g}); "
                             "override with --unit time=UNIT")
     if tunit == "us" and traw.size > 1:
-        wraps = np.diff(traw) < -(US_WRAP // 2)
-        if wraps.any():
-            traw = traw.astype(np.int64) + US_WRAP * np.concatenate(([0], np.cumsum(wraps)))
+        wraps = np.diff(traw) < -(US_WRAP * per_unit // 2)
+        if wraps.any() and exact:
+            traw = traw.astype(np.int64) + US_WRAP * per_unit * np.concatenate(([0], np.cumsum(wraps)))
             warnings.append(f"{path}: 32-bit microsecond counter in {tcol!r} wrapped {int(wraps.sum())} time(s) "
                             f"(first at {where(row(np.flatnonzero(wraps)[0] + 1))}); unwrapped")
-    keep, msgs = monotonic_keep(traw, lambda i: where(row(i)), f"column {tcol!r}")
+    keep, msgs = monotonic_keep(traw, lambda i: where(row(i)), f"column {tcol!r}", per_unit)
     warnings += [f"{path}: {m}" for m in msgs]
     if keep is not None:
         rows = np.flatnonzero(keep) if rows is None else rows[keep]
         traw = traw[keep]
-    t_s, t0_ns = _time_seconds(traw, tunit)
+    if exact:
+        t_s = relative_seconds(traw, per_unit * _TIME_DIVISOR[tunit])
+    else:  # not exact decimals: the first value is still subtracted before anything else
+        t_s = (traw - traw[0]) / _TIME_DIVISOR[tunit] if traw.size else traw
+    # the origin in integer ns, for outputs on the source's clock (RawChannel.t0_ns); t_s counts from it
+    if exact:
+        tps = per_unit * _TIME_DIVISOR[tunit]
+        t0_ns = int(round(Fraction(int(traw[0]) * 1_000_000_000, tps))) if traw.size else 0
+    else:
+        t0_ns = int(round(float(traw[0]) * 1e9 / _TIME_DIVISOR[tunit])) if traw.size else 0
     channels: dict[str, RawChannel] = {}
     for channel, (col, unit) in found.items():
         if channel == "time":

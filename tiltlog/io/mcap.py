@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import re
+from dataclasses import replace
 
 import numpy as np
 from mcap_ros2.decoder import DecoderFactory
@@ -33,19 +34,21 @@ from mcap_ros2.decoder import DecoderFactory
 from tiltlog.errors import ChannelNotFound, LogFormatError, UnitError
 from tiltlog.io import cdr
 from tiltlog.io.clean import monotonic_keep
-from tiltlog.io.mcap_scan import MCAP_MAGIC, _Topic, _scan
+from tiltlog.io.mcap_paths import JOINT_STATE, JointName, _by_name, _fields, _get, parse_source, path_text, slash_path
+from tiltlog.io.mcap_scan import MCAP_MAGIC, _scan_files, _Topic
+from tiltlog.io.rosbag2 import bag_files
 from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
 from tiltlog.log import RawChannel
 
-__all__ = ["MCAP_MAGIC", "TIME_SOURCES", "is_mcap", "read_mcap_channels", "parse_source"]
+__all__ = ["MCAP_MAGIC", "TIME_SOURCES", "JointName", "is_mcap", "read_mcap_channels", "parse_source", "path_text",
+           "slash_path"]
 
 TIME_SOURCES = (None, "header", "log", "publish")
 _DEFAULT_UNIT = {"tilt": "deg", "gyro": "deg/s", "encoder": "deg", "truth": "deg"}
 _KEYWORDS = {"tilt": ("tilt", "pitch", "inclinometer"), "gyro": ("gyro",),
              "encoder": ("encoder", "enc", "joint_states"), "truth": ("truth", "ground_truth")}
 _IMU = ("sensor_msgs/msg/Imu", "sensor_msgs/Imu")
-_JOINT = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
-_TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+_JOINT = JOINT_STATE
 #: Read ROS 2 messages of :data:`tiltlog.io.cdr.FAST_TYPES` with numpy. Same numbers either
 #: way; False forces the generic mcap_ros2 decoder (tests and benchmarks compare the two).
 USE_FAST_CDR = True
@@ -55,39 +58,6 @@ def is_mcap(path: str | os.PathLike) -> bool:
     """True when the file starts with the MCAP magic bytes."""
     with open(path, "rb") as f:
         return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
-
-
-def parse_source(text: str) -> list[str | int]:
-    """Split a field path like ``position[0]`` or ``angular_velocity.y`` into tokens."""
-    tokens: list[str | int] = []
-    pos = 0
-    for m in _TOKEN.finditer(text):
-        if m.start() != pos and text[pos:m.start()] != ".":
-            raise UnitError(f"cannot parse field path {text!r} near {text[pos:]!r}")
-        tokens.append(m.group(1) if m.group(1) is not None else int(m.group(2)))
-        pos = m.end()
-    if pos != len(text) or not tokens:
-        raise UnitError(f"cannot parse field path {text!r}")
-    return tokens
-
-
-def _fields(obj) -> list[str]:
-    if isinstance(obj, dict):
-        return list(obj)
-    return list(getattr(obj, "__slots__", ()))
-
-
-def _get(obj, tokens: list[str | int], where: str):
-    for i, tok in enumerate(tokens):
-        try:
-            obj = obj[tok] if isinstance(tok, int) or isinstance(obj, dict) else getattr(obj, tok)
-        except (KeyError, AttributeError, IndexError, TypeError):
-            done = "".join(f"[{t}]" if isinstance(t, int) else f".{t}" for t in tokens[:i])
-            if isinstance(tok, int):
-                size = len(obj) if hasattr(obj, "__len__") else 0
-                raise ChannelNotFound(f"{where}{done}[{tok}]: index out of range (length {size})") from None
-            raise ChannelNotFound(f"{where}{done}: no field {tok!r}; fields are {', '.join(_fields(obj)) or 'none'}") from None
-    return obj
 
 
 def _has_stamp(msg) -> bool:
@@ -170,11 +140,12 @@ def _unit(topic: _Topic, tokens: list, channel: str, spec: ChannelSpec) -> str:
 
 def _resolve(source: str, topics: dict[str, _Topic], channel: str, factory) -> tuple[str, str]:
     names = sorted(topics, key=len, reverse=True)
-    topic = next((n for n in names if source == n or source.startswith(n + ".") or source.startswith(n + "[")), None)
+    topic = next((n for n in names if source == n or source.startswith((n + ".", n + "[", n + "/"))), None)
     if topic is None:
         listing = ", ".join(f"{n} ({t.schema_name or t.channel.message_encoding})" for n, t in sorted(topics.items()))
         raise ChannelNotFound(f"--map {channel}={source}: no such topic; topics are {listing or 'none'}")
-    rest = source[len(topic):].lstrip(".")
+    rest = source[len(topic):]
+    rest = slash_path(rest, topics[topic].schema_name) if rest.startswith("/") else rest.lstrip(".")
     if not rest:
         t = topics[topic]
         if not t.messages:
@@ -272,7 +243,8 @@ def read_mcap_channels(
     Parameters
     ----------
     path : str or os.PathLike
-        The MCAP file (never modified). May be truncated.
+        The MCAP file (never modified; may be truncated), or a rosbag2 directory
+        (``metadata.yaml`` and its ``.mcap`` files, read in order as one recording).
     spec : ChannelSpec, optional
         ``--map CHANNEL=TOPIC.FIELD`` / ``--unit`` choices; defaults discover topics.
     time_source : {None, "header", "log", "publish"}
@@ -299,9 +271,11 @@ def read_mcap_channels(
         raise UnitError(f"time source {time_source!r}: choose header, log or publish")
     if "time" in spec.maps or "time" in spec.units:
         raise UnitError("--map time / --unit time apply to CSV logs; for MCAP choose --time-source header|log|publish")
-    if not is_mcap(path):
-        raise LogFormatError(f"{path}: not an MCAP file (bad magic)")
-    topics, truncated, count = _scan(path)
+    files = bag_files(path) if os.path.isdir(path) else [path]
+    for f in files:
+        if not is_mcap(f):
+            raise LogFormatError(f"{f}: not an MCAP file (bad magic)")
+    topics, truncated, count = _scan_files(files)
     warnings: list[str] = []
     if truncated and count == 0:
         raise LogFormatError(f"{path}: MCAP magic but no readable message ({truncated})")
@@ -310,8 +284,8 @@ def read_mcap_channels(
                         f"recovered on {sum(1 for t in topics.values() if t.messages)} topic(s)")
     factory = DecoderFactory()
     channels: dict[str, RawChannel] = {}
+    stamps: dict[str, np.ndarray] = {}
     kinds: dict[str, list[str]] = {}
-    found: dict[str, tuple] = {}
     for channel in ("tilt", "gyro", "encoder", "truth"):
         if channel in spec.maps:
             hit = _resolve(spec.maps[channel], topics, channel, factory)
@@ -321,21 +295,33 @@ def read_mcap_channels(
             continue
         name, fld = hit
         topic = topics[name]
-        unit = _unit(topic, parse_source(fld), channel, spec)
-        t_ns, vals, kind = _extract(topic, fld, channel, time_source, factory, truncated is not None, warnings)
+        tokens = parse_source(fld)
+        unit = _unit(topic, tokens, channel, spec)
+        tokens, joints = _by_name(topic, tokens, channel, factory)
+        label = f"{name}.{fld}"
+        index = next((t for t in tokens if isinstance(t, int)), None)
+        if joints is not None and len(joints) > 1 and index is not None:
+            label += f" (joint {joints[index]!r})"
+            if channel not in spec.maps:
+                warnings.append(f"{channel}: {name} holds the joints {', '.join(repr(j) for j in joints)}; took "
+                                f"{fld} ({joints[index]!r}); choose another with --map "
+                                f"{channel}={name}.{fld.split('[')[0]}[{joints[-1]}]")
+        t_ns, vals, kind = _extract(topic, path_text(tokens), channel, time_source, factory, truncated is not None,
+                                    warnings)
         kinds.setdefault(kind, []).append(channel)
-        found[channel] = (t_ns, to_internal(vals, unit), f"{name}.{fld}", unit)
-    # one integer origin for every channel, subtracted in integers: seconds since it stay precise
-    # (epoch nanoseconds as float64 seconds keep only ~0.2 us) and the source clock is kept exactly
-    t0_ns = min((int(f[0][0]) for f in found.values() if f[0].size), default=0)
-    for channel, (t_ns, vals, src, unit) in found.items():
-        channels[channel] = RawChannel(channel, (t_ns - t0_ns) / 1e9, vals, src, unit, t0_ns=t0_ns)
+        stamps[channel] = t_ns
+        channels[channel] = RawChannel(channel, t_ns, to_internal(vals, unit), label, unit)
     missing = [c for c in ("tilt", "gyro") if c not in channels]
     if missing:
         listing = ", ".join(f"{n} ({t.schema_name or t.channel.message_encoding}, {len(t.messages)} msgs)"
                             for n, t in sorted(topics.items()))
         raise ChannelNotFound(f"{path}: no {' or '.join(missing)} channel found; topics are {listing or 'none'}; "
                               f"choose with --map {missing[0]}=TOPIC.FIELD")
+    # integer nanoseconds until the common start is subtracted: epoch times as float seconds would
+    # keep only 0.24 us, and every result would depend on when the bag was recorded
+    t0 = min((int(t[0]) for t in stamps.values() if t.size), default=0)
+    # (the origin is kept as RawChannel.t0_ns, so outputs can be written on the source's clock)
+    channels = {c: replace(ch, t_s=(stamps[c] - t0).astype(np.float64) / 1e9, t0_ns=t0) for c, ch in channels.items()}
     if len(kinds) == 1:
         tsrc = next(iter(kinds))
     else:

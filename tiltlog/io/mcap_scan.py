@@ -2,7 +2,8 @@
 
 The file is never read via its index, so a file truncated by a crash is read up to the first
 broken record. Chunks are split here (one loop over record headers) and message fields read with
-numpy; message-index records are skipped (read and checked as mcap's ``MessageIndex.read`` would);
+numpy; message-index records are skipped (read and checked as mcap's ``MessageIndex.read`` would, by
+:class:`tiltlog.io.mcap_private.SkippingStreamReader`, the one place private APIs are used);
 a malformed chunk goes through mcap's own ``breakup_chunk``, so what is recovered and the reason
 given stay mcap's.
 """
@@ -16,14 +17,14 @@ from io import BytesIO
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 from tiltlog.errors import LogFormatError
 from tiltlog.io import cdr
+from tiltlog.io.mcap_private import stream_reader
 
 __all__ = ["MCAP_MAGIC"]  # _Topic, _Messages and _scan are for tiltlog.io.mcap only
 
@@ -88,7 +89,6 @@ class _Topic:
 _REC = struct.Struct("<BQ")
 _MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
 _OP_MESSAGE, _OP_SCHEMA, _OP_CHANNEL = int(Opcode.MESSAGE), int(Opcode.SCHEMA), int(Opcode.CHANNEL)
-_OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
 
 
 def _decompress(chunk: Chunk) -> bytes:
@@ -200,29 +200,6 @@ class _Collector:
         return {t.channel.topic: t for t in self.by_id.values()}, count
 
 
-class _StreamReader(StreamReader):
-    """mcap's stream reader, but message index records are skipped rather than parsed.
-
-    The index (16 bytes per message) is not used here, and parsing it entry by entry
-    cost more than the rest of the scan. The bytes read -- and the error raised when
-    the file ends inside an index record -- are those of ``MessageIndex.read``.
-    """
-
-    def _read_record(self, opcode: int, length: int):
-        if opcode != _OP_MESSAGE_INDEX:
-            return super()._read_record(opcode, length)
-        stream = self._stream
-        stream.read2()
-        entries = stream.read4()
-        want = -(-entries // 16) * 16  # MessageIndex.read reads (u64, u64) pairs until it has passed the entries
-        got = stream.read(want) if want else b""
-        if len(got) < want:  # the file ends: fail as the 8-byte read that came up short would
-            if len(got) % 8 == 0:
-                raise EndOfFile()
-            struct.unpack("<Q", got[len(got) - len(got) % 8:])
-        return None
-
-
 def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
     """Read every record as a stream. Returns topics, the reason the file is truncated (or None), #messages.
 
@@ -234,7 +211,7 @@ def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
     col = _Collector()
     reason = "the file ends before its footer"
     with open(path, "rb") as f:
-        reader = _StreamReader(f, emit_chunks=True, record_size_limit=1 << 30)
+        reader = stream_reader(f, emit_chunks=True, record_size_limit=1 << 30)
         try:
             for rec in reader.records:
                 if isinstance(rec, Chunk):
@@ -254,3 +231,38 @@ def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
             reason = f"a broken record near byte {f.tell()} ({reason})"
     topics, count = col.finish()
     return topics, reason, count
+
+
+def _scan_files(paths) -> tuple[dict[str, _Topic], str | None, int]:
+    """:func:`_scan` over several files read as one recording (a split rosbag2), in the order given.
+
+    Topics are matched by name (their schema must agree); each file's buffer is joined once and the
+    message offsets shifted, so the result looks like one scan. A truncated file is named in the reason.
+    """
+    paths = list(paths)
+    if len(paths) == 1:
+        return _scan(paths[0])
+    scans = [(p, *_scan(p)) for p in paths]
+    reasons = [f"{getattr(p, 'name', p)}: {r}" for p, _, r, _ in scans if r]
+    bufs, offsets, size = [], [], 0
+    for _, topics, _, _ in scans:
+        buf = next((t.messages.buf for t in topics.values() if t.messages is not None), b"")
+        bufs.append(buf)
+        offsets.append(size)
+        size += len(buf)
+    joined = b"".join(bufs)
+    u8 = np.frombuffer(joined, dtype=np.uint8)
+    parts: dict[str, list] = {}
+    first: dict[str, _Topic] = {}
+    for (p, topics, _, _), off in zip(scans, offsets):
+        for name, t in topics.items():
+            if name in first and t.schema_name != first[name].schema_name:
+                raise LogFormatError(f"{p}: topic {name} is {t.schema_name or 'schemaless'} here but "
+                                     f"{first[name].schema_name or 'schemaless'} in an earlier file of the bag")
+            first.setdefault(name, t)
+            m = t.messages
+            parts.setdefault(name, []).append((m.start + off, m.size, m.log_time, m.publish_time))
+    for name, t in first.items():
+        cols = list(zip(*parts[name]))
+        t.messages = _Messages(joined, u8, *(np.concatenate(c) for c in cols))
+    return first, "; ".join(reasons) or None, sum(c for _, _, _, c in scans)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -50,7 +50,7 @@ _UNITS = {
     "ns": ("time", 1e-9),
 }
 _ALIASES = {"µs": "us", "dps": "deg/s", "degps": "deg/s", "deg_s": "deg/s", "rad_s": "rad/s",
-            "rads": "rad/s", "radps": "rad/s", "sec": "s"}
+            "rads": "rad/s", "radps": "rad/s", "sec": "s", "°": "deg", "°/s": "deg/s"}
 _KIND = {"time": "time", "tilt": "angle", "gyro": "rate", "encoder": "angle", "truth": "angle"}
 _DEFAULT_UNIT = {"tilt": "deg", "gyro": "deg/s", "encoder": "deg", "truth": "deg"}
 
@@ -67,6 +67,7 @@ _SUFFIXES = {
     "deg": "deg", "rad": "rad",
     "dps": "deg/s", "degs": "deg/s", "deg_s": "deg/s", "degps": "deg/s", "deg/s": "deg/s",
     "rads": "rad/s", "rad_s": "rad/s", "radps": "rad/s", "rad/s": "rad/s",
+    "°": "deg", "°/s": "deg/s",
 }
 
 
@@ -80,10 +81,13 @@ class ChannelSpec:
         CHANNEL -> SOURCE (a CSV column name, or an MCAP ``TOPIC.FIELD.PATH``).
     units : dict of str to str
         CHANNEL -> unit as written by the user, e.g. ``"rad/s"`` or ``"-deg"``.
+    decimal : {None, ".", ","}
+        CSV decimal mark (``--decimal``); None detects it.
     """
 
     maps: dict[str, str] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
+    decimal: str | None = None
 
 
 def _split_item(item: str, option: str) -> tuple[str, str]:
@@ -198,7 +202,8 @@ def match_channel(name: str) -> tuple[str, str | None] | None:
     return None
 
 
-def discover_columns(names: Sequence[str], spec: ChannelSpec) -> dict[str, tuple[str, str]]:
+def discover_columns(names: Sequence[str], spec: ChannelSpec,
+                     stated: Mapping[str, str] | None = None) -> dict[str, tuple[str, str]]:
     """Find each channel's column and unit from the column names and the spec.
 
     Parameters
@@ -207,6 +212,9 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec) -> dict[str, tuple
         Column names as in the file.
     spec : ChannelSpec
         Explicit ``--map`` / ``--unit`` choices; they win over discovery.
+    stated : mapping of str to str, optional
+        Column name -> unit stated by the file's unit row (canonical, see :func:`parse_unit`).
+        ``--unit`` wins over it; a name suffix that says otherwise is an error.
 
     Returns
     -------
@@ -251,6 +259,15 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec) -> dict[str, tuple
             col, unit = cands[0]
         if channel in spec.units:
             unit = parse_unit(spec.units[channel], channel)[0]
+        elif stated and col in stated:
+            row = stated[col]
+            if _UNITS[row.lstrip("-")][0] != _KIND[channel]:
+                raise UnitError(f"the unit row says {row!r} for column {col!r}, which is the {channel} channel; "
+                                f"say its unit with --unit {channel}=UNIT")
+            if unit is not None and unit != row:
+                raise UnitError(f"column {col!r}: its name says {unit!r} but the unit row says {row!r}; "
+                                f"say which with --unit {channel}=UNIT")
+            unit = row
         found[channel] = (col, unit or _DEFAULT_UNIT.get(channel, ""))
     used = [c for c, _ in found.values()]
     dup = {c for c in used if used.count(c) > 1}
@@ -259,7 +276,8 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec) -> dict[str, tuple
     return found
 
 
-def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = ()) -> ChannelSpec:
+def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = (),
+               decimal: str | None = None) -> ChannelSpec:
     """Parse repeatable ``--map CHANNEL=SOURCE`` and ``--unit CHANNEL=UNIT`` options.
 
     Parameters
@@ -268,6 +286,8 @@ def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = ()) ->
         E.g. ``["gyro=/imu/data.angular_velocity.y", "time=stamp_us"]``.
     unit_items : sequence of str
         E.g. ``["gyro=-rad/s", "time=ms"]``.
+    decimal : {None, ".", ","}
+        ``--decimal``: the CSV decimal mark (None: detected).
 
     Returns
     -------
@@ -289,4 +309,6 @@ def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = ()) ->
             if option == "--unit":
                 value = parse_unit(value, channel)[0]
             target[channel] = value
-    return ChannelSpec(maps=maps, units=units)
+    if decimal is not None and decimal not in (".", ","):
+        raise UnitError(f"--decimal {decimal!r}: the decimal mark is '.' or ','")
+    return ChannelSpec(maps=maps, units=units, decimal=decimal)

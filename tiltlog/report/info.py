@@ -8,7 +8,7 @@ import numpy as np
 
 from tiltlog.log import Log
 
-__all__ = ["log_summary", "format_summary"]
+__all__ = ["log_summary", "format_summary", "listing_dicts", "format_listing"]
 
 
 def _finite(x: float) -> float | None:
@@ -28,7 +28,7 @@ def log_summary(log: Log) -> dict:
     dict
         ``source``, ``sample_rate_hz`` (base rate), ``duration_s``, ``n_samples``, ``time_source``,
         ``channels`` (per channel: source, unit in the file, own rate, samples, held fraction, update rate,
-        jitter, range in internal units), ``gaps``, ``gyro_saturation_fraction``, ``gyro_saturation_dps``,
+        jitter, range in internal units, and ``problem`` when the channel carries no signal), ``gaps``, ``gyro_saturation_fraction``, ``gyro_saturation_dps``,
         ``tilt_update_fraction`` and ``warnings``.
     """
     channels = {}
@@ -45,6 +45,8 @@ def log_summary(log: Log) -> dict:
             "min": _finite(info.min),
             "max": _finite(info.max),
         }
+        if getattr(info, "problem", ""):
+            channels[name]["problem"] = info.problem  # only when there is one (the key says: look here)
     return {
         "source": log.source,
         "sample_rate_hz": float(log.sample_rate_hz),
@@ -81,6 +83,8 @@ def format_summary(summary: dict) -> str:
     for name, c in s["channels"].items():
         jitter_ms = None if c["jitter_s"] is None else 1e3 * c["jitter_s"]
         held = "-" if c["held_fraction"] is None else f"{100 * c['held_fraction']:.0f}%"
+        if c.get("problem"):
+            held = "CONST"
         lines.append(
             f"{name:<8} {c['source'][:34]:<34} {c['unit'] or '-':<7} {_fmt(c['rate_hz']):>9} "
             f"{c['n_samples']:>9} {held:>6} {_fmt(c['update_rate_hz']):>8} {_fmt(jitter_ms, '.3f'):>9} "
@@ -104,7 +108,47 @@ def format_summary(summary: dict) -> str:
             lines.append(f"  ... and {len(s['gaps']) - 10} more")
     else:
         lines.append("gaps             none")
-    if s["warnings"]:
+    problems = [c["problem"] for c in s["channels"].values() if c.get("problem")]
+    if problems:
+        lines[3:3] = ["", "PROBLEM:"] + [f"  ! {p}" for p in problems]
+    rest = [w for w in s["warnings"] if w not in problems]
+    if rest:
         lines.append("warnings:")
-        lines.extend(f"  - {w}" for w in s["warnings"])
+        lines.extend(f"  - {w}" for w in rest)
+    return "\n".join(lines)
+
+
+def listing_dicts(listing) -> list[dict]:
+    """:func:`tiltlog.io.inventory.list_log` output as JSON-ready dicts (``info --all --json``)."""
+    return [
+        {"topic": t.topic, "schema": t.schema, "n_messages": int(t.n_messages), "rate_hz": _finite(t.rate_hz),
+         "n_sampled": int(t.n_sampled),
+         "fields": [{"path": f.path, "min": _finite(f.min), "max": _finite(f.max), "n_values": int(f.n_values)}
+                    for f in t.fields]}
+        for t in listing
+    ]
+
+
+def format_listing(listing) -> str:
+    """Every topic and numeric field (or CSV column), like ``mcap info``, with value ranges.
+
+    MCAP fields are printed as ``--map`` sources; a constant field is marked (the wrong axis?).
+    """
+    lines = ["", "every topic and numeric field (--all):" if any(t.fields and t.topic.startswith("/")
+                                                                     for t in listing) else "every column (--all):"]
+    lines.append(f"  {'source':<52} {'messages':>9} {'rate Hz':>9} {'min':>11} {'max':>11}")
+    for t in listing:
+        if t.topic.startswith("column "):
+            f = t.fields[0]
+            flag = "  constant" if t.n_messages and f.min == f.max else ""
+            lines.append(f"  {t.topic[:52]:<52} {t.n_messages:>9} {_fmt(_finite(t.rate_hz)):>9} "
+                         f"{_fmt(_finite(f.min), '.4g'):>11} {_fmt(_finite(f.max), '.4g'):>11}{flag}")
+            continue
+        sampled = f", ranges over {t.n_sampled} sampled messages" if t.n_sampled < t.n_messages else ""
+        lines.append(f"  {t.topic} ({t.schema}{sampled})")
+        lines.append(f"  {'':<52} {t.n_messages:>9} {_fmt(_finite(t.rate_hz)):>9}")
+        for f in t.fields:
+            flag = "  constant" if f.min == f.max else ""
+            lines.append(f"    {f.path[:50]:<50} {'':>9} {'':>9} {_fmt(_finite(f.min), '.4g'):>11} "
+                         f"{_fmt(_finite(f.max), '.4g'):>11}{flag}")
     return "\n".join(lines)

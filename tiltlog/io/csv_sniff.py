@@ -1,0 +1,179 @@
+"""How a CSV file is laid out, read from its first 64 KiB: encoding, delimiter, decimal mark, header, unit row.
+
+What real files bring, and what is done with it:
+
+* a UTF-8 byte-order mark (Excel's "CSV UTF-8") is skipped; a file that is not UTF-8 but
+  decodes as Windows-1252 (Excel's plain "CSV" with a ``°`` in a header) is read as such;
+  UTF-16 (Excel's "Unicode text") is refused with the fix;
+* line ends ``\\n``, ``\\r\\n`` or ``\\r``; an Excel ``sep=;`` first line names the delimiter;
+* the delimiter (``,``, ``;`` or tab) is sniffed from the header and the first data line;
+* decimal commas (``0,25``) are detected when the delimiter is ``;`` or tab, or forced with
+  ``decimal=","`` (``--decimal ,``);
+* a **unit row** right under the header (``s,deg,deg/s,deg``, ``[s];[°];[°/s]``: no cell a
+  number, at least one a unit) is skipped and its units used (:attr:`CsvLayout.units`).
+"""
+
+from __future__ import annotations
+
+import csv as _csv
+import os
+import re
+from dataclasses import dataclass, field
+
+from tiltlog.errors import LogFormatError, UnitError
+
+__all__ = ["CsvLayout", "sniff_layout", "unit_token"]
+
+_HEAD_BYTES = 1 << 16
+_BOM = b"\xef\xbb\xbf"
+_LINE_END = re.compile(r"\r\n|\r|\n")
+_NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
+_COMMA_DECIMAL = re.compile(r"^[+-]?\d*,\d+$")
+_DOT_DECIMAL = re.compile(r"^[+-]?\d*\.\d+([eE][+-]?\d+)?$")
+_UNIT_ALIASES = {"°": "deg", "°/s": "deg/s", "deg/sec": "deg/s", "rad/sec": "rad/s", "degrees": "deg",
+                 "radians": "rad", "sec": "s", "seconds": "s", "µs": "us", "μs": "us"}
+
+
+@dataclass(frozen=True)
+class CsvLayout:
+    """The layout of a CSV log.
+
+    Attributes
+    ----------
+    delimiter, decimal, encoding : str
+        What ``pandas.read_csv`` needs (``encoding`` is ``"utf-8-sig"``, ``"utf-8"`` or ``"cp1252"``).
+    names : list of str
+        Column names (stripped, no byte-order mark).
+    header_line : int
+        1-based line number of the header.
+    header_end : int
+        Byte offset just past the header line (or the unit row when there is one).
+    spaced : bool
+        Cells start with spaces after the delimiter.
+    unit_line : int or None
+        1-based line number of the unit row.
+    units : dict of str to str
+        Column name -> the unit token its unit-row cell states (raw, as written).
+    """
+
+    delimiter: str
+    names: list[str]
+    header_line: int
+    header_end: int
+    spaced: bool
+    decimal: str = "."
+    encoding: str = "utf-8"
+    unit_line: int | None = None
+    units: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def skip_lines(self) -> list[int]:
+        """0-based physical lines pandas must skip (everything above the header, and the unit row)."""
+        return list(range(self.header_line - 1)) + ([self.unit_line - 1] if self.unit_line else [])
+
+
+def _is_data(line: str) -> bool:
+    s = line.strip()
+    return bool(s) and not s.startswith("#")
+
+
+def unit_token(text: str) -> str | None:
+    """The unit a unit-row cell names (``"[deg/s]"`` -> ``"deg/s"``), or None when it names none."""
+    from tiltlog.io.spec import parse_unit
+
+    tok = text.strip().strip("[]()").strip()
+    tok = _UNIT_ALIASES.get(tok.lower(), tok)
+    if not tok:
+        return None
+    try:
+        return parse_unit(tok)[0]
+    except UnitError:
+        return None
+
+
+def _decode(path, head: bytes) -> tuple[str, str]:
+    if head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise LogFormatError(f"{path}: UTF-16 text (as Excel's 'Unicode Text' saves it); save it as "
+                             "'CSV UTF-8' or convert it, e.g. iconv -f UTF-16 -t UTF-8")
+    if b"\x00" in head:
+        raise LogFormatError(f"{path}: binary data, not a CSV / text log (and not an MCAP: no MCAP magic)")
+    if head.startswith(_BOM):
+        head, enc = head[len(_BOM):], "utf-8-sig"
+    else:
+        enc = "utf-8"
+    try:
+        return head.decode("utf-8"), enc
+    except UnicodeDecodeError as exc:
+        if exc.start >= len(head) - 4:  # a multi-byte character cut at the end of the block
+            return head[: exc.start].decode("utf-8"), enc
+        try:
+            return head.decode("cp1252"), "cp1252"
+        except UnicodeDecodeError:
+            raise LogFormatError(f"{path}: not a text log (invalid UTF-8 at byte {exc.start})") from None
+
+
+def sniff_layout(path: str | os.PathLike, decimal: str | None = None) -> CsvLayout:
+    """Read the layout of a CSV file from its first 64 KiB.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    decimal : {None, ".", ","}
+        The decimal mark; None detects it.
+
+    Raises
+    ------
+    LogFormatError
+        Empty file, binary data, UTF-16, no header line, a decimal comma with comma delimiters.
+    """
+    with open(path, "rb") as f:
+        head = f.read(_HEAD_BYTES)
+    if not head.strip():
+        raise LogFormatError(f"{path}: empty file")
+    text, enc = _decode(path, head)
+    ends = [m.end() for m in _LINE_END.finditer(text)]
+    starts = [0] + ends
+    lines = [text[a:b].rstrip("\r\n") for a, b in zip(starts, ends + [len(text)])]
+    forced = None
+    data_idx = [i for i, line in enumerate(lines) if _is_data(line)]
+    if data_idx and re.fullmatch(r"sep=(.)", lines[data_idx[0]].strip()):
+        forced = lines[data_idx[0]].strip()[4]
+        data_idx = data_idx[1:]
+    if not data_idx:
+        raise LogFormatError(f"{path}: no header line (only comments or blank lines)")
+    hi = data_idx[0]
+    header = lines[hi]
+    nxt = lines[data_idx[1]] if len(data_idx) > 1 else ""
+    best, best_count = forced or ",", 0 if forced is None else 1
+    if forced is None:
+        for delim in (",", ";", "\t"):
+            c = header.count(delim)
+            if c > best_count and (not nxt or nxt.count(delim) == c):
+                best, best_count = delim, c
+        if best_count == 0:
+            for delim in (",", ";", "\t"):
+                if header.count(delim) > best_count:
+                    best, best_count = delim, header.count(delim)
+    names = [n.strip() for n in next(_csv.reader([header], delimiter=best, skipinitialspace=True))]
+    spaced = (best + " ") in header or (best + " ") in nxt
+    unit_line, units, last = None, {}, hi
+    if nxt:
+        cells = [c.strip() for c in next(_csv.reader([nxt], delimiter=best, skipinitialspace=True))]
+        if cells and not any(_NUMBER.match(c) for c in cells) and any(unit_token(c) for c in cells):
+            unit_line, last = data_idx[1] + 1, data_idx[1]
+            units = {n: c for n, c in zip(names, cells) if c}
+    if decimal is None:
+        decimal = "."
+        if best != ",":
+            sample = [c.strip() for i in data_idx[1 : 1 + 50] if i != last or unit_line is None
+                      for c in lines[i].split(best)]
+            if any(_COMMA_DECIMAL.match(c) for c in sample) and not any(_DOT_DECIMAL.match(c) for c in sample):
+                decimal = ","
+    elif decimal not in (".", ","):
+        raise UnitError(f"--decimal {decimal!r}: the decimal mark is '.' or ','")
+    if decimal == "," and best == ",":
+        raise LogFormatError(f"{path}: decimal commas need another delimiter, but the columns are separated by ','")
+    header_end = len(text[: ends[last] if last < len(ends) else len(text)].encode(
+        "cp1252" if enc == "cp1252" else "utf-8")) + (len(_BOM) if enc == "utf-8-sig" else 0)
+    return CsvLayout(delimiter=best, names=names, header_line=hi + 1, header_end=header_end, spaced=spaced,
+                     decimal=decimal, encoding=enc, unit_line=unit_line, units=units)

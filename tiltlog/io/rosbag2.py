@@ -1,0 +1,75 @@
+"""rosbag2 directories: ``metadata.yaml`` plus one or more ``.mcap`` files, read in order.
+
+``ros2 bag record -s mcap`` writes a directory, not a file; with ``--max-bag-size`` /
+``--max-bag-duration`` it splits the recording into ``NAME_0.mcap``, ``NAME_1.mcap``, ...
+The order is the one ``metadata.yaml`` lists under ``relative_file_paths``; without a
+metadata file (or with one that lists nothing), the ``.mcap`` files in natural name order.
+Only the keys needed are read from the YAML (its ``relative_file_paths`` list and
+``storage_identifier``), so no YAML library is needed.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from tiltlog.errors import LogFormatError
+
+__all__ = ["bag_files", "is_bag_dir"]
+
+
+def is_bag_dir(path: str | os.PathLike) -> bool:
+    """True for a directory holding a ``metadata.yaml`` or ``.mcap`` files."""
+    p = Path(path)
+    return p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.mcap")))
+
+
+def _natural(name: str) -> list:
+    return [int(x) if x.isdigit() else x for x in re.split(r"(\d+)", name)]
+
+
+def _listed(text: str) -> tuple[list[str], str | None]:
+    """``relative_file_paths`` items and ``storage_identifier`` of a rosbag2 metadata.yaml."""
+    storage = re.search(r"^\s*storage_identifier:\s*['\"]?([\w.-]+)", text, re.M)
+    files: list[str] = []
+    m = re.search(r"^(\s*)relative_file_paths:\s*(\[.*\])?\s*$", text, re.M)
+    if m is not None:
+        if m.group(2):  # flow style: [a.mcap, b.mcap]
+            files = [f.strip().strip("'\"") for f in m.group(2)[1:-1].split(",") if f.strip()]
+        else:
+            for line in text[m.end():].splitlines()[1:] if text[m.end():].startswith("\n") else []:
+                item = re.match(r"^\s*-\s*(.+?)\s*$", line)
+                if item is None:
+                    if line.strip():
+                        break
+                    continue
+                files.append(item.group(1).strip("'\""))
+    return files, storage.group(1) if storage else None
+
+
+def bag_files(path: str | os.PathLike) -> list[Path]:
+    """The ``.mcap`` files of a rosbag2 directory, in recording order.
+
+    Raises
+    ------
+    LogFormatError
+        The bag is stored as sqlite3 (``.db3``), a listed file is missing, or there are no ``.mcap`` files.
+    """
+    p = Path(path)
+    meta = p / "metadata.yaml"
+    listed, storage = _listed(meta.read_text(encoding="utf-8", errors="replace")) if meta.is_file() else ([], None)
+    if storage is not None and storage != "mcap":
+        raise LogFormatError(f"{path}: a rosbag2 with {storage} storage; tiltlog reads MCAP bags "
+                             "(convert it with `ros2 bag convert`, storage mcap)")
+    if listed:
+        files = [p / f for f in listed]
+        missing = [str(f.name) for f in files if not f.is_file()]
+        if missing:
+            raise LogFormatError(f"{path}: metadata.yaml lists {', '.join(missing)}, which is not in the directory")
+        return files
+    files = sorted(p.glob("*.mcap"), key=lambda f: _natural(f.name))
+    if not files:
+        raise LogFormatError(f"{path}: a directory without .mcap files (a rosbag2 directory holds "
+                             "metadata.yaml and NAME_0.mcap, ...)")
+    return files

@@ -200,11 +200,12 @@ def test_tune_writes_params_that_fuse_and_report_use(tmp_path):
     d = json.loads(res.stdout)
     assert d["recommended"] in ("paper", "model")
     for m in ("paper", "model"):
-        assert d["methods"][m]["rms_tuned_deg"] <= d["methods"][m]["rms_start_deg"] + 1e-12
+        assert d["methods"][m]["held_out_tuned_deg"] is not None and d["methods"][m]["held_out_start_deg"] is not None
         assert len(d["methods"][m]["held_out_rms_deg"]) == 1
     tables = read_params(params)
     assert tables["recommended"] == d["recommended"]
-    assert tables["paper"]["A1_deg2"] == pytest.approx(d["methods"]["paper"]["tuned"]["A1_deg2"])
+    chosen = d["methods"]["paper"]["chosen"]           # "tuned", or "start" when the search did not hold out
+    assert tables["paper"]["A1_deg2"] == pytest.approx(d["methods"]["paper"][chosen]["A1_deg2"])
     f = json.loads(run("fuse", tmp_path / "b.csv", "--params", params, "--json").stdout)
     assert f["method"] == d["recommended"]
     assert f["rms_deg"] == pytest.approx(d["methods"][d["recommended"]]["held_out_rms_deg"][0], rel=1e-9)

@@ -12,7 +12,7 @@ from tiltlog.paramset import Identified
 from tiltlog.simulate import RigConfig, simulate
 from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.noise import allan_deviation, gyro_noise, predicted_tilt, _fit_terms
-from tiltlog.tune import starting_params, tune_method
+from tiltlog.tune import REGULARISATION, SEARCH_SPACE, starting_params, tune_method
 
 
 @pytest.mark.parametrize("fs, N, K", [(100.0, 0.03, 0.003), (500.0, 0.1, 0.01)])
@@ -66,11 +66,13 @@ def test_search_never_worse_than_its_start_and_stays_in_bounds():
     ident = Identified(SensorModel("moving_average", delay_s=0.2, window_s=0.6), {"sample_rate_hz": 100.0})
     start = starting_params(log, ident)
     for m in ("paper", "model"):
-        t = tune_method(m, log, ident, start.params)
-        assert t.rms_tuned_deg <= t.rms_start_deg
-        for name in ("A1_deg2", "q_angle_deg2"):
-            ratio = getattr(t.tuned, name) / getattr(start.params, name)
-            assert 10**-3.01 <= ratio <= 10**3.01
+        t = tune_method(m, log, ident, start.table)
+        # the penalised cost never rises; the RMS itself may by the penalty's share at most
+        assert t.rms_tuned_deg <= t.rms_start_deg * (1 + REGULARISATION * 4 * len(SEARCH_SPACE[m]))
+        assert t.held_out_chosen_deg <= t.held_out_start_deg + 1e-12   # the never-worse rule
+        for name in ("A1_deg2", "q_angle_deg2_per_s"):
+            ratio = t.tuned[name] / start.table[name]
+            assert 10**-2.01 <= ratio <= 10**2.01
 
 
 def test_tune_refuses_a_log_without_encoder():
@@ -79,7 +81,7 @@ def test_tune_refuses_a_log_without_encoder():
 
     ident = Identified(SensorModel("none", delay_s=0.2), {})
     with pytest.raises(ParamsError, match="encoder"):
-        tune_method("paper", replace(log, encoder_deg=None), ident, starting_params(log, ident).params)
+        tune_method("paper", replace(log, encoder_deg=None), ident, starting_params(log, ident).table)
 
 
 def test_model_is_tuned_with_the_gyro_lag_it_runs_with():
@@ -91,12 +93,12 @@ def test_model_is_tuned_with_the_gyro_lag_it_runs_with():
     from tiltlog.tune import tune
 
     res = tune(log, ident, methods=("paper", "model", "tilt"))
-    assert res.methods["model"].start.gyro_lag_s == pytest.approx(0.0099)
-    assert res.methods["model"].tuned.gyro_lag_s == pytest.approx(0.0099)
-    assert res.methods["paper"].tuned.gyro_lag_s == 0.0
-    assert res.untuned["tilt"].gyro_lag_s == 0.0
+    assert res.methods["model"].start["gyro_lag_s"] == pytest.approx(0.0099)
+    assert res.methods["model"].tuned["gyro_lag_s"] == pytest.approx(0.0099)
+    assert res.methods["paper"].tuned["gyro_lag_s"] == 0.0
+    assert res.untuned["tilt"]["gyro_lag_s"] == 0.0
     assert res.paramset().methods["model"]["gyro_lag_s"] == pytest.approx(0.0099)
     # and the lag is worth having: the same search without it ends clearly worse
     start = starting_params(log, ident)
-    without = tune_method("model", log, ident, start.params)
+    without = tune_method("model", log, ident, {**start.table, "gyro_lag_s": 0.0})
     assert res.methods["model"].rms_tuned_deg < 0.8 * without.rms_tuned_deg

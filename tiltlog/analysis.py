@@ -383,7 +383,7 @@ def fuse_log(
         raise ParamsError(str(exc)) from None
     overrides = dict(overrides or {})
     explicit_delay = overrides.get("delay_samples") is not None
-    in_table = paramset is not None and "delay_samples" in paramset.methods.get(method, {})
+    in_table = paramset is not None and "delay_s" in paramset.methods.get(method, {})
     needs_ident = method == "model" or (method in ("cf", "mkf", "paper", "horizon") and not explicit_delay and not in_table)
     identified = paramset.identified if paramset is not None else None
     ident = None

@@ -252,7 +252,7 @@ class TuneReport:
             row = {"method": m, "rms_start_deg": t.rms_start_deg, "rms_tuned_deg": t.rms_tuned_deg,
                    "held_out_rms_deg": t.held_out_mean_deg, "evaluations": t.evaluations,
                    "recommended": m == self.result.recommended}
-            row.update(t.tuned.to_dict())
+            row.update(dict(t.chosen))
             rows.append(row)
         return pd.DataFrame(rows)
 
@@ -264,32 +264,30 @@ class TuneReport:
 
 def tune(logs: Log | Sequence[Log], params=None, *, methods: Sequence[str] | None = None,
          validate: Sequence[Log] = (), skip_s: float | None = None, progress=None) -> TuneReport:
-    """Tune each method's parameters against the encoder of the first log; held-out errors on ``validate``.
+    """Tune each method's parameters against the encoders of ``logs`` (one or several of one rig).
 
-    ``logs`` is a Log (or a sequence whose first log is tuned on and the rest held out, with
-    ``validate``); ``params`` may supply ``[identified]`` (else the tuning log is identified).
+    Several logs are tuned together (their mean error, judged leave-one-log-out); ``validate``
+    logs are held out. ``params`` may supply ``[identified]`` (else the logs are identified together).
     """
     from tiltlog.errors import TiltlogError
     from tiltlog.metrics import DEFAULT_SKIP_S
-    from tiltlog.paramset import Identified
-    from tiltlog.sysid.identify import identify as run_identify
-    from tiltlog.tune import SEARCH_SPACE, tune as run_tune
+    from tiltlog.tune import SEARCH_SPACE, identify_for_tuning, tune as run_tune
 
     logs = [logs] if isinstance(logs, Log) else list(logs)
     if not logs or not all(isinstance(x, Log) for x in logs):
         raise ParamsError("tune takes a Log or a non-empty sequence of Logs")
-    log, held = logs[0], [*logs[1:], *validate]
-    if log.encoder_deg is None:
-        raise TiltlogError(f"{log.source or 'the log'}: tuning needs an encoder in the log to measure errors against")
+    for lg in logs:
+        if lg.encoder_deg is None:
+            raise TiltlogError(f"{lg.source or 'the log'}: tuning needs an encoder in the log to measure errors against")
     paramset = as_paramset(params)
     if paramset is not None and paramset.identified is not None:
         identified = paramset.identified
     else:
         if progress:
-            progress(f"identifying {log.source}")
-        identified = Identified.from_identification(run_identify(log))
+            progress(f"identifying {', '.join(lg.source for lg in logs)}")
+        identified = identify_for_tuning(logs)
     names = tuple(SEARCH_SPACE) if methods is None else tuple(methods)
-    result = run_tune(log, identified, methods=names, validate=held,
+    result = run_tune(logs, identified, methods=names, validate=list(validate),
                       skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s, progress=progress)
-    return TuneReport(result, log.source, tuple(x.source for x in held))
+    return TuneReport(result, ", ".join(lg.source for lg in logs), tuple(x.source for x in validate))
 

@@ -484,21 +484,26 @@ def check(log_paths, expected_path, update, channels) -> None:
 
 # ---------------------------------------------------------------------------------------------- tune
 @cli.command()
-@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False))
+@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @log_options
 @click.option("--methods", "methods", default=None,
               help="Comma-separated methods to tune (default: cf, kf, mkf, paper, horizon, model).")
 @click.option("--validate", "validate_paths", multiple=True, type=click.Path(dir_okay=False),
               help="Another log of the same rig to measure the tuned parameters on (held out). Repeatable.")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
-              help="Take [identified] from this params.toml instead of identifying LOG.")
+              help="Take [identified] from this params.toml instead of identifying the logs.")
 @click.option("-o", "--output", "out_path", required=True, type=click.Path(dir_okay=False),
               help="params.toml to write ([identified], one table per method, recommended).")
 @click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
               help="Seconds of warm-up left out of the errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print the tuning table as JSON.")
-def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_json, load) -> None:
-    """Tune each method's parameters on LOG against its encoder; recommend the best held-out one."""
+def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_json, load) -> None:
+    """Tune each method's parameters on LOG... against the encoder, judged by held-out error.
+
+    One log: fitted on alternate time blocks, judged on the others; several logs of one rig: their
+    mean error, judged leave-one-log-out. The starting values are kept when the search does not
+    hold out; parameters that end on their search bound are flagged.
+    """
     from tiltlog import api
     from tiltlog.io.params import write_params
 
@@ -509,16 +514,19 @@ def tune(log_path, methods, validate_paths, params_path, out_path, skip_s, as_js
         if not names or not set(names) <= set(METHODS):
             raise click.BadParameter(f"methods are {', '.join(METHODS)}; got {', '.join(names) or 'none'}",
                                      param_hint="--methods")
-    _outputs([log_path, params_path, *validate_paths], _out(out_path))
+    _outputs([*log_paths, params_path, *validate_paths], _out(out_path))
     paramset = _read_paramset(params_path)
-    log = load(log_path)
-    check_against_log(log, log_path, skip_s=skip_s)
-    if log.encoder_deg is None:
-        raise TiltlogError(f"{log_path}: tuning needs an encoder in the log to measure errors against")
+    logs = []
+    for p in log_paths:
+        log = load(p)
+        check_against_log(log, p, skip_s=skip_s)
+        if log.encoder_deg is None:
+            raise TiltlogError(f"{p}: tuning needs an encoder in the log to measure errors against")
+        logs.append(log)
     validate = [load(p) for p in validate_paths]
-    _STATE.current = log_path
-    found = api.tune(log, paramset, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
-    found = type(found)(found.result, log_path, tuple(validate_paths))  # labels as the user typed them
+    _STATE.current = log_paths[0]
+    found = api.tune(logs, paramset, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
+    found = type(found)(found.result, ", ".join(log_paths), tuple(validate_paths))  # labels as the user typed them
     write_params(out_path, found.paramset().to_tables())
     if as_json:
         _print_json(found.to_dict())

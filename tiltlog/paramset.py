@@ -20,14 +20,30 @@ read it::
     delay_s = 0.31
     window_s = 0.6
 
-    [paper]                          # per-method filter parameters (FilterParams fields)
+    [paper]                          # per-method parameters, free of the log's rate
     beta_rad_s = 1.0
-    A1_deg2 = 0.5
+    A1_deg2 = 0.5                    # variance of one tilt reading (per sensor update)
+    q_angle_deg2_per_s = 9e-4        # gyro white noise as a density: q_angle = this * Ts
+    q_bias_dps2_per_s = 9e-6         # rate random walk as a density: q_bias = this * Ts
+    delay_s = 0.5                    # N = round(delay_s * rate) on each log
+    at_bound = "A1_deg2 (lower)"     # tune: parameters that ended on their search bound
+    note = "..."                     # tune: why the starting values were kept, held-out RMS
 
 Resolution for a log, lowest to highest precedence: data-driven defaults
 (:func:`tiltlog.filters.default_params`, delay from the identification), the method's table,
-explicit overrides (command-line flags). Delays are kept in seconds in ``[identified]`` and
-turned into samples of each log's own base rate.
+explicit overrides (command-line flags). Delays are kept in seconds and noises as densities and
+turned into per-sample values at each log's own base rate, so a file tuned at 100 Hz is right at
+200 Hz. ``A1_deg2`` is the variance of one tilt reading: the filters fuse each fresh reading once
+(``Log.tilt_new``), whatever the base rate, so it needs no conversion.
+
+What a file carries and what each log shows afresh: the rig's properties travel (sensor model,
+lever arm, gyro lag, the gyro's rail once seen); the log's own clipping is taken from the log
+(:attr:`tiltlog.log.Log.gyro_saturation_dps`): a file never switches off the clipped-peak
+rebuild of ``model`` on a log that clips. Bias and rate are the log's own anyway (the filters
+estimate the bias; per-sample values derive from the log's rate).
+
+Old files (per-method ``delay_samples``, ``q_angle_deg2``, ``q_bias_dps2``, which were per sample
+of ``[identified] sample_rate_hz``) still load: they are converted with that rate.
 """
 
 from __future__ import annotations
@@ -42,9 +58,74 @@ from tiltlog.filters import METHODS, FilterParams, default_params
 from tiltlog.log import Log
 from tiltlog.sysid.model import SensorModel
 
-__all__ = ["ParamSet", "Identified", "resolve_params"]
+__all__ = ["ParamSet", "Identified", "resolve_params", "table_from_params", "params_from_table", "TABLE_KEYS",
+           "NOTE_KEYS"]
 
 _FILTER_FIELDS = {f.name for f in dataclasses.fields(FilterParams)}
+#: Per-sample FilterParams fields -> their rate-free key in a file and the factor (x rate) to get there.
+_PER_SAMPLE = {"delay_samples": "delay_s", "q_angle_deg2": "q_angle_deg2_per_s", "q_bias_dps2": "q_bias_dps2_per_s"}
+#: The numeric keys of a method table in a params file (all free of the log's rate).
+TABLE_KEYS = frozenset((_FILTER_FIELDS - set(_PER_SAMPLE)) | set(_PER_SAMPLE.values()))
+#: Text keys ``tune`` writes into a method table for people (and the report).
+NOTE_KEYS = ("at_bound", "note")
+
+
+def table_from_params(p: FilterParams, sample_rate_hz: float, keys=None) -> dict:
+    """A method table (rate-free keys) from per-sample parameters at ``sample_rate_hz``.
+
+    ``keys``: the FilterParams fields to keep (default all). ``gyro_range_dps = inf`` (no rail
+    seen) is never written: what is not seen must not switch off what the next log shows.
+    """
+    out = {}
+    for k, v in p.to_dict().items():
+        if keys is not None and k not in keys:
+            continue
+        if k == "gyro_range_dps" and not math.isfinite(v):
+            continue
+        if k == "delay_samples":
+            out["delay_s"] = v / sample_rate_hz
+        elif k in _PER_SAMPLE:
+            out[_PER_SAMPLE[k]] = v * sample_rate_hz
+        else:
+            out[k] = v
+    return out
+
+
+def params_from_table(table: Mapping, sample_rate_hz: float) -> dict:
+    """The FilterParams fields a rate-free method table gives on a log at ``sample_rate_hz``."""
+    out = {}
+    for k, v in table.items():
+        if k == "delay_s":
+            out["delay_samples"] = int(round(float(v) * sample_rate_hz))
+        elif k == "q_angle_deg2_per_s":
+            out["q_angle_deg2"] = float(v) / sample_rate_hz
+        elif k == "q_bias_dps2_per_s":
+            out["q_bias_dps2"] = float(v) / sample_rate_hz
+        elif k in _FILTER_FIELDS:
+            out[k] = v
+    return out
+
+
+def _upgrade(name: str, table: dict, rate_hz, where: str) -> dict:
+    """An old per-sample method table -> rate-free keys (converted with the file's rate)."""
+    old = [k for k in _PER_SAMPLE if k in table]
+    if not old:
+        return table
+    both = [k for k in old if _PER_SAMPLE[k] in table]
+    if both:
+        raise ParamsError(f"{where}: [{name}] gives both {both[0]} and {_PER_SAMPLE[both[0]]}; keep one")
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise ParamsError(
+            f"{where}: [{name}] gives {', '.join(old)} per sample but the file has no [identified] sample_rate_hz "
+            f"to convert with; write {', '.join(_PER_SAMPLE[k] for k in old)} instead"
+        )
+    out = {k: v for k, v in table.items() if k not in _PER_SAMPLE}
+    for k in old:
+        v = table[k]
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            raise ParamsError(f"{where}: [{name}] {k} must be a number, got {v!r}")
+        out[_PER_SAMPLE[k]] = v / rate_hz if k == "delay_samples" else v * rate_hz
+    return out
 
 
 @dataclass(frozen=True)
@@ -135,16 +216,22 @@ class ParamSet:
         The ``[identified]`` table.
     methods : Mapping[str, Mapping[str, float]]
         Per-method tables of :class:`~tiltlog.filters.FilterParams` fields (partial).
+        Per-method tables of rate-free keys (:data:`TABLE_KEYS`: ``delay_s``,
+        ``q_angle_deg2_per_s``, ... ; partial); old per-sample keys are converted on reading.
     recommended : str or None
         The method ``tune`` recommends.
     source : str
         The file it was read from.
+    notes : Mapping[str, Mapping[str, str]]
+        Per method, what ``tune`` wrote for people (:data:`NOTE_KEYS`): parameters that ended on
+        their search bound, why the starting values were kept.
     """
 
     identified: Identified | None = None
     methods: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     recommended: str | None = None
     source: str = ""
+    notes: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
 
     @classmethod
     def from_tables(cls, tables: Mapping, source: str = "") -> "ParamSet":
@@ -154,19 +241,30 @@ class ParamSet:
         if unknown:
             raise ParamsError(f"{source or 'params'}: unknown table(s) {unknown}; expected [identified] or a method of {list(METHODS)}")
         identified = Identified.from_table(tables["identified"]) if "identified" in tables else None
-        methods = {}
+        rate_hz = dict(tables.get("identified") or {}).get("sample_rate_hz")
+        where = source or "params"
+        methods, notes = {}, {}
         for name in METHODS:
             if name in tables:
                 t = dict(tables[name])
-                bad = sorted(set(t) - _FILTER_FIELDS)
+                note = {k: t.pop(k) for k in NOTE_KEYS if k in t}
+                if any(not isinstance(v, str) for v in note.values()):
+                    raise ParamsError(f"{where}: [{name}] {', '.join(note)} must be text")
+                bad = sorted(set(t) - TABLE_KEYS - set(_PER_SAMPLE))
                 if bad:
-                    raise ParamsError(f"{source or 'params'}: [{name}] has unknown key(s) {bad}; expected some of {sorted(_FILTER_FIELDS)}")
-                FilterParams.from_dict(t)  # validate values now, with a clear message
+                    raise ParamsError(f"{where}: [{name}] has unknown key(s) {bad}; expected some of {sorted(TABLE_KEYS)}")
+                t = _upgrade(name, t, rate_hz, where)
+                try:
+                    FilterParams.from_dict(params_from_table(t, 100.0))  # validate values now, with a clear message
+                except (TypeError, ValueError) as exc:
+                    raise ParamsError(f"{where}: [{name}] {exc}") from None
                 methods[name] = t
+                if note:
+                    notes[name] = note
         rec = tables.get("recommended")
         if rec is not None and rec not in METHODS:
-            raise ParamsError(f"{source or 'params'}: recommended = {rec!r} is not a method of {list(METHODS)}")
-        return cls(identified=identified, methods=methods, recommended=rec, source=source)
+            raise ParamsError(f"{where}: recommended = {rec!r} is not a method of {list(METHODS)}")
+        return cls(identified=identified, methods=methods, recommended=rec, source=source, notes=notes)
 
     def to_tables(self) -> dict:
         """The dict :func:`tiltlog.io.params.write_params` writes."""
@@ -181,7 +279,7 @@ class ParamSet:
             fig["model"] = self.identified.sensor.to_dict()
             out["identified"] = fig
         for name, table in self.methods.items():
-            out[name] = dict(table)
+            out[name] = {**dict(table), **dict(self.notes.get(name, {}))}
         return out
 
 
@@ -199,7 +297,11 @@ def resolve_params(
     compensates the identified gyro lag (``gyro_lag_s``), rebuilds the peaks where the gyro
     clipped at its identified saturation (``gyro_range_dps``) and divides out the identified gyro
     scale when it differs from 1 beyond its interval (``gyro_scale``); the paper's methods model none,
-    so their defaults stay 0 and inf.
+    so their defaults stay 0 and inf. The method's table is rate-free (:func:`params_from_table`
+    turns it into per-sample values at the log's rate). When the log itself clips, its own rail
+    (``log.gyro_saturation_dps``) replaces whatever the identification or the file say for
+    ``model`` and for any method whose file table gives a finite rail: what the log shows is
+    never switched off by a file (only an explicit override can).
     """
     delay = identified.group_delay_samples(log.sample_rate_hz) if identified is not None else None
     sensor = identified.sensor if identified is not None else None
@@ -210,7 +312,10 @@ def resolve_params(
         merged["gyro_range_dps"] = identified.gyro_range_dps
         merged["gyro_scale"] = identified.gyro_scale
     if paramset is not None and method in paramset.methods:
-        merged.update(paramset.methods[method])
+        merged.update(params_from_table(paramset.methods[method], log.sample_rate_hz))
+    seen = log.gyro_saturation_dps
+    if seen is not None and math.isfinite(seen) and seen > 0 and (method == "model" or math.isfinite(merged["gyro_range_dps"])):
+        merged["gyro_range_dps"] = float(seen)
     if overrides:
         merged.update({k: v for k, v in overrides.items() if v is not None})
     return FilterParams.from_dict(merged)

@@ -106,6 +106,13 @@ def _param_table(analysis) -> list[str]:
             d = analysis.defaults[m].to_dict()
             cells = [(_f(d[k], spec) if k in params_used(m) else "-") for k, _, spec in _PARAM_COLUMNS]
             lines.append(f"| {m} (defaults, for comparison) | " + " | ".join(cells) + " |")
+    notes = analysis.paramset.notes if analysis.paramset is not None else {}
+    shown = [(m, notes[m]) for m in analysis.results if m in notes]
+    if shown:
+        lines += ["", f"What `tune` noted in {analysis.paramset.source or 'the params file'}:", ""]
+        for m, n in shown:
+            text = n.get("note") or ("searched parameters ended on their bound: " + n["at_bound"])
+            lines.append(f"- `{m}`: {text}")
     return lines
 
 

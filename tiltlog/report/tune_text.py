@@ -1,4 +1,4 @@
-"""What ``tiltlog tune`` prints: the tuning table (start vs tuned, tuning log vs held-out logs)."""
+"""What ``tiltlog tune`` prints: per method start vs searched, on the data fitted and held out."""
 
 from __future__ import annotations
 
@@ -11,58 +11,90 @@ def _n(x):
     return float(x) if x is not None and math.isfinite(x) else None
 
 
-def tuning_dict(result, log_label: str, validate_labels: list[str]) -> dict:
-    """``tune --json``: per method the start and tuned parameters and RMS, and the recommendation."""
+def _table(t) -> dict:
+    return {k: _n(v) if isinstance(v, float) else v for k, v in t.items()}
+
+
+def _labels(log_labels) -> list[str]:
+    return log_labels.split(", ") if isinstance(log_labels, str) else list(log_labels)
+
+
+def tuning_dict(result, log_labels: list[str], validate_labels: list[str]) -> dict:
+    """``tune --json``: per method the start, searched and chosen parameters, RMS fitted and held out."""
+    log_labels = _labels(log_labels)
     methods = {}
     for m, t in result.methods.items():
         methods[m] = {
-            "start": {k: _n(v) if isinstance(v, float) else v for k, v in t.start.to_dict().items()},
-            "tuned": {k: _n(v) if isinstance(v, float) else v for k, v in t.tuned.to_dict().items()},
+            "start": _table(t.start),
+            "tuned": _table(t.tuned),
+            "chosen": "start" if t.kept_start else "tuned",
             "rms_start_deg": _n(t.rms_start_deg),
             "rms_tuned_deg": _n(t.rms_tuned_deg),
+            "held_out_how": t.held_out_how,
+            "held_out_start_deg": _n(t.held_out_start_deg),
+            "held_out_tuned_deg": _n(t.held_out_tuned_deg),
+            "validate_start_rms_deg": [_n(v) for v in t.validate_start_deg],
+            "validate_tuned_rms_deg": [_n(v) for v in t.validate_tuned_deg],
             "held_out_rms_deg": [_n(v) for v in t.held_out_rms_deg],
+            "at_bound": list(t.at_bound),
+            "reason": t.reason,
             "evaluations": t.evaluations,
         }
     return {
-        "log": log_label,
+        "logs": log_labels,
+        "log": log_labels[0] if log_labels else "",
         "validate": validate_labels,
         "starting_values": dict(result.start.sources),
         "methods": methods,
         "paper_default_rms_deg": _n(result.paper_default_rms_deg),
         "paper_default_held_out_rms_deg": [_n(v) for v in result.paper_default_held_out_deg],
         "recommended": result.recommended,
+        "recommended_reason": result.recommend_reason,
     }
 
 
-def format_tuning(result, log_label: str, validate_labels: list[str]) -> str:
-    """A table a person reads: RMS at the start, tuned, and held out, per method."""
-    lines = [f"tuned on {log_label}" + (f"; held out: {', '.join(validate_labels)}" if validate_labels else ""), ""]
+def _shown(m: str, p) -> str:
+    from tiltlog.tune import SEARCH_SPACE
+
+    shown = ", ".join(f"{k}={p[k]:.3g}" for k in SEARCH_SPACE[m])
+    if m in ("cf", "mkf", "paper", "horizon"):
+        shown += f", delay {1e3 * p['delay_s']:.1f} ms"
+    if p.get("gyro_lag_s", 0) > 0:        # not searched: identified, and what the method runs with
+        shown += f", gyro lag {1e3 * p['gyro_lag_s']:.1f} ms"
+    if math.isfinite(p.get("gyro_range_dps", math.inf)):
+        shown += f", gyro rail ±{p['gyro_range_dps']:.4g} deg/s"
+    return shown
+
+
+def format_tuning(result, log_labels: list[str], validate_labels: list[str]) -> str:
+    """A table a person reads: RMS fitted and held out, start vs searched, what was kept and why."""
+    log_labels = _labels(log_labels)
+    lines = [f"tuned on {', '.join(log_labels)}"
+             + (f"; --validate: {', '.join(validate_labels)}" if validate_labels else ""), ""]
     lines.append("starting values from the data:")
     for k, v in result.start.sources.items():
-        if v != "default":
-            lines.append(f"  {k:<14} {v}")
-    lines.append("")
-    head = f"{'method':<8} {'RMS start':>10} {'RMS tuned':>10} {'held-out':>10}  parameters"
+        lines.append(f"  {k:<18} {v}")
+    how = next(iter(result.methods.values())).held_out_how
+    lines += ["", f"held out: {how}" + ("; and the --validate logs" if validate_labels else ""), ""]
+    head = (f"{'method':<8} {'fit start':>9} {'fit tuned':>9} {'held start':>10} {'held tuned':>10}"
+            + (f" {'valid.':>7}" if validate_labels else "") + "  kept    parameters")
     lines += [head, "-" * len(head)]
     for m, t in result.methods.items():
-        held = f"{t.held_out_mean_deg:.3f}" if t.held_out_rms_deg else "-"
-        p = t.tuned.to_dict()
-        from tiltlog.tune import SEARCH_SPACE
-
-        shown = ", ".join(f"{k}={p[k]:.3g}" for k in SEARCH_SPACE[m])
-        if m in ("cf", "mkf", "paper", "horizon"):
-            shown += f", N={p['delay_samples']}"
-        if p["gyro_lag_s"] > 0:        # not searched: identified, and what the method runs with
-            shown += f", gyro lag {1e3 * p['gyro_lag_s']:.1f} ms"
-        if math.isfinite(p["gyro_range_dps"]):
-            shown += f", gyro rail ±{p['gyro_range_dps']:.4g} deg/s"
+        val = f" {sum(t.held_out_rms_deg) / len(t.held_out_rms_deg):>7.3f}" if t.held_out_rms_deg else ""
+        kept = "start " if t.kept_start else "tuned "
         mark = " <- recommended" if m == result.recommended else ""
-        lines.append(f"{m:<8} {t.rms_start_deg:>10.3f} {t.rms_tuned_deg:>10.3f} {held:>10}  {shown}{mark}")
+        lines.append(f"{m:<8} {t.rms_start_deg:>9.3f} {t.rms_tuned_deg:>9.3f} {t.held_out_start_deg:>10.3f} "
+                     f"{t.held_out_tuned_deg:>10.3f}{val}  {kept}  {_shown(m, t.chosen)}{mark}")
+    notes = [(m, t) for m, t in result.methods.items() if t.reason]
+    if notes:
+        lines.append("")
+        for m, t in notes:
+            lines.append(f"{m}: {t.reason}")
     pd = result.paper_default_rms_deg
-    held = (f", held-out {sum(result.paper_default_held_out_deg) / len(result.paper_default_held_out_deg):.3f}"
+    held = (f", --validate {sum(result.paper_default_held_out_deg) / len(result.paper_default_held_out_deg):.3f}"
             if result.paper_default_held_out_deg else "")
-    lines += ["", f"paper with default parameters: RMS {pd:.3f} deg{held}"]
+    lines += ["", f"paper with default parameters: RMS {pd:.3f} deg on the tuning logs{held}"]
     rec = result.methods[result.recommended]
-    basis = "held-out" if rec.held_out_rms_deg else "tuning-log"
-    lines.append(f"recommended: {result.recommended} (lowest {basis} RMS, {rec.score_deg:.3f} deg)")
+    lines.append(f"recommended: {result.recommended} ({result.recommend_reason}"
+                 + ("; with its starting values" if rec.kept_start else "") + ")")
     return "\n".join(lines)

@@ -103,8 +103,8 @@ def test_analyse_error_table(log):
 
 
 def test_tune_frame_and_dict(short_csv):
-    logs = [tiltlog.load(short_csv), tiltlog.load(SWING)]
-    t = tiltlog.tune(logs, methods=["cf"])
+    # several logs are tuned together (issue 10); a held-out log is passed as validate
+    t = tiltlog.tune([tiltlog.load(short_csv)], methods=["cf"], validate=[tiltlog.load(SWING)])
     f = t.to_frame()
     assert list(f["method"]) == ["cf"] and f.loc[0, "rms_tuned_deg"] <= f.loc[0, "rms_start_deg"] + 1e-12
     assert np.isfinite(f.loc[0, "held_out_rms_deg"]) and "beta_rad_s" in f.columns

@@ -250,7 +250,7 @@ class TuneReport:
         rows = []
         for m, t in self.result.methods.items():
             row = {"method": m, "rms_start_deg": t.rms_start_deg, "rms_tuned_deg": t.rms_tuned_deg,
-                   "held_out_rms_deg": t.held_out_mean_deg, "evaluations": t.evaluations,
+                   "held_out_rms_deg": t.score_deg, "kept_start": t.kept_start, "evaluations": t.evaluations,
                    "recommended": m == self.result.recommended}
             row.update(dict(t.chosen))
             rows.append(row)

@@ -313,7 +313,7 @@ def resolve_params(
         merged["gyro_scale"] = identified.gyro_scale
     if paramset is not None and method in paramset.methods:
         merged.update(params_from_table(paramset.methods[method], log.sample_rate_hz))
-    seen = log.gyro_saturation_dps
+    seen = getattr(log, "gyro_saturation_dps", None)  # a grid-only stand-in (export) has none
     if seen is not None and math.isfinite(seen) and seen > 0 and (method == "model" or math.isfinite(merged["gyro_range_dps"])):
         merged["gyro_range_dps"] = float(seen)
     if overrides:

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 import tiltlog
-from tiltlog.filters import FilterParams
 from tiltlog.log import Log
 from tiltlog.report.markdown import metrics_dict, render_markdown
 from tiltlog.report.schema import validate
@@ -123,19 +122,21 @@ def test_a_report_from_a_params_file_shows_the_same_intervals(swing, tmp_path):
 
 
 def _tuned(method, **params):
-    p = FilterParams(**params)
-    return SimpleNamespace(start=p, tuned=p, rms_start_deg=1.0, rms_tuned_deg=0.5, held_out_rms_deg=[],
-                           held_out_mean_deg=math.nan, evaluations=10, score_deg=0.5)
+    from tiltlog.tune import SEARCH_SPACE, MethodTuning
+
+    table = {k: 1.0 for k in SEARCH_SPACE[method]} | {"delay_s": 0.2, "gyro_lag_s": 0.0, **params}
+    return MethodTuning(method, table, table, rms_start_deg=1.0, rms_tuned_deg=0.5, held_out_start_deg=1.0,
+                        held_out_tuned_deg=0.6, held_out_how="alternate time blocks", at_bound=(), evaluations=10)
 
 
 def test_tune_text_shows_the_gyro_scale_used():
     res = SimpleNamespace(start=SimpleNamespace(sources={}), paper_default_rms_deg=2.0, paper_default_held_out_deg=[],
-                          recommended="model",
+                          recommended="model", recommend_reason="lowest held-out RMS",
                           methods={"kf": _tuned("kf"), "model": _tuned("model", gyro_scale=0.9)})
-    text = format_tuning(res, "log.csv", [])
+    text = format_tuning(res, ["log.csv"], [])
     (model_row,) = [ln for ln in text.splitlines() if ln.startswith("model ")]
     (kf_row,) = [ln for ln in text.splitlines() if ln.startswith("kf ")]
     assert "gyro scale 0.9" in model_row and "gyro scale" not in kf_row
     assert "gyro scale used: 0.9 by model; 1 by kf (the rate divided by it)" in text
     res.methods["model"] = _tuned("model")
-    assert "gyro scale used: 1 by every method" in format_tuning(res, "log.csv", [])
+    assert "gyro scale used: 1 by every method" in format_tuning(res, ["log.csv"], [])

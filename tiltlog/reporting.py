@@ -46,7 +46,7 @@ class _Figures:
 
     def __init__(self, warn: Callable[[str], None]) -> None:
         self._warn = warn
-        self._pools: list = []
+        self._pools: dict[int, object] = {}
         self._futures: dict[int, list[Future]] = {}
         self._serial = False
 
@@ -63,9 +63,10 @@ class _Figures:
         if pool is None:
             self._fall_back(why)
             return
-        self._pools.append(pool)
+        self._pools[index] = pool
         self._futures[index] = [pool.submit(_draw, index, k, fmt) for k in keys]
-        pool.shutdown(wait=False)           # the workers exit once these are drawn
+        # no shutdown(wait=False) here: it would drop the pool's manager thread, and close()'s
+        # shutdown(wait=True) could then return before the workers are reaped
 
     def collect(self, index: int) -> dict[str, bytes]:
         """The bytes of the ``index``-th log's figures (``{}``: draw them here)."""
@@ -76,7 +77,14 @@ class _Figures:
         except BrokenProcessPool:
             self._fall_back("a figure worker died")
             return {}
+        finally:
+            self._close_pool(index)
         return out
+
+    def _close_pool(self, index: int) -> None:
+        pool = self._pools.pop(index, None)
+        if pool is not None:        # joins the workers (they are idle once their figures are drawn)
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def _fall_back(self, why: str | None) -> None:
         if why is not None and not self._serial:
@@ -84,9 +92,8 @@ class _Figures:
         self._serial = True
 
     def close(self) -> None:
-        for pool in self._pools:
-            pool.shutdown(wait=True, cancel_futures=True)
-        self._pools.clear()
+        for index in list(self._pools):
+            self._close_pool(index)
         self._futures.clear()
         _ANALYSES.clear()
 

@@ -145,12 +145,24 @@ def log_options(func):
     return wrapper
 
 
-def _load(path: str, *, map_items, unit_items, rate_hz, time_source, decimal=None, quiet: bool = False):
+def _load(path: str, *, map_items, unit_items, rate_hz, time_source, decimal=None, quiet: bool = False,
+          need=("tilt", "gyro"), optional=("encoder",)):
+    """Read ``path``; a channel of ``need`` that carries no signal is an error, one of ``optional`` is left out
+    with its warning (:func:`tiltlog.io.sanity.require_usable`; ``need=()``: no check, as ``info``)."""
     from tiltlog.api import load
+    from tiltlog.io.sanity import channel_problems, require_usable
 
     _STATE.current = str(path)  # errors without a file name get this one
     log = load(path, map=list(map_items), unit=list(unit_items), rate=rate_hz, time_source=time_source,
                decimal=decimal)
+    if need:
+        try:
+            log = require_usable(log, need, optional=optional)
+        except TiltlogError:
+            if not quiet:  # the other warnings; the problem itself is the error
+                for w in (w for w in log.warnings if w not in channel_problems(log).values()):
+                    warn(name_once(str(path), w))
+            raise
     if not quiet:
         for w in log.warnings:
             warn(name_once(str(path), w))
@@ -212,7 +224,7 @@ def info(log_path: str, as_json: bool, list_all: bool, load) -> None:
         kw = getattr(load, "keywords", {})
         listing = list_log(log_path, parse_spec(kw.get("map_items", ()), kw.get("unit_items", ()), kw.get("decimal")))
     try:
-        log = load(log_path, quiet=True)  # warnings are part of the summary
+        log = load(log_path, quiet=True, need=())  # warnings and problems are part of the summary
     except TiltlogError:
         if listing is None:
             raise
@@ -539,12 +551,12 @@ def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_j
     paramset = _read_paramset(params_path)
     logs = []
     for p in log_paths:
-        log = load(p)
+        log = load(p, need=("tilt", "gyro", "encoder"), optional=())  # the errors are measured against it
         check_against_log(log, p, skip_s=skip_s)
         if log.encoder_deg is None:
             raise TiltlogError(f"{p}: tuning needs an encoder in the log to measure errors against")
         logs.append(log)
-    validate = [load(p) for p in validate_paths]
+    validate = [load(p, need=("tilt", "gyro", "encoder"), optional=()) for p in validate_paths]
     _STATE.current = log_paths[0]
     found = api.tune(logs, paramset, methods=names, validate=validate, skip_s=skip_s, progress=_progress)
     found = type(found)(found.result, ", ".join(log_paths), tuple(validate_paths))  # labels as the user typed them

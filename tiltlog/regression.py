@@ -4,7 +4,7 @@ Command-level orchestration (like :mod:`tiltlog.cli`, it touches files and filte
 comparison itself is :mod:`tiltlog.report.check`.
 
 Each log is read with the channel options its entry records (``channels``: ``--map``, ``--unit``,
-``--rate``, ``--time-source``); options given on the command line must agree with them unless
+``--rate``, ``--time-source``, ``--decimal``); options given on the command line must agree with them unless
 ``--update`` records them. ``--update`` refuses (and writes nothing) when a log's channels fail the
 sanity checks of :func:`channel_problems`: a gate recorded on the wrong channel would pass forever.
 """
@@ -22,7 +22,7 @@ import numpy as np
 from tiltlog.analysis import FUSED_METHODS, LogAnalysis, analyse
 from tiltlog.errors import ParamsError, TiltlogError
 from tiltlog.filters import METHODS
-from tiltlog.io import load_log
+from tiltlog.io import load_log, sanity
 from tiltlog.io.outputs import Output, check_outputs
 from tiltlog.io.params import read_params
 from tiltlog.io.spec import parse_spec
@@ -66,21 +66,14 @@ class FreshLog:
 def channel_problems(analysis: LogAnalysis) -> tuple[str, ...]:
     """Why the channels of an analysed log cannot be trusted as a gate (empty: they can).
 
-    A constant mapped channel; a gyro whose sign / unit / scale check fails against the encoder;
+    A mapped channel that carries no signal (:func:`tiltlog.io.sanity.channel_problems`; such a log
+    is refused before its analysis, see :func:`fresh_metrics`); a gyro whose sign / unit / scale check fails against the encoder;
     no identification (the tilt does not follow the encoder); or a best fused method whose RMS error
     is larger than half of the encoder's own spread (an estimate that does not follow it: the
     wrong joint, say).
     """
     log = analysis.log
-    out = []
-    for name in ("tilt", "gyro", "encoder"):
-        v = getattr(log, f"{name}_deg" if name != "gyro" else "gyro_dps", None)
-        if v is None:
-            continue
-        v = np.asarray(v, dtype=float)
-        v = v[np.isfinite(v)]
-        if v.size and float(np.ptp(v)) == 0.0:
-            out.append(f"the {name} channel is constant ({float(v[0]):g}): the wrong --map?")
+    out = list(sanity.channel_problems(log).values())  # one place decides what carries no signal
     if analysis.gyro_check is not None:
         out.extend(analysis.gyro_check.unit_problems)
     if analysis.identified is None and analysis.identify_error:
@@ -98,8 +91,9 @@ def channel_problems(analysis: LogAnalysis) -> tuple[str, ...]:
 
 def _load(log_path: Path, channels: Mapping):
     spec = parse_spec([f"{k}={v}" for k, v in channels.get("map", {}).items()],
-                      [f"{k}={v}" for k, v in channels.get("unit", {}).items()])
-    return load_log(log_path, spec, rate_hz=channels.get("rate_hz"), time_source=channels.get("time_source"))
+                      [f"{k}={v}" for k, v in channels.get("unit", {}).items()], channels.get("decimal"))
+    log = load_log(log_path, spec, rate_hz=channels.get("rate_hz"), time_source=channels.get("time_source"))
+    return sanity.require_usable(log)  # a gate on a channel that carries no signal would pass forever
 
 
 def fresh_metrics(log_path: Path, entry: dict, base: Path, methods: Sequence[str]) -> FreshLog:
@@ -133,6 +127,8 @@ def _describe(ch: Mapping) -> str:
         parts.append(f"--rate {ch['rate_hz']:g}")
     if ch.get("time_source"):
         parts.append(f"--time-source {ch['time_source']}")
+    if ch.get("decimal"):
+        parts.append(f"--decimal {ch['decimal']}")
     return " ".join(parts) or "the defaults"
 
 
@@ -157,7 +153,8 @@ def run_check(
         Rewrite the file with the fresh metrics (new logs are added with all methods). Refused, with
         nothing written, when any log's channels fail :func:`channel_problems`.
     channels : Mapping, optional
-        Channel options from the command line (``{"map": [...], "unit": [...], "rate_hz", "time_source"}``,
+        Channel options from the command line (``{"map": [...], "unit": [...], "rate_hz", "time_source",
+        "decimal"}``,
         raw items) for the logs of ``log_paths``; without ``update`` they must equal the recorded ones.
 
     Raises
@@ -168,12 +165,14 @@ def run_check(
     """
     given = None
     if channels is not None and (channels.get("map") or channels.get("unit") or channels.get("rate_hz") is not None
-                                 or channels.get("time_source")):
-        parse_spec(channels.get("map", ()), channels.get("unit", ()))  # malformed items fail here, before any work
+                                 or channels.get("time_source") or channels.get("decimal")):
+        # malformed items fail here, before any work
+        parse_spec(channels.get("map", ()), channels.get("unit", ()), channels.get("decimal"))
         given = channel_entry(channels.get("map", ()), channels.get("unit", ()), channels.get("rate_hz"),
-                              channels.get("time_source"))
+                              channels.get("time_source"), channels.get("decimal"))
         if not log_paths:
-            raise ParamsError("channel options (--map, --unit, --rate, --time-source) need the LOG(s) they apply to")
+            raise ParamsError("channel options (--map, --unit, --rate, --time-source, --decimal) need the LOG(s) "
+                              "they apply to")
     base = Path(expected_path).resolve().parent
     if update and not Path(expected_path).exists():
         expected = {"format": FORMAT, "tolerance": dict(DEFAULT_TOLERANCE), "logs": {}}

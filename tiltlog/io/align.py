@@ -40,9 +40,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from tiltlog.errors import ChannelNotFound, LogTooShort
+from tiltlog.errors import ChannelNotFound, LogFormatError, LogTooShort
 from tiltlog.io.clean import monotonic_keep
-from tiltlog.io.sanity import channel_problem
+from tiltlog.io.sanity import absurd_mask, channel_problem
 from tiltlog.log import ChannelInfo, Gap, Log, RawChannel
 
 __all__ = ["align_channels", "gyro_saturation", "new_samples", "MIN_SAMPLES", "MIN_DURATION_S"]
@@ -188,6 +188,12 @@ def _clean(ch: RawChannel, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]
         bad = np.flatnonzero(~ok)
         warnings.append(f"{ch.name}: {bad.size} non-finite (NaN) sample(s) dropped, first at t = {t[bad[0]]:.6g} s")
         t, v = t[ok], v[ok]
+    absurd, msg = absurd_mask(ch.name, v)
+    if msg:
+        if absurd.all():
+            raise LogFormatError(f"channel {msg}")
+        warnings.append(msg)
+        t, v = t[~absurd], v[~absurd]
     keep, msgs = monotonic_keep(t, lambda i: f"sample {i} (t = {t[i]:.9g} s)", f"channel {ch.name}")
     warnings += msgs
     if keep is not None:

@@ -34,7 +34,8 @@ from mcap_ros2.decoder import DecoderFactory
 from tiltlog.errors import ChannelNotFound, LogFormatError, UnitError
 from tiltlog.io import cdr
 from tiltlog.io.clean import monotonic_keep
-from tiltlog.io.mcap_paths import JOINT_STATE, JointName, _by_name, _fields, _get, parse_source, path_text, slash_path
+from tiltlog.io.mcap_paths import (JOINT_STATE, JointName, _by_name, _fields, _get, not_a_number, parse_source,
+                                   path_text, slash_path)
 from tiltlog.io.mcap_scan import MCAP_MAGIC, _scan_files, _Topic
 from tiltlog.io.rosbag2 import bag_files
 from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
@@ -227,8 +228,8 @@ def _extract_generic(topic: _Topic, tokens: list, path_text: str, decode, order:
         try:
             vals[i] = float(v)
         except (TypeError, ValueError):
-            raise ChannelNotFound(f"{name}.{path_text} is not a number (it is {type(v).__name__}); "
-                                  f"fields are {', '.join(_fields(v))}") from None
+            parent = _get(obj, tokens[:-1], f"{name}") if len(tokens) > 1 else obj
+            raise ChannelNotFound(not_a_number(f"{name}.{path_text}", v, parent)) from None
     if bad.any():
         t_ns, vals = t_ns[~bad], vals[~bad]
         warnings.append(f"topic {name}: {int(bad.sum())} damaged message(s) skipped")

@@ -13,7 +13,7 @@ import re
 
 from tiltlog.errors import ChannelNotFound, LogFormatError, UnitError
 
-__all__ = ["JOINT_STATE", "JointName", "parse_source", "path_text", "slash_path", "joint_names"]
+__all__ = ["JOINT_STATE", "JointName", "parse_source", "path_text", "slash_path", "joint_names", "not_a_number"]
 
 JOINT_STATE = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 _JOINT = JOINT_STATE
@@ -64,6 +64,48 @@ def _get(obj, tokens: list[str | int], where: str):
                 raise ChannelNotFound(f"{where}{done}[{tok}]: index out of range (length {size})") from None
             raise ChannelNotFound(f"{where}{done}: no field {tok!r}; fields are {', '.join(_fields(obj)) or 'none'}") from None
     return obj
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _field(obj, name: str):
+    return obj.get(name) if isinstance(obj, dict) else getattr(obj, name, None)
+
+
+def _numeric(x) -> bool:
+    """A number, or a non-empty list of numbers (a channel can index it)."""
+    if _is_number(x):
+        return True
+    return isinstance(x, (list, tuple)) and len(x) > 0 and all(_is_number(v) for v in x)
+
+
+def not_a_number(where: str, value, parent) -> str:
+    """Why the field ``where`` (its ``value``, inside ``parent``) cannot be a channel, and what can.
+
+    A list says what it holds (a JointState's ``name`` list shows the joints); the numeric
+    fields beside it are listed, never an empty "fields are".
+    """
+    if isinstance(value, (list, tuple)):
+        kinds = "/".join(sorted({type(x).__name__ for x in value})) or "items"
+        shown = ", ".join(repr(x) if isinstance(x, str) else f"{x:g}" if _is_number(x) else type(x).__name__
+                          for x in value[:8]) + (", ..." if len(value) > 8 else "")
+        what = f"a list of {len(value)} {kinds}" + (f" ({shown})" if value else "")
+        if _numeric(value):
+            return f"{where} is {what}, not one number; pick one, e.g. {where}[0]"
+    elif _fields(value):
+        what = f"a message with fields {', '.join(_fields(value))}"
+    else:
+        what = type(value).__name__
+    fields = _fields(parent)
+    numeric = [f for f in fields if _numeric(_field(parent, f))]
+    hint = (f"numeric fields beside it: {', '.join(numeric)}" if numeric
+            else f"fields beside it: {', '.join(fields) or 'none'}")
+    names = _field(parent, "name") if "name" in fields else None
+    if isinstance(names, (list, tuple)) and names and any(f in numeric for f in _ARRAYS):
+        hint += f"; a joint by name: {where.rsplit('.', 1)[0]}.position[{names[-1]}]"
+    return f"{where} is not a number (it is {what}); {hint}"
 
 
 def path_text(tokens: list) -> str:

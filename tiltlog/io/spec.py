@@ -307,7 +307,10 @@ def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = (),
             if channel in target:
                 raise UnitError(f"{option} {channel}= given twice ({target[channel]!r} and {value!r})")
             if option == "--unit":
-                value = parse_unit(value, channel)[0]
+                try:
+                    value = parse_unit(value, channel)[0]
+                except UnitError as exc:  # name the option the user typed
+                    raise UnitError(f"--unit {channel}={value}: {exc}") from None
             target[channel] = value
     if decimal is not None and decimal not in (".", ","):
         raise UnitError(f"--decimal {decimal!r}: the decimal mark is '.' or ','")

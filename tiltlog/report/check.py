@@ -153,8 +153,10 @@ def read_expected(path: str | os.PathLike) -> dict:
             entry["channels"] = {k: (dict(v) if isinstance(v, dict) else v) for k, v in _NO_CHANNELS.items()}
         elif not (isinstance(ch, dict) and isinstance(ch.get("map", {}), dict) and isinstance(ch.get("unit", {}), dict)):
             raise ParamsError(f"{path}: log {name!r}: 'channels' must be an object with 'map' and 'unit' objects")
+        elif ch.get("decimal") not in (None, ".", ","):
+            raise ParamsError(f"{path}: log {name!r}: 'channels.decimal' must be '.', ',' or absent")
         else:
-            entry["channels"] = {**_NO_CHANNELS, **ch}
+            entry["channels"] = {**_NO_CHANNELS, **{k: v for k, v in ch.items() if k != "decimal" or v is not None}}
         ident = entry.get("identified")
         if ident is not None and not isinstance(ident, dict):
             raise ParamsError(f"{path}: log {name!r}: 'identified' must be an object or null")
@@ -214,14 +216,21 @@ def compare(
     return CheckResult(tuple(findings))
 
 
-def channel_entry(map_items=(), unit_items=(), rate_hz: float | None = None, time_source: str | None = None) -> dict:
-    """The ``channels`` object of an entry from the raw ``--map`` / ``--unit`` items and options."""
+def channel_entry(map_items=(), unit_items=(), rate_hz: float | None = None, time_source: str | None = None,
+                  decimal: str | None = None) -> dict:
+    """The ``channels`` object of an entry from the raw ``--map`` / ``--unit`` items and options.
+
+    ``decimal`` (``--decimal``) is stored only when given, so entries recorded without it keep their form.
+    """
 
     def pairs(items):
         return {k.strip(): v.strip() for k, v in (i.split("=", 1) for i in items if "=" in i)}
 
-    return {"map": pairs(map_items), "unit": pairs(unit_items),
-            "rate_hz": None if rate_hz is None else float(rate_hz), "time_source": time_source}
+    out = {"map": pairs(map_items), "unit": pairs(unit_items),
+           "rate_hz": None if rate_hz is None else float(rate_hz), "time_source": time_source}
+    if decimal is not None:
+        out["decimal"] = decimal
+    return out
 
 
 def identified_entry(identified) -> dict | None:

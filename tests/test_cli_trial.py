@@ -1,8 +1,11 @@
 """The new-user trial: malformed and awkward inputs through the whole CLI.
 
 Every case asserts: no traceback, no exit 3 (``internal error``), every input byte-for-byte
-unchanged, no partial output (a failed command leaves no output file, no temp file), and the
-exit status and message it should give. ``python tests/test_cli_trial.py`` prints the table of
+unchanged, no partial output (a failed command leaves no output file, no temp file), no Python /
+numpy warning raised on the way (``RuntimeWarning: overflow ...``), each warning line printed once,
+and the exit status and message it should give. The readers' inputs (Excel and European CSV, a unit
+row, a wall-clock time column, rosbag2 directories, JointState joints by name, PlotJuggler paths)
+and channels that carry no signal or absurd values are among them. ``python tests/test_cli_trial.py`` prints the table of
 what each case gave (the one in the report of issue 11).
 """
 
@@ -13,6 +16,7 @@ import json
 import os
 import shutil
 import sys
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -113,6 +117,92 @@ def _constant_gyro(d):
     return _csv(d, "zero_gyro.csv", f)
 
 
+def _run_frame(d: Path) -> pd.DataFrame:
+    return pd.read_csv(_base(d))
+
+
+def _excel_csv(d):
+    """As Excel saves it: byte-order mark, CRLF line ends."""
+    body = _run_frame(d).to_csv(index=False, lineterminator="\r\n")
+    return _text(d, "excel.csv", b"\xef\xbb\xbf" + body.encode(), binary=True)
+
+
+def _comma_csv(d):
+    """A European export: ';' between fields, decimal commas."""
+    return _text(d, "eu.csv", _run_frame(d).to_csv(index=False, sep=";", decimal=","))
+
+
+def _unit_row_csv(d):
+    f = _run_frame(d).rename(columns={"time_s": "time", "tilt_deg": "tilt", "gyro_dps": "gyro",
+                                      "encoder_deg": "encoder", "truth_deg": "truth"})
+    f["gyro"] = np.deg2rad(f["gyro"])
+    lines = f.to_csv(index=False).splitlines()
+    return _text(d, "units.csv", "\n".join([lines[0], "s,deg,rad/s,deg,deg", *lines[1:]]) + "\n")
+
+
+def _shifted(d):
+    f = _run_frame(d)
+    f["time_s"] = f["time_s"] + 1.7e9  # wall-clock seconds, as time.time() writes them
+    return _csv(d, "wall.csv", f)
+
+
+def _same_identification(d: Path, res) -> None:
+    """The shifted clock identifies exactly as the one starting at 0 (issue 11, item 1)."""
+    a = json.loads(res.stdout)
+    b = json.loads(CliRunner().invoke(cli, ["identify", str(d / "run.csv"), "--json"]).stdout)
+    for key in ("delay_s", "group_delay_s", "bandwidth_hz"):
+        x, y = a[key], b[key]
+        assert abs(x - y) <= 1e-9 * max(1.0, abs(y)), (key, x, y)
+
+
+def _with_frame(name, **cols):
+    def make(d):
+        return _csv(d, name, _run_frame(d).assign(**cols))
+    return make
+
+
+def _spikes(d):
+    f = _run_frame(d)
+    f.loc[f.index % 500 == 7, "gyro_dps"] = 1e308  # 7 corrupt cells
+    return _csv(d, "spikes.csv", f)
+
+
+def _bag_dir(d):
+    """A rosbag2 directory: metadata.yaml and its .mcap."""
+    bag = d / "rosbag2_2026_12_15-01_00_00"
+    bag.mkdir()
+    shutil.copy(SAMPLES / "swing.mcap", bag / "rosbag2_2026_12_15-01_00_00_0.mcap")
+    (bag / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n"
+        "    - rosbag2_2026_12_15-01_00_00_0.mcap\n")
+    return bag
+
+
+def _mcap(d):
+    p = d / "swing.mcap"
+    shutil.copy(SAMPLES / "swing.mcap", p)
+    return p
+
+
+def _check_decimal(d):
+    return ["check", _comma_csv(d), "--expected", d / "e.json", "--update", "--decimal", ","]
+
+
+def _assert_decimal_recorded(d: Path, res) -> None:
+    entry = json.loads((d / "e.json").read_text())["logs"]["eu.csv"]
+    assert entry["channels"]["decimal"] == ","
+    again = CliRunner().invoke(cli, ["check", "--expected", str(d / "e.json")])  # replayed: passes as recorded
+    assert again.exit_code == 0 and "all within tolerance" in again.stdout, again.stderr
+    entry["channels"]["decimal"] = "."
+    (d / "e2.json").write_text(json.dumps({"logs": {"eu.csv": entry}}))
+    wrong = CliRunner().invoke(cli, ["check", "--expected", str(d / "e2.json")])  # the recorded mark is used
+    assert wrong.exit_code == 2 and "is not a number" in wrong.stderr, wrong.stderr
+
+
+def _no_empty_field_list(d: Path, res) -> None:
+    assert not res.stderr.rstrip().endswith(("fields are", "fields are none")), res.stderr
+
+
 def _expected_file(d):
     log = _base(d)
     exp = d / "expected.json"
@@ -140,7 +230,7 @@ CASES = [
     Case("inf in the tilt column", lambda d: ["info", _inf_tilt(d)], exit_codes=(0, 2)),
     Case("duplicate timestamps", lambda d: ["info", _dup_times(d)], exit_codes=(0, 2)),
     Case("time runs backwards", lambda d: ["info", _backward(d)], message="back"),
-    Case("all-zero gyro", lambda d: ["identify", _constant_gyro(d)], exit_codes=(0, 2)),
+    Case("all-zero gyro", lambda d: ["identify", _constant_gyro(d)], message="gyro is 0 deg/s in all"),
     Case("--rate 0", lambda d: ["fuse", _base(d), "--rate", "0"], message="--rate"),
     Case("--rate -5", lambda d: ["info", _base(d), "--rate", "-5"], message="--rate"),
     Case("--rate nan", lambda d: ["info", _base(d), "--rate", "nan"], message="--rate"),
@@ -186,7 +276,7 @@ CASES = [
          message="/nope"),
     Case("--time-source on a CSV", lambda d: ["info", _base(d), "--time-source", "header"], message="--time-source"),
     Case("unknown --map channel", lambda d: ["info", _base(d), "--map", "foo=bar"], message="foo"),
-    Case("unknown --unit", lambda d: ["info", _base(d), "--unit", "gyro=furlongs"], message="furlongs"),
+    Case("unknown --unit", lambda d: ["info", _base(d), "--unit", "gyro=furlongs"], message="--unit gyro=furlongs"),
     Case("a directory as LOG", lambda d: ["info", d]),
     Case("a missing LOG", lambda d: ["fuse", d / "nothere.csv", "--method", "cf"], message="nothere.csv"),
     Case("three rows only", lambda d: ["identify", _csv(d, "short.csv", _swing_frame(3))], message="short"),
@@ -195,18 +285,59 @@ CASES = [
          message="json"),
     Case("check: --map without LOG", lambda d: ["check", "--expected", _expected_file(d)[1], "--map", "gyro=gyro_dps"],
          message="LOG"),
+    Case("Excel CSV (byte-order mark, CRLF)", lambda d: ["info", _excel_csv(d)], exit_codes=(0,)),
+    Case("';' CSV with decimal commas", lambda d: ["fuse", _comma_csv(d), "--method", "cf", "--delay", "30"],
+         exit_codes=(0,)),
+    Case("CSV with a unit row (gyro in rad/s)", lambda d: ["info", _unit_row_csv(d), "--json"], exit_codes=(0,)),
+    Case("wall-clock time (t0 = 1.7e9 s)", lambda d: ["identify", _shifted(d), "--json"], exit_codes=(0,),
+         extra=_same_identification),
+    Case("rosbag2 directory", lambda d: ["info", _bag_dir(d)], exit_codes=(0,)),
+    Case("JointState joint by name", lambda d: ["info", _mcap(d), "--map", "encoder=/joint_states.position[pendulum]"],
+         exit_codes=(0,)),
+    Case("JointState: a wrong joint name", lambda d: ["info", _mcap(d), "--map", "encoder=/joint_states.position[pivot]"],
+         message="pendulum"),
+    Case("PlotJuggler slash path", lambda d: ["info", _mcap(d), "--map", "gyro=/imu/data/angular_velocity/y"],
+         exit_codes=(0,)),
+    Case("MCAP --map tilt=/joint_states.name (strings)", lambda d: ["info", _mcap(d), "--map",
+                                                                     "tilt=/joint_states.name"],
+         message="'pendulum'", extra=_no_empty_field_list),
+    Case("all-zero gyro: fuse", lambda d: ["fuse", _constant_gyro(d), "--method", "cf", "-o", d / "e.csv"],
+         message="--map gyro=", outputs=("e.csv",)),
+    Case("all-zero gyro: report", lambda d: ["report", _constant_gyro(d), "-o", d / "rep"], message="carries no signal",
+         outputs=("rep",)),
+    Case("all-zero gyro: tune", lambda d: ["tune", _constant_gyro(d), "--methods", "cf", "-o", d / "p.toml"],
+         message="carries no signal", outputs=("p.toml",)),
+    Case("all-zero gyro: check --update", lambda d: ["check", _constant_gyro(d), "--expected", d / "e.json", "--update"],
+         message="carries no signal", outputs=("e.json",)),
+    Case("constant tilt", lambda d: ["identify", _with_frame("flat_tilt.csv", tilt_deg=3.0)(d)],
+         message="tilt is 3 deg in all"),
+    Case("constant encoder: fuse goes on without it", lambda d: ["fuse", _with_frame("flat_enc.csv", encoder_deg=1.0)(d),
+                                                                "--method", "cf", "--delay", "30"],
+         exit_codes=(0,), message="encoder left out"),
+    Case("constant encoder: tune refuses", lambda d: ["tune", _with_frame("flat_enc.csv", encoder_deg=1.0)(d),
+                                                     "--methods", "cf", "-o", d / "p.toml"],
+         message="encoder is 1 deg in all", outputs=("p.toml",)),
+    Case("gyro column of 1e308", lambda d: ["fuse", _with_frame("huge.csv", gyro_dps=1e308)(d), "--method", "cf"],
+         message="beyond 1e+06 deg/s"),
+    Case("a few gyro samples of 1e308", lambda d: ["fuse", _spikes(d), "--method", "cf", "--delay", "30"],
+         exit_codes=(0,), message="7 of 3500 samples beyond 1e+06 deg/s"),
+    Case("check --update --decimal , (recorded, replayed)", _check_decimal, exit_codes=(0,),
+         extra=_assert_decimal_recorded),
+    Case("report: an all-zero-gyro log of two", lambda d: ["report", _base(d), _constant_gyro(d), "-o", d / "rep"],
+         message="could not be reported", partial_ok=True,
+         extra=lambda d, res: _assert_batch(d, "zero_gyro.csv", "carries no signal")),
     Case("report: one bad log of two", lambda d: ["report", _base(d), _text(d, "h.csv", "time_s,tilt_deg,gyro_dps\n"),
                                                   "-o", d / "rep"],
          message="could not be reported", partial_ok=True,
-         extra=lambda d, res: _assert_batch(d)),
+         extra=lambda d, res: _assert_batch(d, "h.csv", "header")),
 ]
 
 
-def _assert_batch(d: Path) -> None:
+def _assert_batch(d: Path, bad: str, why: str) -> None:
     md = (d / "rep" / "report.md").read_text()
-    assert f"## {d / 'run.csv'}" in md and "Logs not reported" in md and "h.csv" in md and "header" in md
+    assert f"## {d / 'run.csv'}" in md and "Logs not reported" in md and bad in md and why in md
     metrics = json.loads((d / "rep" / "metrics.json").read_text())
-    assert [e["log"] for e in metrics["failed"]] == [str(d / "h.csv")]
+    assert [e["log"] for e in metrics["failed"]] == [str(d / bad)]
 
 
 def _snapshot(d: Path) -> dict[str, str]:
@@ -231,9 +362,12 @@ def run_case(case: Case, d: Path):
     args = [str(a) for a in case.setup(d)]
     before = _snapshot(d)
     os.environ.pop("TILTLOG_DEBUG", None)
-    res = CliRunner().invoke(cli, args, catch_exceptions=True)
+    with warnings.catch_warnings(record=True) as caught:  # a numpy / Python warning would reach the user
+        warnings.simplefilter("always")
+        res = CliRunner().invoke(cli, args, catch_exceptions=True)
     after = _snapshot(d)
-    return args, before, after, res
+    stray = [f"{w.category.__name__}: {w.message}" for w in caught]
+    return args, before, after, res, stray
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
@@ -241,8 +375,12 @@ def test_trial(case, base_log, tmp_path):
     d = tmp_path / "case"
     d.mkdir()
     try:
-        args, before, after, res = run_case(case, d)
+        args, before, after, res, stray = run_case(case, d)
         err = res.stderr
+        assert not stray, stray  # no RuntimeWarning (overflow, invalid value, ...) on the way
+        assert "Warning:" not in err and "RuntimeWarning" not in err, err
+        said = [ln for ln in err.splitlines() if ln.startswith("tiltlog: warning:")]
+        assert len(said) == len(set(said)), err  # each warning once
         assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
         assert "Traceback" not in res.output + err and "internal error" not in err
         assert res.exit_code in case.exit_codes, (res.exit_code, err)
@@ -278,7 +416,7 @@ def main() -> None:  # pragma: no cover - prints the report's table
         for i, case in enumerate(CASES, 1):
             d = Path(tmp) / f"c{i}"
             d.mkdir()
-            args, _, _, res = run_case(case, d)
+            args, _, _, res, stray = run_case(case, d)
             if (d / "ro").exists():
                 os.chmod(d / "ro", 0o755)
             lines = [ln for ln in res.stderr.splitlines() if "error" in ln or "warning" in ln] or [res.stdout.splitlines()[0] if res.stdout else ""]

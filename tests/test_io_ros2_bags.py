@@ -197,3 +197,15 @@ def test_json_mcap_joint_state_by_name(tmp_path):
     log = load_log(p, parse_spec(["encoder=/joint_states.position[pivot]", "gyro=/imu/data.angular_velocity.y",
                                   "tilt=/tilt.data"], ["gyro=rad/s"]))
     np.testing.assert_allclose(log.channels["encoder"].max, raw["encoder"].values.max(), rtol=1e-12)
+
+
+@pytest.mark.parametrize("source,said", [
+    ("/joint_states.name", r"/joint_states.name is not a number \(it is a list of 2 str \('wheel', 'pivot'\)\); "
+                           r"numeric fields beside it: position; a joint by name: /joint_states.position\[pivot\]$"),
+    ("/joint_states.position", r"/joint_states.position is a list of 2 float \(.*\), not one number; pick one, "
+                               r"e.g. /joint_states.position\[0\]$"),
+    ("/joint_states.header", r"it is a message with fields stamp, frame_id\); numeric fields beside it: position"),
+])
+def test_a_field_that_is_no_number_says_what_it_is_and_what_is_beside_it(bag, source, said):
+    with pytest.raises(ChannelNotFound, match=said):
+        load_log(bag[2], parse_spec([f"encoder={source}"]))

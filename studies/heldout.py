@@ -1,6 +1,6 @@
 """Held-out study (issue 10 item 7): tune on one motion, judge on the others, on two rig families and BROAD.
 
-    python studies/heldout.py [--quick] [--logs-dir DIR] [--json FILE] [--only TEXT] [--no-broad]
+    python studies/heldout.py [--quick] [--multi] [--logs-dir DIR] [--json FILE] [--only TEXT] [--no-broad]
 
 Two rig families: ``tiltlog simulate``'s (:class:`tiltlog.simulate.RigConfig`, motions one-direction,
 swing, fast) and the independent rig of ``studies/indep_rig.py`` (its own physics: centripetal
@@ -23,8 +23,9 @@ Targets: ``rec <= 0.5 paper`` and ``rec <= 1.05 model0`` on every held-out log. 
 min(tilt, gyro)``. Identification accuracy on the independent rig: pure delay, group delay and
 bandwidth against the numerically computed truth, and the family chosen.
 
-All the tiltlog calls that tune and replay are in :func:`tune_and_replay` (tune's signature will
-change: held-out tuning, several logs); the baselines are in :func:`baselines`.
+BROAD tuned on several logs together: leave-one-log-out (tune on five, hold out the sixth) and
+slow <-> fast trials. All the tiltlog calls that tune and replay are in :func:`tune_and_replay`
+(the merged ``tune``: one or several logs, ``validate``); the baselines are in :func:`baselines`.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import math
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -50,9 +51,9 @@ from tiltlog.filters import run_method  # noqa: E402
 from tiltlog.io import load_log  # noqa: E402
 from tiltlog.log import Log  # noqa: E402
 from tiltlog.metrics import DEFAULT_SKIP_S, error_metrics, evaluation_window  # noqa: E402
-from tiltlog.paramset import Identified, resolve_params  # noqa: E402
+from tiltlog.paramset import Identified, ParamSet, resolve_params  # noqa: E402
 from tiltlog.sysid.identify import identify  # noqa: E402
-from tiltlog.tune import starting_params, tune  # noqa: E402
+from tiltlog.tune import identify_for_tuning, method_start, starting_params, tune  # noqa: E402
 from heldout_tables import render  # noqa: E402
 
 BROAD_DIR = Path("/work/shared/data/broad")
@@ -82,22 +83,24 @@ class Replay:
     error: str = ""
 
 
-def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float = DEFAULT_SKIP_S) -> Replay:
-    """Identify and tune on ``tune_logs`` as ``tiltlog tune`` does, replay the file on ``held`` as ``report --params``.
+def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float = DEFAULT_SKIP_S,
+                    validate: Sequence[Log] = ()) -> Replay:
+    """Identify and tune on ``tune_logs`` as ``tiltlog tune A [B ...] [--validate V ...] -o p.toml`` does,
+    replay ``p.toml`` on each of ``held`` as ``tiltlog report --params p.toml`` does.
 
-    Today's :func:`tiltlog.tune.tune` takes one log, so ``tune_logs`` must hold exactly one. When
-    tune takes several logs (and does its own held-out split), this is the one function to change
-    (and :func:`broad_study` can then hold out one BROAD log and tune on the other five).
+    One identification for all tuning logs (:func:`tiltlog.tune.identify_for_tuning`), the merged
+    :func:`tiltlog.tune.tune` (held out on time blocks with one log, leave-one-log-out with
+    several, ``validate`` logs held out for the recommendation), the params file written as text
+    and read back (:meth:`ParamSet.to_tables` / :meth:`ParamSet.from_tables`: rate-free, what a
+    file carries), and per held-out log :func:`run_one` with the file's ``[identified]`` and
+    tables, :func:`resolve_params` taking what that log shows afresh (rate, clipping, bias).
     """
-    if len(tune_logs) != 1:
-        raise ValueError(f"today's tune takes one log, got {len(tune_logs)}: extend tune_and_replay when it takes several")
-    log = tune_logs[0]
     try:
-        identified = Identified.from_identification(identify(log))
-        result = tune(log, identified)
+        identified = identify_for_tuning(list(tune_logs))
+        result = tune(list(tune_logs), identified, validate=list(validate), skip_s=skip_s)
     except TiltlogError as exc:
         return Replay("", tuple(math.nan for _ in held), error=f"{type(exc).__name__}: {exc}")
-    ps = result.paramset()
+    ps = ParamSet.from_tables(result.paramset().to_tables(), source="tuned")
     rec = ps.recommended
     out = []
     for h in held:
@@ -134,8 +137,9 @@ def baselines(log: Log, skip_s: float = DEFAULT_SKIP_S) -> Baselines:
 
     model0 = math.nan
     if identified is not None:
-        r = resolve_params("model", log, identified)
-        p = replace(starting_params(log, identified).params, gyro_lag_s=r.gyro_lag_s, gyro_range_dps=r.gyro_range_dps)
+        # tune's own start for model (gyro lag, scale and rail included), resolved as a params file is
+        st = method_start(starting_params(log, identified), "model", log, identified)
+        p = resolve_params("model", log, identified, ParamSet(methods={"model": st}))
         model0 = float(error_metrics(run_method("model", log, p, identified.sensor).theta_deg, log.encoder_deg,
                                      window).rms_deg)
     return Baselines(rms("paper"), model0, rms("tilt"), rms("gyro"), ident, err)
@@ -181,8 +185,13 @@ def _load(path: Path) -> Log:
 
 
 # --------------------------------------------------------------------------------------------- study
-def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "") -> tuple[list[dict], list[dict]]:
-    """Held-out rows and identification rows for both rig families."""
+def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "",
+              multi: bool = False) -> tuple[list[dict], list[dict]]:
+    """Held-out rows and identification rows for both rig families.
+
+    ``multi``: also tune on every motion but one together (``tiltlog tune A B [C]``) and hold out
+    that one (rows with ``tuned_on`` joined by ``+``, ``family`` suffixed `` several``).
+    """
     rows, ident_rows = [], []
     for r_i, family, name, paths, truth in rig_logs(duration_s, logs_dir, only):
         logs = {m: _load(p) for m, p in paths.items()}
@@ -201,6 +210,15 @@ def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "") ->
                              "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
                              "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
             print(f"  {name} tuned on {tm}: {rep.recommended or rep.error}", file=sys.stderr)
+        for hm in (motions if multi else []):
+            tms = [m for m in motions if m != hm]
+            rep = tune_and_replay([logs[m] for m in tms], [logs[hm]])
+            b = base[hm]
+            rows.append({"family": family + " several", "rig": name, "tuned_on": "+".join(tms), "held_out": hm,
+                         "recommended": rep.recommended, "error": rep.error, "rec_deg": rep.held_out_rms_deg[0],
+                         "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
+                         "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
+            print(f"  {name} tuned on {'+'.join(tms)}: {rep.recommended or rep.error}", file=sys.stderr)
     return rows, ident_rows
 
 
@@ -234,11 +252,29 @@ def _ident_row(rig: str, motion: str, log: Log, b: Baselines, truth: indep_rig.T
     return row
 
 
-def broad_study(quick: bool) -> tuple[list[dict], list[dict]]:
-    """Each BROAD log tuned in turn, the others held out; and each log's own baselines."""
+#: BROAD's slow trials (peak rate up to a few hundred deg/s) and fast ones (900-1450 deg/s, see its README).
+BROAD_SLOW = ("broad_01_y", "broad_04_x", "broad_05_x")
+BROAD_FAST = ("broad_06_x", "broad_07_x", "broad_09_y")
+
+
+def _broad_rows(how: str, tuned: Sequence[str], held: Sequence[str], logs: dict, base: dict) -> list[dict]:
+    rep = tune_and_replay([logs[k] for k in tuned], [logs[h] for h in held])
+    print(f"  BROAD {how} tuned on {'+'.join(tuned)}: {rep.recommended or rep.error}", file=sys.stderr)
+    return [{"split": how, "tuned_on": "+".join(tuned), "held_out": h, "recommended": rep.recommended,
+             "error": rep.error, "rec_deg": v, "tilt_deg": base[h].tilt_deg, "gyro_deg": base[h].gyro_deg,
+             "paper_deg": base[h].paper_deg, "model0_deg": base[h].model0_deg}
+            for h, v in zip(held, rep.held_out_rms_deg)]
+
+
+def broad_study(quick: bool, broad: bool = True) -> tuple[list[dict], list[dict], list[dict]]:
+    """BROAD: each log tuned in turn (the others held out); and, tuned on several logs together,
+    leave-one-log-out (tune on five, hold out the sixth) and slow <-> fast; each log's own baselines.
+
+    ``quick`` leaves out the several-log splits but one (tune on the slow trials, hold out the fast).
+    """
     paths = sorted(BROAD_DIR.glob("broad_*.csv"))
     if not paths:
-        return [], []
+        return [], [], []
     logs = {p.stem: _load(p) for p in paths}
     base = {k: baselines(lg) for k, lg in logs.items()}
     per_log = [{"log": k, "duration_s": lg.duration_s, "rate_hz": lg.sample_rate_hz, "tilt_deg": base[k].tilt_deg,
@@ -246,14 +282,28 @@ def broad_study(quick: bool) -> tuple[list[dict], list[dict]]:
                 "identify_error": base[k].identify_error} for k, lg in logs.items()]
     rows = []
     for k in logs:
-        held = [h for h in logs if h != k]
-        rep = tune_and_replay([logs[k]], [logs[h] for h in held])
-        for h, v in zip(held, rep.held_out_rms_deg):
-            rows.append({"tuned_on": k, "held_out": h, "recommended": rep.recommended, "error": rep.error,
-                         "rec_deg": v, "tilt_deg": base[h].tilt_deg, "gyro_deg": base[h].gyro_deg,
-                         "paper_deg": base[h].paper_deg, "model0_deg": base[h].model0_deg})
-        print(f"  BROAD tuned on {k}: {rep.recommended or rep.error}", file=sys.stderr)
-    return rows, per_log
+        rows += _broad_rows("one", [k], [h for h in logs if h != k], logs, base)
+    multi = []
+    splits = []
+    if all(k in logs for k in BROAD_SLOW + BROAD_FAST):
+        splits = [("slow->fast", BROAD_SLOW, BROAD_FAST)]
+        if not quick:
+            splits.append(("fast->slow", BROAD_FAST, BROAD_SLOW))
+    if not quick:
+        splits += [("leave-one-out", [k for k in logs if k != h], [h]) for h in logs]
+    for how, tuned, held in splits:
+        multi += _broad_rows(how, tuned, held, logs, base)
+    return rows, per_log, multi
+
+
+def _commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -264,6 +314,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--json", type=Path, default=None, help="write every row as JSON to this file")
     ap.add_argument("--from-json", type=Path, default=None, help="print the tables of a saved --json file, compute nothing")
     ap.add_argument("--only", default="", help="only the rigs whose name contains this text")
+    ap.add_argument("--multi", action="store_true",
+                    help="also tune each rig on all motions but one together and hold out that one")
     ap.add_argument("--no-broad", action="store_true", help="skip the BROAD logs")
     ap.add_argument("--short", type=float, default=20.0, help="length of the short identification logs in s")
     args = ap.parse_args(argv)
@@ -278,12 +330,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     with tempfile.TemporaryDirectory(prefix="heldout-") as tmp:
         logs_dir = args.logs_dir or Path(tmp)
         logs_dir.mkdir(parents=True, exist_ok=True)
-        rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only)
+        rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only, args.multi)
         short_rows = short_ident_study(args.short, logs_dir, args.only)
-    broad_rows, broad_logs = ([], []) if args.no_broad else broad_study(args.quick)
+    broad_rows, broad_logs, broad_multi = ([], [], []) if args.no_broad else broad_study(args.quick)
     res = {"duration_s": duration, "short_s": args.short, "quick": args.quick, "elapsed_s": time.time() - t0,
            "rigs": rows, "identification": ident_rows, "short_identification": short_rows,
-           "broad": broad_rows, "broad_logs": broad_logs}
+           "broad": broad_rows, "broad_logs": broad_logs,
+           "broad_multi": broad_multi, "commit": _commit()}
     if args.json:  # first, so that the run is kept even if printing fails
         from tiltlog.io.atomic import atomic_write
 

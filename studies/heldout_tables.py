@@ -8,7 +8,7 @@ import numpy as np
 
 from tiltlog.metrics import DEFAULT_SKIP_S
 
-__all__ = ["render", "summary", "rig_table", "ident_table", "ident_counts", "broad_tables", "refusals"]
+__all__ = ["render", "summary", "rig_table", "ident_table", "ident_counts", "broad_tables", "broad_multi_table", "refusals"]
 
 
 def _f(x: float, nd: int = 3) -> str:
@@ -138,6 +138,22 @@ def broad_tables(rows: list[dict], per_log: list[dict]) -> str:
 
 
 
+def broad_multi_table(rows: list[dict]) -> str:
+    """BROAD tuned on several logs together (``tiltlog tune A B C``), each held-out log replayed."""
+    out = ["| split | tuned on | held out | rec | rec RMS | tilt | gyro | paper default | model0 | rec/better of tilt, gyro "
+           "| target |", "|---|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    n_ok = 0
+    for r in rows:
+        a = r["rec_deg"] / min(r["tilt_deg"], r["gyro_deg"])
+        tgt = _short(r["error"]) if r["error"] else ("ok" if a <= 0.5 else "**missed**")
+        n_ok += bool(a <= 0.5)
+        out.append(f"| {r['split']} | {r['tuned_on'].replace('broad_', '')} | {r['held_out']} | {r['recommended'] or '-'} | "
+                   f"{_f(r['rec_deg'])} | {_f(r['tilt_deg'], 2)} | {_f(r['gyro_deg'], 2)} | {_f(r['paper_deg'])} | "
+                   f"{_f(r['model0_deg'])} | {_f(a, 2)} | {tgt} |")
+    out.append(f"\nrec <= 0.5 x the better of tilt and gyro on {n_ok} of {len(rows)} held-out logs")
+    return "\n".join(out)
+
+
 def render(res: dict) -> str:
     """Every table of one study run (the dict ``heldout.py --json`` writes)."""
     d, short = res["duration_s"], res.get("short_s", 20.0)
@@ -148,9 +164,14 @@ def render(res: dict) -> str:
     if res["broad"]:
         parts += ["\n## BROAD: each log tuned in turn, the other five held out\n",
                   broad_tables(res["broad"], res["broad_logs"])]
+    if res.get("broad_multi"):
+        parts += ["\n## BROAD: tuned on several logs together, held out on the rest\n",
+                  broad_multi_table(res["broad_multi"])]
     msgs = refusals(res["rigs"], res["identification"], res["short_identification"], res["broad"], res["broad_logs"])
     if msgs:
         parts += ["\nRefusals, in full:\n", msgs]
+    if res.get("commit"):
+        parts.append(f"\n(computed at commit {res['commit']})")
     parts.append(f"\n(RMS against the encoder in deg, first {DEFAULT_SKIP_S:g} s skipped; "
                  f"{res.get('elapsed_s', math.nan):.0f} s)")
     return "\n".join(parts)

@@ -1,6 +1,7 @@
 """Held-out study (issue 10 item 7): tune on one motion, judge on the others, on two rig families and BROAD.
 
     python studies/heldout.py [--quick] [--multi] [--logs-dir DIR] [--json FILE] [--only TEXT] [--no-broad]
+    python studies/heldout.py --from-json A.json [B.json ...]
 
 Two rig families: ``tiltlog simulate``'s (:class:`tiltlog.simulate.RigConfig`, motions one-direction,
 swing, fast) and the independent rig of ``studies/indep_rig.py`` (its own physics: centripetal
@@ -186,7 +187,7 @@ def _load(path: Path) -> Log:
 
 # --------------------------------------------------------------------------------------------- study
 def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "",
-              multi: bool = False) -> tuple[list[dict], list[dict]]:
+              multi: bool = False, checkpoint=None) -> tuple[list[dict], list[dict]]:
     """Held-out rows and identification rows for both rig families.
 
     ``multi``: also tune on every motion but one together (``tiltlog tune A B [C]``) and hold out
@@ -219,6 +220,8 @@ def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "",
                          "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
                          "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
             print(f"  {name} tuned on {'+'.join(tms)}: {rep.recommended or rep.error}", file=sys.stderr)
+        if checkpoint is not None:
+            checkpoint(rows, ident_rows)
     return rows, ident_rows
 
 
@@ -296,6 +299,25 @@ def broad_study(quick: bool, broad: bool = True) -> tuple[list[dict], list[dict]
     return rows, per_log, multi
 
 
+def _save(path: Path, res: dict) -> None:
+    from tiltlog.io.atomic import atomic_write
+
+    with atomic_write(path) as fh:
+        json.dump(res, fh, indent=1, default=float)
+
+
+def merge_runs(runs: Sequence[dict]) -> dict:
+    """Several saved runs (e.g. ``--only S``, ``--only R`` and BROAD run apart) as one: rows joined in order."""
+    if not runs:
+        raise ValueError("no run to merge")
+    out = dict(runs[0])
+    for key in ("rigs", "identification", "short_identification", "broad", "broad_logs", "broad_multi"):
+        out[key] = [row for r in runs for row in r.get(key, [])]
+    out["elapsed_s"] = sum(float(r.get("elapsed_s", 0.0)) for r in runs)
+    out["commit"] = ", ".join(dict.fromkeys(r.get("commit", "") for r in runs if r.get("commit")))
+    return out
+
+
 def _commit() -> str:
     import subprocess
 
@@ -312,7 +334,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--duration", type=float, default=None, help="log length in s (default 60, --quick 40)")
     ap.add_argument("--logs-dir", type=Path, default=None, help="keep the generated CSV logs here")
     ap.add_argument("--json", type=Path, default=None, help="write every row as JSON to this file")
-    ap.add_argument("--from-json", type=Path, default=None, help="print the tables of a saved --json file, compute nothing")
+    ap.add_argument("--from-json", type=Path, nargs="+", default=None,
+                    help="print the tables of saved --json files (several: their rows joined), compute nothing")
     ap.add_argument("--only", default="", help="only the rigs whose name contains this text")
     ap.add_argument("--multi", action="store_true",
                     help="also tune each rig on all motions but one together and hold out that one")
@@ -321,16 +344,23 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = ap.parse_args(argv)
     if args.from_json:
         try:
-            print(render(json.loads(args.from_json.read_text())))
+            print(render(merge_runs([json.loads(p.read_text()) for p in args.from_json])))
         except (OSError, ValueError, KeyError) as exc:
-            ap.error(f"--from-json {args.from_json}: not a saved run ({exc})")
+            ap.error(f"--from-json {' '.join(map(str, args.from_json))}: not a saved run ({exc})")
         return
     duration = args.duration or (40.0 if args.quick else 60.0)
     t0 = time.time()
     with tempfile.TemporaryDirectory(prefix="heldout-") as tmp:
         logs_dir = args.logs_dir or Path(tmp)
         logs_dir.mkdir(parents=True, exist_ok=True)
-        rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only, args.multi)
+        def checkpoint(rows, ident_rows):  # the rigs done so far, kept should the run be stopped
+            if args.json:
+                _save(args.json.with_suffix(".partial.json"),
+                      {"duration_s": duration, "short_s": args.short, "quick": args.quick,
+                       "elapsed_s": time.time() - t0, "rigs": rows, "identification": ident_rows,
+                       "commit": _commit()})
+
+        rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only, args.multi, checkpoint)
         short_rows = short_ident_study(args.short, logs_dir, args.only)
     broad_rows, broad_logs, broad_multi = ([], [], []) if args.no_broad else broad_study(args.quick)
     res = {"duration_s": duration, "short_s": args.short, "quick": args.quick, "elapsed_s": time.time() - t0,
@@ -338,10 +368,7 @@ def main(argv: Sequence[str] | None = None) -> None:
            "broad": broad_rows, "broad_logs": broad_logs,
            "broad_multi": broad_multi, "commit": _commit()}
     if args.json:  # first, so that the run is kept even if printing fails
-        from tiltlog.io.atomic import atomic_write
-
-        with atomic_write(args.json) as fh:
-            json.dump(res, fh, indent=1, default=float)
+        _save(args.json, res)
     print(render(res))
 
 

@@ -43,3 +43,15 @@ def test_ident_counts_per_true_family():
     assert counts[2] == "| first_order | 2 | 0 | 1 | 1 | 1 |"
     assert counts[3] == "| moving_average | 1 | 1 | 0 | 0 | 0 |"
     assert counts[4] == "| all | 3 | 1 | 1 | 1 | 1 |"
+
+
+def test_broad_multi_table_targets_and_refusals():
+    base = {"split": "leave-one-out", "tuned_on": "broad_01_y+broad_04_x", "held_out": "broad_05_x",
+            "recommended": "model", "error": "", "tilt_deg": 4.0, "gyro_deg": 3.0, "paper_deg": 2.0, "model0_deg": 1.0}
+    rows = [dict(base, rec_deg=1.4), dict(base, rec_deg=1.6),
+            dict(base, rec_deg=math.nan, recommended="", error="ParamsError: nothing to tune")]
+    lines = ht.broad_multi_table(rows).splitlines()
+    assert lines[2].endswith("| 01_y+04_x | broad_05_x | model | 1.400 | 4.00 | 3.00 | 2.000 | 1.000 | 0.47 | ok |")
+    assert lines[3].endswith("| 0.53 | **missed** |")  # against the better of tilt (4) and gyro (3)
+    assert lines[4].endswith("| refused: ParamsError: nothing to tune |")
+    assert lines[-1] == "rec <= 0.5 x the better of tilt and gyro on 1 of 3 held-out logs"

@@ -151,3 +151,23 @@ def test_several_logs_mean_error_and_leave_one_log_out():
     sa, sb, sab = (starting_params(x, ident).table for x in (a, b, [a, b]))
     assert sab["A1_deg2"] == pytest.approx(math.sqrt(sa["A1_deg2"] * sb["A1_deg2"]), rel=1e-12)
     assert t.held_out_chosen_deg <= t.held_out_start_deg + 1e-12
+
+
+def test_one_run_without_validate_is_told_to_tune_other_motions_too():
+    from tiltlog.report.tune_text import format_tuning, tuning_dict
+    from tiltlog.tune import one_motion_advice
+
+    a = simulate(RigConfig(profile="swing", duration_s=30.0, seed=1)).to_log()
+    b = simulate(RigConfig(profile="fast", duration_s=30.0, seed=2)).to_log()
+    ident = Identified(SensorModel("moving_average", delay_s=0.2, window_s=0.6),
+                       {"sample_rate_hz": 100.0, "excited_band_hz": [0.1953125, 1.07421875]})
+    advice = one_motion_advice([a], (), ident)
+    assert advice.startswith("tuned on one run, exciting 0.2-1.1 Hz:") and "tiltlog tune A B C" in advice
+    assert one_motion_advice([a, b], (), ident) == ""  # several runs: held out leave-one-log-out
+    assert one_motion_advice([a], [b], ident) == ""  # a --validate run of another motion decides
+    assert "exciting" not in one_motion_advice([a], (), IDENT)  # no band known: no band said
+    res = tune([a], ident, methods=("cf",))
+    assert res.advice == advice
+    assert format_tuning(res, ["a.csv"], []).splitlines()[-1] == f"note: {advice}"
+    assert tuning_dict(res, ["a.csv"], [])["advice"] == advice
+    assert tune([a, b], ident, methods=("cf",)).advice == ""

@@ -46,7 +46,7 @@ from tiltlog.sysid.noise import gyro_noise, tilt_noise_var
 from tiltlog.tune_score import Piece, blocked_split, mean_rms, whole_log
 
 __all__ = ["StartingValues", "MethodTuning", "TuneResult", "starting_params", "search", "tune_method", "tune",
-           "identify_for_tuning", "method_start", "SEARCH_SPACE", "REGULARISATION", "BOX_DECADES",
+           "identify_for_tuning", "method_start", "one_motion_advice", "SEARCH_SPACE", "REGULARISATION", "BOX_DECADES",
            "PREFER_MODEL"]
 
 #: Which rate-free parameters each method's search moves (methods not listed are not tunable).
@@ -154,6 +154,7 @@ class TuneResult:
     untuned: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     rate_hz: float = math.nan
     recommend_reason: str = ""
+    advice: str = ""
 
     def paramset(self) -> ParamSet:
         tables = {m: _used(m, t.chosen) for m, t in self.methods.items()}
@@ -408,7 +409,26 @@ def tune(
     pd_rms = mean_rms("paper", logs, [whole_log(i, lg, skip_s) for i, lg in enumerate(logs)], pd, identified)
     pd_held = tuple(mean_rms("paper", [v], [whole_log(0, v, skip_s)], pd, identified) for v in validate)
     return TuneResult(identified, start, results, recommended, pd_rms, pd_held, untuned, logs[0].sample_rate_hz,
-                      why)
+                      why, one_motion_advice(logs, validate, identified))
+
+
+def one_motion_advice(logs: Sequence[Log], validate: Sequence[Log], identified: Identified) -> str:
+    """What to record and tune next when ``logs`` is a single run without a ``--validate`` log ("" otherwise).
+
+    Time blocks of one run share its motion: they cannot show how the parameters do on another
+    motion, and the sensor model is only known in the band that run excites. On the held-out
+    study (``studies/RESULTS_heldout.md``), parameters tuned on several motions together held
+    better on a motion left out than those tuned on one.
+    """
+    if len(logs) != 1 or validate:
+        return ""
+    band = identified.figures.get("excited_band_hz")
+    where = ""
+    if isinstance(band, (list, tuple)) and len(band) == 2 and all(isinstance(b, (int, float)) for b in band):
+        where = f", exciting {band[0]:.2g}-{band[1]:.2g} Hz"
+    return (f"tuned on one run{where}: held out only on its own time blocks, so nothing here shows how these "
+            "parameters hold on another motion; record runs of other motions (slow, swing, fast) and tune "
+            "them together (tiltlog tune A B C), or hold one out with --validate")
 
 
 def _paper_default_table(log: Log, identified: Identified) -> dict:

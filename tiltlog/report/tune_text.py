@@ -50,6 +50,7 @@ def tuning_dict(result, log_labels: list[str], validate_labels: list[str]) -> di
         "paper_default_held_out_rms_deg": [_n(v) for v in result.paper_default_held_out_deg],
         "recommended": result.recommended,
         "recommended_reason": result.recommend_reason,
+        "advice": result.advice,
     }
 
 
@@ -110,4 +111,6 @@ def format_tuning(result, log_labels: list[str], validate_labels: list[str]) -> 
     rec = result.methods[result.recommended]
     lines.append(f"recommended: {result.recommended} ({result.recommend_reason}"
                  + ("; with its starting values" if rec.kept_start else "") + ")")
+    if result.advice:
+        lines.append(f"note: {result.advice}")
     return "\n".join(lines)

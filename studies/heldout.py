@@ -269,7 +269,7 @@ def _broad_rows(how: str, tuned: Sequence[str], held: Sequence[str], logs: dict,
             for h, v in zip(held, rep.held_out_rms_deg)]
 
 
-def broad_study(quick: bool, broad: bool = True) -> tuple[list[dict], list[dict], list[dict]]:
+def broad_study(quick: bool, checkpoint=None) -> tuple[list[dict], list[dict], list[dict]]:
     """BROAD: each log tuned in turn (the others held out); and, tuned on several logs together,
     leave-one-log-out (tune on five, hold out the sixth) and slow <-> fast; each log's own baselines.
 
@@ -283,19 +283,22 @@ def broad_study(quick: bool, broad: bool = True) -> tuple[list[dict], list[dict]
     per_log = [{"log": k, "duration_s": lg.duration_s, "rate_hz": lg.sample_rate_hz, "tilt_deg": base[k].tilt_deg,
                 "gyro_deg": base[k].gyro_deg, "paper_deg": base[k].paper_deg, "model0_deg": base[k].model0_deg,
                 "identify_error": base[k].identify_error} for k, lg in logs.items()]
-    rows = []
-    for k in logs:
-        rows += _broad_rows("one", [k], [h for h in logs if h != k], logs, base)
-    multi = []
-    splits = []
+    rows, multi, splits = [], [], []
     if all(k in logs for k in BROAD_SLOW + BROAD_FAST):
         splits = [("slow->fast", BROAD_SLOW, BROAD_FAST)]
         if not quick:
             splits.append(("fast->slow", BROAD_FAST, BROAD_SLOW))
     if not quick:
         splits += [("leave-one-out", [k for k in logs if k != h], [h]) for h in logs]
+    # tuned on several logs first (the tool's advice), then each log alone
     for how, tuned, held in splits:
         multi += _broad_rows(how, tuned, held, logs, base)
+        if checkpoint is not None:
+            checkpoint(rows, per_log, multi)
+    for k in logs:
+        rows += _broad_rows("one", [k], [h for h in logs if h != k], logs, base)
+        if checkpoint is not None:
+            checkpoint(rows, per_log, multi)
     return rows, per_log, multi
 
 
@@ -362,7 +365,14 @@ def main(argv: Sequence[str] | None = None) -> None:
 
         rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only, args.multi, checkpoint)
         short_rows = short_ident_study(args.short, logs_dir, args.only)
-    broad_rows, broad_logs, broad_multi = ([], [], []) if args.no_broad else broad_study(args.quick)
+    def broad_checkpoint(rows, per_log, multi):
+        if args.json:
+            _save(args.json.with_suffix(".broad.partial.json"),
+                  {"duration_s": duration, "short_s": args.short, "quick": args.quick, "elapsed_s": time.time() - t0,
+                   "rigs": [], "identification": [], "short_identification": [], "broad": rows,
+                   "broad_logs": per_log, "broad_multi": multi, "commit": _commit()})
+
+    broad_rows, broad_logs, broad_multi = ([], [], []) if args.no_broad else broad_study(args.quick, broad_checkpoint)
     res = {"duration_s": duration, "short_s": args.short, "quick": args.quick, "elapsed_s": time.time() - t0,
            "rigs": rows, "identification": ident_rows, "short_identification": short_rows,
            "broad": broad_rows, "broad_logs": broad_logs,

@@ -171,3 +171,25 @@ def test_one_run_without_validate_is_told_to_tune_other_motions_too():
     assert format_tuning(res, ["a.csv"], []).splitlines()[-1] == f"note: {advice}"
     assert tuning_dict(res, ["a.csv"], [])["advice"] == advice
     assert tune([a, b], ident, methods=("cf",)).advice == ""
+
+
+def _tuning(method: str, held_deg: float, validate_deg: tuple = ()):
+    from tiltlog.tune import MethodTuning
+
+    return MethodTuning(method, {}, {}, held_deg, held_deg, held_deg, held_deg, "test", (), 0,
+                        validate_deg, validate_deg)
+
+
+def test_model_is_kept_unless_halved_with_one_log_or_several_without_validate():
+    from tiltlog.tune import PREFER_MODEL, recommend
+
+    close = {"model": _tuning("model", 1.0), "horizon": _tuning("horizon", 0.8)}
+    for n in (1, 3):  # blocks of one run, or leave-one-log-out over runs that may share one motion
+        rec, why = recommend(close, n_logs=n, validated=False)
+        assert rec == "model" and "does not halve model's 1.000 deg" in why
+    assert "3 logs" in recommend(close, n_logs=3, validated=False)[1]
+    halved = {"model": _tuning("model", 1.0), "horizon": _tuning("horizon", PREFER_MODEL * 0.99)}
+    assert recommend(halved, n_logs=3, validated=False)[0] == "horizon"
+    # a --validate log of another motion decides alone
+    val = {"model": _tuning("model", 1.0, (1.0,)), "horizon": _tuning("horizon", 0.8, (0.8,))}
+    assert recommend(val, n_logs=1, validated=True) == ("horizon", "lowest --validate RMS, 0.800 deg")

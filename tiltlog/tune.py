@@ -19,9 +19,10 @@
    starting values are kept, and :attr:`MethodTuning.reason` says why. Every parameter that ends on
    its box is flagged (:attr:`MethodTuning.at_bound`).
 4. The recommended method is the one with the lowest held-out RMS (the ``--validate`` logs' when
-   given, else the blocked / leave-one-log-out score), with one exception: when the only held-out
-   data are time blocks of a single log (one motion), ``model`` is recommended unless another
-   method at least halves its held-out error (:data:`PREFER_MODEL`). Blocks of one motion cannot
+   given, else the blocked / leave-one-log-out score), with one exception: without a ``--validate``
+   log (time blocks of one log, or leave-one-log-out over logs that may share one kind of motion),
+   ``model`` is recommended unless another method at least halves its held-out error
+   (:data:`PREFER_MODEL`, :func:`recommend`). Blocks of one motion cannot
    show how a method does on another motion; ``model`` carries the rig's physics (lag, lever arm,
    gyro lag and rail), while the delay-only methods compensate the group delay, which holds only in
    the band the tuning motion excites (``studies/tune_motions.py``: tuned on a swing, ``paper`` won
@@ -46,7 +47,7 @@ from tiltlog.sysid.noise import gyro_noise, tilt_noise_var
 from tiltlog.tune_score import Piece, blocked_split, mean_rms, whole_log
 
 __all__ = ["StartingValues", "MethodTuning", "TuneResult", "starting_params", "search", "tune_method", "tune",
-           "identify_for_tuning", "method_start", "one_motion_advice", "SEARCH_SPACE", "REGULARISATION", "BOX_DECADES",
+           "identify_for_tuning", "method_start", "one_motion_advice", "recommend", "SEARCH_SPACE", "REGULARISATION", "BOX_DECADES",
            "PREFER_MODEL"]
 
 #: Which rate-free parameters each method's search moves (methods not listed are not tunable).
@@ -396,15 +397,7 @@ def tune(
         results[m] = tune_method(m, logs, identified, s, validate=validate, skip_s=skip_s)
     if not results:
         raise ParamsError("nothing to tune: choose some of " + ", ".join(SEARCH_SPACE))
-    recommended = min(results, key=lambda m: results[m].score_deg)
-    basis = "--validate" if validate else "held-out"
-    why = f"lowest {basis} RMS, {results[recommended].score_deg:.3f} deg"
-    if len(logs) == 1 and not validate and "model" in results and recommended != "model":
-        best, mod = results[recommended].score_deg, results["model"].score_deg
-        if best > PREFER_MODEL * mod:
-            why = (f"held out only on time blocks of one log: {recommended} ({best:.3f} deg) does not halve "
-                   f"model's {mod:.3f} deg, and model carries the rig's physics to other motions")
-            recommended = "model"
+    recommended, why = recommend(results, n_logs=len(logs), validated=bool(validate))
     pd = _paper_default_table(logs[0], identified)
     pd_rms = mean_rms("paper", logs, [whole_log(i, lg, skip_s) for i, lg in enumerate(logs)], pd, identified)
     pd_held = tuple(mean_rms("paper", [v], [whole_log(0, v, skip_s)], pd, identified) for v in validate)
@@ -429,6 +422,27 @@ def one_motion_advice(logs: Sequence[Log], validate: Sequence[Log], identified: 
     return (f"tuned on one run{where}: held out only on its own time blocks, so nothing here shows how these "
             "parameters hold on another motion; record runs of other motions (slow, swing, fast) and tune "
             "them together (tiltlog tune A B C), or hold one out with --validate")
+
+
+def recommend(results: Mapping[str, MethodTuning], *, n_logs: int, validated: bool) -> tuple[str, str]:
+    """The recommended method and why (rule 4 of the module docstring).
+
+    Without a ``--validate`` log, ``model`` is kept unless another method at least halves its
+    held-out error (:data:`PREFER_MODEL`) -- with one log (time blocks of one motion) and with
+    several: leave-one-log-out over logs of like motions (BROAD's three slow trials) cannot show
+    the other motions either (tuned on them, ``horizon`` had the lowest leave-one-log-out RMS and
+    was 1.7-4x worse than untuned ``model`` on the fast trials, ``studies/RESULTS_heldout.md``).
+    """
+    recommended = min(results, key=lambda m: results[m].score_deg)
+    why = f"lowest {'--validate' if validated else 'held-out'} RMS, {results[recommended].score_deg:.3f} deg"
+    if not validated and "model" in results and recommended != "model":
+        best, mod = results[recommended].score_deg, results["model"].score_deg
+        if best > PREFER_MODEL * mod:
+            where = "time blocks of one log" if n_logs == 1 else f"{n_logs} logs, which may share one kind of motion"
+            why = (f"held out only on {where}: {recommended} ({best:.3f} deg) does not halve "
+                   f"model's {mod:.3f} deg, and model carries the rig's physics to other motions")
+            recommended = "model"
+    return recommended, why
 
 
 def _paper_default_table(log: Log, identified: Identified) -> dict:

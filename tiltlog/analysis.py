@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters import METHODS, Estimate, FilterParams, run_method
+from tiltlog.filters import DELAY_METHODS, FUSED_METHODS, METHODS, REGISTRY, Estimate, FilterParams, run_method
 from tiltlog.log import Log
 from tiltlog.metrics import (
     DEFAULT_SKIP_S,
@@ -28,7 +28,6 @@ __all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "f
            "FUSED_METHODS"]
 
 #: Methods that fuse both sensors (candidates for the recommendation).
-FUSED_METHODS = tuple(m for m in METHODS if m not in ("tilt", "gyro"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,8 +143,8 @@ def run_one(
     """
     params = resolve_params(method, log, identified, paramset, overrides)
     sensor = identified.sensor if identified is not None else None
-    if method == "model" and sensor is None:
-        raise ParamsError("method 'model' needs an identified sensor model: the log could not be identified")
+    if REGISTRY[method].needs_sensor and sensor is None:
+        raise ParamsError(f"method {method!r} needs an identified sensor model: the log could not be identified")
     est = run_method(method, log, params, sensor)
     errors = bandwidth = None
     if log.encoder_deg is not None:
@@ -198,7 +197,7 @@ def analyse(
     results: dict[str, MethodResult] = {}
     defaults: dict[str, FilterParams] = {}
     meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window) if log.has_encoder else None
-    runnable = [m for m in methods if not (m == "model" and identified is None)]  # else reported unavailable
+    runnable = [m for m in methods if not (REGISTRY[m].needs_sensor and identified is None)]  # else reported unavailable
     for m in runnable:
         results[m] = run_one(m, log, identified, paramset, window=window, meter=meter)
         if paramset is not None and m in paramset.methods:
@@ -346,7 +345,7 @@ def fuse_log(
     overrides = dict(overrides or {})
     explicit_delay = overrides.get("delay_samples") is not None
     in_table = paramset is not None and "delay_s" in paramset.methods.get(method, {})
-    needs_ident = method == "model" or (method in ("cf", "mkf", "paper", "horizon") and not explicit_delay and not in_table)
+    needs_ident = REGISTRY[method].needs_sensor or (method in DELAY_METHODS and not explicit_delay and not in_table)
     identified = paramset.identified if paramset is not None else None
     ident = None
     if identified is not None:

@@ -18,6 +18,7 @@ import click
 from tiltlog.cli_options import MAX_RATE_HZ, NONNEGATIVE, POSITIVE, POSITIVE_OR_INF, Number, check_against_log
 from tiltlog.errors import TiltlogError
 from tiltlog.messages import clean_message, name_once
+from tiltlog.methods import METHODS, REGISTRY
 
 __all__ = ["main", "cli"]
 
@@ -196,6 +197,12 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def _choices(names) -> str:
+    """``a, b or c``: the methods a help text lists (from the registry)."""
+    names = list(names)
+    return ", ".join(names[:-1]) + " or " + names[-1]
+
+
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="tiltlog")
 def cli() -> None:
@@ -321,8 +328,7 @@ def _delay_option(value: str | None):
 @click.argument("log_path", metavar="LOG", type=click.Path())
 @log_options
 @click.option("--method", "method", default=None,
-              help="tilt, gyro, cf, kf, mkf, paper, horizon or model. Default: the params file's "
-                   "'recommended', else paper.")
+              help=f"{_choices(METHODS)}. Default: the params file's 'recommended', else paper.")
 @click.option("--beta", "beta_rad_s", type=POSITIVE, default=None,
               help="Complementary-filter crossover in rad/s (default 1, the paper's).")
 @click.option("--A1", "A1_deg2", type=POSITIVE, default=None,
@@ -380,8 +386,6 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
     if with_inputs and not out_path:
         raise click.UsageError("--inputs needs -o FILE")
     if method is not None:
-        from tiltlog.filters import METHODS
-
         if method not in METHODS:
             raise click.BadParameter(f"unknown method {method!r}; choose from {', '.join(METHODS)}",
                                      param_hint="--method")
@@ -424,8 +428,6 @@ def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dp
 
 # ---------------------------------------------------------------------------------------------- report
 def _methods_option(text: str | None):
-    from tiltlog.filters import METHODS
-
     if text is None:
         return METHODS
     names = [m.strip() for m in text.split(",") if m.strip()]
@@ -520,7 +522,7 @@ def check(log_paths, expected_path, update, channels) -> None:
 @click.argument("log_paths", metavar="LOG...", nargs=-1, required=True, type=click.Path())
 @log_options
 @click.option("--methods", "methods", default=None,
-              help="Comma-separated methods to tune (default: cf, kf, mkf, paper, horizon, model).")
+              help=f"Comma-separated methods to tune (default: {', '.join(m for m in METHODS if REGISTRY[m].searched)}).")
 @click.option("--validate", "validate_paths", multiple=True, type=click.Path(),
               help="Another log of the same rig to measure the tuned parameters on (held out). Repeatable.")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
@@ -542,8 +544,6 @@ def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_j
 
     names = None if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
     if names is not None:
-        from tiltlog.filters import METHODS
-
         if not names or not set(names) <= set(METHODS):
             raise click.BadParameter(f"methods are {', '.join(METHODS)}; got {', '.join(names) or 'none'}",
                                      param_hint="--methods")
@@ -573,7 +573,8 @@ def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_j
 @click.option("--params", "params_path", required=True, type=click.Path(dir_okay=False),
               help="params.toml from identify / tune (its [identified] sample_rate_hz is baked in).")
 @click.option("--method", "method", default=None,
-              help="gyro, cf, kf, mkf, paper, horizon or model. Default: the params file's 'recommended', else paper.")
+              help=f"{_choices(m for m in METHODS if REGISTRY[m].exportable)}. Default: the params file's 'recommended', "
+                   "else paper.")
 @click.option("--float", "single", is_flag=True, help="Every type float (an MCU without a double FPU).")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Directory for tiltlog_filter.h and tiltlog_filter.c.")

@@ -39,7 +39,7 @@ import numpy as np
 from scipy import optimize
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters import METHODS, default_params, params_used
+from tiltlog.filters import DELAY_METHODS, METHODS, REGISTRY, default_params, params_used
 from tiltlog.log import Log
 from tiltlog.metrics import DEFAULT_SKIP_S
 from tiltlog.paramset import Identified, ParamSet, resolve_params, table_from_params
@@ -51,14 +51,7 @@ __all__ = ["StartingValues", "MethodTuning", "TuneResult", "starting_params", "s
            "PREFER_MODEL"]
 
 #: Which rate-free parameters each method's search moves (methods not listed are not tunable).
-SEARCH_SPACE: Mapping[str, tuple[str, ...]] = {
-    "cf": ("beta_rad_s",),
-    "kf": ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s"),
-    "mkf": ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s"),
-    "paper": ("beta_rad_s", "A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s"),
-    "horizon": ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s"),
-    "model": ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s"),
-}
+SEARCH_SPACE: Mapping[str, tuple[str, ...]] = {name: m.searched for name, m in REGISTRY.items() if m.searched}
 #: Half-width of the search box around the start, decades of each parameter.
 BOX_DECADES: Mapping[str, float] = {"beta_rad_s": 1.0, "A1_deg2": 2.0, "q_angle_deg2_per_s": 2.0,
                                     "q_bias_dps2_per_s": 2.0}
@@ -67,7 +60,6 @@ REGULARISATION = 0.02
 #: With one tuning log and no --validate log, another method must reach this fraction of
 #: ``model``'s held-out RMS to be recommended over it.
 PREFER_MODEL = 0.5
-_DELAY_METHODS = ("cf", "mkf", "paper", "horizon")
 _BOUND_TOL = 0.05  # decades: closer than this to the box's edge is "on the bound"
 
 
@@ -298,7 +290,7 @@ def search(method: str, logs: Sequence[Log], pieces: Sequence[Piece], identified
     )
     x_best, c_best = (np.clip(res.x, lo, hi), float(res.fun)) if res.fun < c0 else (x0, c0)
     delay = start.get("delay_s")
-    if method in _DELAY_METHODS and delay is not None:
+    if method in DELAY_METHODS and delay is not None:
         step = 1.0 / logs[pieces[0].log].sample_rate_hz
         best_d = delay
         for k in (-3, -2, -1, 1, 2, 3):

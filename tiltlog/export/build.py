@@ -18,7 +18,7 @@ import numpy as np
 from tiltlog.errors import ParamsError
 from tiltlog.export import core, inputs
 from tiltlog.export.cgen import Block, Field, c_real, render, render_const, state_bytes, to_float
-from tiltlog.filters import METHODS, FilterParams, params_used
+from tiltlog.filters import REGISTRY, FilterParams, params_used
 from tiltlog.filters.kalman import angle_bias_model
 from tiltlog.filters.lagmodel import delay_in_samples, lag_state_model, window_length
 from tiltlog.paramset import ParamSet, resolve_params
@@ -26,8 +26,8 @@ from tiltlog.sysid.model import SensorModel
 
 __all__ = ["ExportedFilter", "EXPORTABLE", "export_filter", "write_export"]
 
-#: Every method of ``fuse`` but the raw sensor.
-EXPORTABLE: tuple[str, ...] = tuple(m for m in METHODS if m != "tilt")
+#: The methods the registry marks exportable (every method of ``fuse`` but the raw sensor).
+EXPORTABLE: tuple[str, ...] = tuple(name for name, m in REGISTRY.items() if m.exportable)
 
 
 @dataclass(frozen=True)

@@ -32,30 +32,18 @@ from tiltlog.filters.horizon import delayed_horizon
 from tiltlog.filters.kalman import kalman
 from tiltlog.filters.lagmodel import model_kalman
 from tiltlog.filters.modified import modified_kalman, paper_scheme
+from tiltlog.methods import DELAY_METHODS, FUSED_METHODS, METHODS, REGISTRY, Inputs, Method, method
 from tiltlog.filters.simple import gyro_integral, tilt_only
 from tiltlog.log import Log
 from tiltlog.sysid.model import SensorModel
 
 __all__ = [
-    "METHODS", "FilterParams", "Estimate", "run_method", "default_params", "params_used",
+    "METHODS", "REGISTRY", "FUSED_METHODS", "DELAY_METHODS", "Method", "method",
+    "FilterParams", "Estimate", "run_method", "default_params", "params_used",
     "complementary", "kalman", "modified_kalman", "paper_scheme", "delayed_horizon", "model_kalman",
-    "gyro_integral", "tilt_only", "compensate_gyro_lag", "repair_clipped_gyro",
+    "gyro_integral", "tilt_only", "compensate_gyro_lag", "repair_clipped_gyro", "rebuild_clipped_gyro",
+    "remove_dynamic_acceleration",
 ]
-
-METHODS: tuple[str, ...] = ("tilt", "gyro", "cf", "kf", "mkf", "paper", "horizon", "model")
-
-_GYRO = ("gyro_lag_s", "gyro_range_dps", "gyro_scale")
-_KF = ("A1_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2") + _GYRO
-_USED = {
-    "tilt": (),
-    "gyro": _GYRO,
-    "cf": ("beta_rad_s", "delay_samples") + _GYRO,
-    "kf": _KF,
-    "mkf": _KF + ("A2_deg2", "delay_samples"),
-    "paper": ("beta_rad_s",) + _KF + ("A2_deg2", "delay_samples"),
-    "horizon": _KF + ("delay_samples",),
-    "model": _KF,
-}
 
 #: Gyro white noise density used for the default ``q_angle``, deg/s/sqrt(Hz)
 #: (the MLX90609's data-sheet figure, 0.03 deg/s/sqrt(Hz)).
@@ -66,9 +54,7 @@ GYRO_RATE_RANDOM_WALK_DPS_RTS = 0.003
 
 def params_used(name: str) -> tuple[str, ...]:
     """Names of the :class:`FilterParams` fields that method ``name`` uses."""
-    if name not in _USED:
-        raise ParamsError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}")
-    return _USED[name]
+    return method(name).params
 
 
 def default_params(log: Log, sensor: SensorModel | None = None, delay_samples: int | None = None) -> FilterParams:
@@ -123,7 +109,8 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     ParamsError
         Unknown method, ``model`` without a sensor, or invalid parameters.
     """
-    used = params_used(name)
+    m = method(name)
+    used = m.params
     if not isinstance(params, FilterParams):
         raise ParamsError(f"params must be a FilterParams, got {type(params).__name__}")
     p = params
@@ -131,7 +118,7 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     tilt, gyro, new = log.tilt_deg, log.gyro_dps, log.tilt_new
     rate = gyro  # the corrected rate without the rebuilt peaks' integral corrections (for derivatives)
     corrected = False
-    if name != "tilt":
+    if "gyro_scale" in used:  # every method that reads the gyro
         # the rail clips the gyro's (lagged) output, so the clipped peaks are rebuilt first
         correction = None
         if math.isfinite(p.gyro_range_dps):
@@ -143,35 +130,12 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
             gyro = gyro + correction
         if p.gyro_scale != 1.0:     # the reading is scale x rate (+ bias): an input correction
             gyro, rate = gyro / p.gyro_scale, rate / p.gyro_scale
-        corrected = correction is not None or p.gyro_lag_s > 0 or p.gyro_scale != 1.0 or name == "model"
-    bias = None
-    if name == "tilt":
-        theta = tilt_only(tilt)
-    elif name == "gyro":
-        theta = gyro_integral(tilt, gyro, dt)
-    elif name == "cf":
-        theta = complementary(tilt, gyro, dt, p.beta_rad_s, p.delay_samples)
-    elif name == "kf":
-        theta, bias = kalman(tilt, gyro, dt, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2, tilt_new=new,
-                             p0_bias_dps2=p.p0_bias_dps2)
-    elif name == "mkf":
-        theta, bias = modified_kalman(tilt, gyro, dt, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2, p.delay_samples,
-                                      A2_deg2=p.A2_deg2, tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
-    elif name == "paper":
-        theta, bias = paper_scheme(tilt, gyro, dt, p.beta_rad_s, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2,
-                                   p.delay_samples, A2_deg2=p.A2_deg2, p0_bias_dps2=p.p0_bias_dps2)
-    elif name == "horizon":
-        theta, bias = delayed_horizon(tilt, gyro, dt, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2, p.delay_samples,
-                                      tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
-    else:  # model
-        if sensor is None:
-            raise ParamsError("method 'model' needs the identified sensor model (run identify first)")
-        # the sensor's identified dynamic-acceleration term (lever arm), taken out with the gyro
-        tilt = remove_dynamic_acceleration(tilt, rate, dt, sensor)  # theta'' from the rate, not its integral fixes
-        theta, bias = model_kalman(tilt, gyro, dt, sensor, p.A1_deg2, p.q_angle_deg2, p.q_bias_dps2,
-                                   tilt_new=new, p0_bias_dps2=p.p0_bias_dps2)
+        corrected = correction is not None or p.gyro_lag_s > 0 or p.gyro_scale != 1.0 or m.needs_sensor
+    if m.needs_sensor and sensor is None:
+        raise ParamsError(f"method {name!r} needs the identified sensor model (run identify first)")
+    theta, bias = m.run(Inputs(tilt, gyro, rate, dt, new, sensor), p)
     used_params: dict = {k: getattr(p, k) for k in used}
-    if name == "model":
+    if m.needs_sensor:
         used_params.update({f"sensor_{k}": v for k, v in sensor.to_dict().items()})
     return Estimate(method=name, t_s=log.t_s, theta_deg=theta, bias_dps=bias, params=used_params,
                     gyro_corrected_dps=gyro if corrected else None)

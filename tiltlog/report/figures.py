@@ -10,23 +10,15 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from tiltlog.methods import REGISTRY
+
 __all__ = ["plot_delay", "plot_gyro_drift", "plot_comparison", "plot_errors", "plot_gyro_bias", "envelope",
            "zoom_window", "delay_window", "fused_methods"]
 
 #: Points per drawn line at most (min/max envelope beyond).
 MAX_POINTS = 4000
 
-_COLORS = {
-    "encoder": "black",
-    "tilt": "tab:red",
-    "gyro": "tab:orange",
-    "cf": "tab:olive",
-    "kf": "tab:pink",
-    "mkf": "tab:purple",
-    "paper": "tab:blue",
-    "horizon": "tab:cyan",
-    "model": "tab:green",
-}
+_COLORS = {"encoder": "black", **{name: m.colour for name, m in REGISTRY.items()}}
 
 
 def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -196,7 +188,7 @@ def plot_gyro_drift(analysis, ax=None) -> Figure:
 
 def fused_methods(analysis) -> list[str]:
     """The methods of ``analysis`` other than the "before" references (those ``--methods`` chose)."""
-    return [m for m in analysis.results if m not in ("tilt", "gyro")]
+    return [m for m in analysis.results if REGISTRY[m].fused]
 
 
 def _limits(curves, pad: float = 0.08) -> tuple[float, float]:

@@ -10,20 +10,12 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-from tiltlog.filters import METHODS, params_used
+from tiltlog.filters import METHODS, REGISTRY, params_used
 
 __all__ = ["metrics_dict", "log_metrics", "render_markdown", "METHOD_TITLES"]
 
-METHOD_TITLES = {
-    "tilt": "raw tilt sensor (before)",
-    "gyro": "integrated gyro",
-    "cf": "complementary filter (eq. 34-35), still delayed",
-    "kf": "standard Kalman filter, delay ignored",
-    "mkf": "modified Kalman filter (eq. 30-33) on the raw tilt",
-    "paper": "paper's scheme: CF pre-filter + modified KF (Fig. 9)",
-    "horizon": "delayed-horizon Kalman filter + output predictor",
-    "model": "Kalman filter with the identified sensor lag + delay",
-}
+#: Each method's one-line title (from the registry).
+METHOD_TITLES = {name: m.title for name, m in REGISTRY.items()}
 
 _PARAM_COLUMNS = [
     ("delay_samples", "N", "d"),

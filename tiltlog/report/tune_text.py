@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from tiltlog.methods import REGISTRY
+
 __all__ = ["tuning_dict", "format_tuning"]
 
 
@@ -65,10 +67,9 @@ def _scale_line(scales: dict) -> str:
 
 
 def _shown(m: str, p) -> str:
-    from tiltlog.tune import SEARCH_SPACE
-
-    shown = ", ".join(f"{k}={p[k]:.3g}" for k in SEARCH_SPACE[m])
-    if m in ("cf", "mkf", "paper", "horizon"):
+    method = REGISTRY[m]
+    shown = ", ".join(f"{k}={p[k]:.3g}" for k in method.searched)
+    if method.compensates_delay:
         shown += f", delay {1e3 * p['delay_s']:.1f} ms"
     if p.get("gyro_lag_s", 0) > 0:        # not searched: identified, and what the method runs with
         shown += f", gyro lag {1e3 * p['gyro_lag_s']:.1f} ms"

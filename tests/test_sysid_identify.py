@@ -13,7 +13,7 @@ import pytest
 from sysid_sim import simulate_log
 from tiltlog.errors import NotIdentifiable
 from tiltlog.log import Log
-from tiltlog.sysid.identify import Identification, IdentifiedSensor, identify
+from tiltlog.sysid.identify import Identification, Identified, identify
 from tiltlog.sysid.model import SensorModel
 
 FO = SensorModel("first_order", delay_s=0.05, tau_s=0.3)
@@ -94,10 +94,10 @@ def test_to_dict_is_json_and_round_trips():
         assert key in d
     assert d["model"]["kind"] == "first_order" and "tau_s" in d["model"]
     back = Identification.from_dict(json.loads(text))
-    assert isinstance(back, IdentifiedSensor)
+    assert isinstance(back, Identified)
     assert back.model == ident.model
-    assert back.delay_samples == ident.delay_samples == d["delay_samples"]
-    assert back.group_delay_samples == ident.group_delay_samples
+    assert back.delay_samples() == ident.delay_samples == d["delay_samples"]
+    assert back.group_delay_samples() == ident.group_delay_samples
     assert back.bandwidth_hz == pytest.approx(ident.bandwidth_hz, rel=1e-12)
     assert back.to_dict() == {k: d[k] for k in back.to_dict()}
     # a params.toml table drops unknown (None) keys: still readable

@@ -23,11 +23,10 @@ from tiltlog.metrics import (
     evaluation_window,
 )
 from tiltlog.paramset import Identified, ParamSet, resolve_params
+from tiltlog.sysid.identification import Identification
 
 __all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "gyro_check",
            "FUSED_METHODS"]
-
-#: Methods that fuse both sensors (candidates for the recommendation).
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +61,7 @@ class LogAnalysis:
     """Everything ``report`` shows for one log."""
 
     log: Log
-    identification: object | None  # tiltlog.sysid.identify.Identification, when identified here
+    identification: Identification | None  # when identified here (else the params file's ``identified``)
     identified: Identified | None
     window: Window
     results: Mapping[str, MethodResult]

@@ -16,6 +16,7 @@ import numpy as np
 from scipy import signal
 
 from tiltlog.sysid.spectra import auto_density, cross_density, segment_fft
+from tiltlog.timebase import to_samples
 
 __all__ = [
     "Window", "ErrorMetrics", "BandwidthEstimate", "BandwidthMeter", "evaluation_window", "error_metrics",
@@ -80,7 +81,7 @@ def evaluation_window(n_samples: int, sample_rate_hz: float, skip_s: float = DEF
     """
     if skip_s < 0 or not math.isfinite(skip_s):
         raise ValueError(f"--skip must be a finite number of seconds >= 0, got {skip_s}")
-    start = int(round(skip_s * sample_rate_hz))
+    start = to_samples(skip_s, sample_rate_hz)
     if n_samples - start < 2:
         raise ValueError(
             f"--skip {skip_s:g} s leaves no samples to evaluate (the log lasts {n_samples / sample_rate_hz:.3f} s)"

@@ -56,7 +56,8 @@ from typing import Mapping
 from tiltlog.errors import ParamsError
 from tiltlog.filters import METHODS, FilterParams, default_params
 from tiltlog.log import Log
-from tiltlog.sysid.model import SensorModel
+from tiltlog.sysid.identification import Identified
+from tiltlog.timebase import to_samples
 
 __all__ = ["ParamSet", "Identified", "resolve_params", "table_from_params", "params_from_table", "TABLE_KEYS",
            "NOTE_KEYS"]
@@ -96,7 +97,7 @@ def params_from_table(table: Mapping, sample_rate_hz: float) -> dict:
     out = {}
     for k, v in table.items():
         if k == "delay_s":
-            out["delay_samples"] = int(round(float(v) * sample_rate_hz))
+            out["delay_samples"] = to_samples(v, sample_rate_hz)
         elif k == "q_angle_deg2_per_s":
             out["q_angle_deg2"] = float(v) / sample_rate_hz
         elif k == "q_bias_dps2_per_s":
@@ -126,84 +127,6 @@ def _upgrade(name: str, table: dict, rate_hz, where: str) -> dict:
             raise ParamsError(f"{where}: [{name}] {k} must be a number, got {v!r}")
         out[_PER_SAMPLE[k]] = v / rate_hz if k == "delay_samples" else v * rate_hz
     return out
-
-
-@dataclass(frozen=True)
-class Identified:
-    """What the filters need from an identification: the sensor model (its delays derive from it).
-
-    Attributes
-    ----------
-    sensor : SensorModel
-        The lag-plus-delay model; ``sensor.delay_s`` is the pure delay.
-    figures : Mapping
-        The other figures of the identification (``identify --json``), kept for reports.
-    """
-
-    sensor: SensorModel
-    figures: Mapping[str, object] = field(default_factory=dict)
-
-    @property
-    def delay_s(self) -> float:
-        """Pure delay in seconds."""
-        return float(self.sensor.delay_s)
-
-    @property
-    def group_delay_s(self) -> float:
-        """Group delay at low frequency in seconds (pure delay + the lag's own group delay)."""
-        return float(self.sensor.group_delay_s)
-
-    @property
-    def gyro_lag_s(self) -> float:
-        """The gyro's identified first-order lag in seconds (0 when unknown)."""
-        v = self.figures.get("gyro_lag_s")
-        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else 0.0
-
-    @property
-    def gyro_range_dps(self) -> float:
-        """The gyro's identified clipping level in deg/s (inf when it never clipped)."""
-        v = self.figures.get("gyro_saturation_dps")
-        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else math.inf
-
-    @property
-    def gyro_scale(self) -> float:
-        """What ``model`` divides the gyro by: the identified scale when 1 lies outside its 90 % interval,
-        else 1 (also for files written before the scale was identified)."""
-        from tiltlog.sysid.gyro_scale import GyroScale
-
-        f = self.figures
-        try:
-            g = GyroScale(float(f["gyro_scale"]), (float(f["gyro_scale_low"]), float(f["gyro_scale_high"])))
-        except (KeyError, TypeError, ValueError):
-            return 1.0
-        return g.correction if math.isfinite(g.scale) and g.scale > 0 else 1.0
-
-    def delay_samples(self, sample_rate_hz: float) -> int:
-        """Pure delay N in samples of ``sample_rate_hz``."""
-        return int(round(self.delay_s * sample_rate_hz))
-
-    def group_delay_samples(self, sample_rate_hz: float) -> int:
-        """Group delay in samples of ``sample_rate_hz`` (what the delay-only filters compensate)."""
-        return int(round(self.group_delay_s * sample_rate_hz))
-
-    @classmethod
-    def from_identification(cls, ident) -> "Identified":
-        """From a :class:`tiltlog.sysid.identify.Identification`."""
-        return cls(sensor=ident.model, figures=ident.to_dict())
-
-    @classmethod
-    def from_table(cls, table: Mapping) -> "Identified":
-        """From the ``[identified]`` table of a params file (its ``model`` sub-table decides)."""
-        try:
-            model = dict(table["model"])
-            model.setdefault("delay_s", table["delay_s"])
-            sensor = SensorModel.from_dict(model)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ParamsError(f"[identified] table is incomplete or invalid ({exc}); re-run `tiltlog identify -o`") from None
-        values = [sensor.delay_s, *sensor.params().values()]
-        if not all(math.isfinite(v) and v >= 0 for v in values):
-            raise ParamsError(f"[identified.model] values must be finite and >= 0, got {sensor.to_dict()}")
-        return cls(sensor=sensor, figures=dict(table))
 
 
 @dataclass(frozen=True)

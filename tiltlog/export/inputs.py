@@ -14,6 +14,7 @@ from scipy import signal
 
 from tiltlog.export.cgen import Block, Const, Field
 from tiltlog.filters.gyro_lag import CLIP_SLOPE_WINDOW_S, _OMEGA_MIN_STRETCH
+from tiltlog.timebase import to_samples
 
 __all__ = ["clip_block", "gyro_lag_block", "gyro_scale_block", "dynamic_acceleration_block"]
 
@@ -206,7 +207,7 @@ def dynamic_acceleration_block(sensor, dt_s: float) -> Block | None:
     if sensor is None or not sensor.accel_s2 > 0:
         return None
     fs = 1.0 / dt_s
-    nd = int(round(sensor.delay_s * fs))
+    nd = to_samples(sensor.delay_s, fs)
     consts = [Const("TL_ACCEL_S2", sensor.accel_s2, "dynamic-acceleration term r/g, s^2: [identified.model] accel_s2")]
     fields = [Field("real", "acc_prev", (), 1, "previous compensated rate, deg/s")]
     defines = []
@@ -230,7 +231,7 @@ def dynamic_acceleration_block(sensor, dt_s: float) -> Block | None:
             lines.append(f"        f->acc_z[{i}] = TL_ACC_B[{i + 1}] * acc - TL_ACC_A[{i + 1}] * lagged{nxt};")
         ops += 2 + 4 * order
     elif sensor.kind == "moving_average":
-        L = max(1, int(round(sensor.window_s * fs)))
+        L = max(1, to_samples(sensor.window_s, fs))
         defines.append(("TL_ACC_L", L, "the lag's moving-average window, samples: round(window_s / Ts)"))
         fields += [Field("real", "acc_win", ("TL_ACC_L",), L, "last L accelerations (ring)"),
                    Field("int", "acc_wpos", (), 1, "")]

@@ -4,18 +4,20 @@ The parameter file
 ------------------
 :meth:`Identification.to_dict` is the ``identify --json`` object and the ``[identified]``
 table of ``params.toml`` (keys whose value is ``None`` are unknown; a TOML writer drops
-them). :meth:`Identification.from_dict` reads it back as an :class:`IdentifiedSensor`,
-which has the same figures (``model``, ``delay_s``, ``delay_samples``, ``group_delay_s``,
-``bandwidth_hz``, ...) without the measurement.
+them). :meth:`Identification.from_dict` (:meth:`Identified.from_table`) reads it back as an
+:class:`Identified`, the one stored form: the sensor model and the same figures (``delay_s``,
+``group_delay_s``, ``bandwidth_hz``, the gyro's lag, range and scale, ...) without the measurement.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Mapping
 
 import numpy as np
 
+from tiltlog.errors import ParamsError
 from tiltlog.sysid.band import SEPARATION_WARNING_START
 from tiltlog.sysid.delay import DelayEstimate
 from tiltlog.sysid.fit import BodeFit
@@ -25,8 +27,9 @@ from tiltlog.sysid.gyro_lag import GyroLag
 from tiltlog.sysid.gyro_scale import GyroScale
 from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.refine import TimeDomainFit
+from tiltlog.timebase import to_samples
 
-__all__ = ["Identification", "IdentifiedSensor"]
+__all__ = ["Identification", "Identified"]
 
 
 def _finite_or_none(x):
@@ -37,7 +40,7 @@ def _finite_or_none(x):
 
 
 class _Figures:
-    """Figures derived from ``model`` and ``sample_rate_hz`` (shared by both result types)."""
+    """Figures derived from ``model`` and ``sample_rate_hz`` (of :class:`Identification`)."""
 
     model: SensorModel
     sample_rate_hz: float
@@ -50,7 +53,7 @@ class _Figures:
     @property
     def delay_samples(self) -> int:
         """Pure delay in samples of the base rate, ``N = round(delay_s * rate)``."""
-        return int(round(self.delay_s * self.sample_rate_hz))
+        return to_samples(self.delay_s, self.sample_rate_hz)
 
     @property
     def group_delay_s(self) -> float:
@@ -60,7 +63,7 @@ class _Figures:
     @property
     def group_delay_samples(self) -> int:
         """Group delay in samples of the base rate."""
-        return int(round(self.group_delay_s * self.sample_rate_hz))
+        return to_samples(self.group_delay_s, self.sample_rate_hz)
 
     @property
     def bandwidth_hz(self) -> float:
@@ -69,62 +72,133 @@ class _Figures:
 
 
 @dataclass(frozen=True)
-class IdentifiedSensor(_Figures):
-    """The identification as stored in a parameter file (no measurement attached).
+class Identified:
+    """The identification as a params file stores it: the sensor model and the other figures.
+
+    The one type for an identification without its measurement: what ``identify -o`` writes
+    as ``[identified]``, what :meth:`Identification.summary` and :meth:`Identification.from_dict`
+    return and what the filters, ``tune`` and ``export`` read.
 
     Attributes
     ----------
-    sample_rate_hz : float
-        Base rate of the log it came from (the rate ``delay_samples`` counts in).
-    model : SensorModel
-        The tilt sensor model; ``model.delay_s`` is the pure delay.
-    quality : float
-        0..1, see :attr:`Identification.quality`.
-    gyro_bias_dps : float or None
-    gyro_saturation_fraction : float
-    reference : str
-    warnings : tuple of str
-    gyro_scale : float
-        The gyro reads ``gyro_scale`` times the encoder's rate (1 when unknown: older files).
-    gyro_scale_interval : tuple of float
-        Its 90 % interval (NaN when unknown).
+    sensor : SensorModel
+        The lag-plus-delay model; ``sensor.delay_s`` is the pure delay.
+    figures : Mapping
+        The other figures of the identification (the ``identify --json`` keys), kept for reports;
+        read through the typed properties below.
     """
 
-    sample_rate_hz: float
-    model: SensorModel
-    quality: float = float("nan")
-    gyro_bias_dps: float | None = None
-    gyro_saturation_fraction: float = 0.0
-    reference: str = ""
-    warnings: tuple[str, ...] = ()
-    gyro_scale: float = 1.0
-    gyro_scale_interval: tuple[float, float] = (float("nan"), float("nan"))
+    sensor: SensorModel
+    figures: Mapping[str, object] = field(default_factory=dict)
 
     @property
-    def gyro_scale_correction(self) -> float:
-        """What ``model`` divides the gyro by: the scale when 1 lies outside its interval, else 1."""
-        return GyroScale(self.gyro_scale, self.gyro_scale_interval).correction
+    def model(self) -> SensorModel:
+        """The sensor model (same as ``sensor``)."""
+        return self.sensor
+
+    @property
+    def sample_rate_hz(self) -> float:
+        """Base rate of the log it came from (NaN when the table does not say)."""
+        v = self.figures.get("sample_rate_hz")
+        return float(v) if isinstance(v, (int, float)) else math.nan
+
+    @property
+    def quality(self) -> float:
+        """0..1, see :attr:`Identification.quality` (NaN when unknown)."""
+        v = self.figures.get("quality")
+        return float(v) if isinstance(v, (int, float)) else math.nan
+
+    @property
+    def reference(self) -> str:
+        """What the sensor was identified against (``encoder``, ``gyro`` or empty)."""
+        return str(self.figures.get("reference", ""))
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The identification's warnings."""
+        return tuple(self.figures.get("warnings") or ())
+
+    @property
+    def gyro_bias_dps(self) -> float | None:
+        """The gyro bias in the sense of eq. 1 (None when unknown)."""
+        v = self.figures.get("gyro_bias_dps")
+        return float(v) if isinstance(v, (int, float)) else None
+
+    @property
+    def delay_s(self) -> float:
+        """Pure delay in seconds."""
+        return float(self.sensor.delay_s)
+
+    @property
+    def group_delay_s(self) -> float:
+        """Group delay at low frequency in seconds (pure delay + the lag's own group delay)."""
+        return float(self.sensor.group_delay_s)
+
+    @property
+    def bandwidth_hz(self) -> float:
+        """-3 dB frequency of the sensor's lag in Hz (inf when no lag was identified)."""
+        return float(self.sensor.bandwidth_hz)
+
+    @property
+    def gyro_lag_s(self) -> float:
+        """The gyro's identified first-order lag in seconds (0 when unknown)."""
+        v = self.figures.get("gyro_lag_s")
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else 0.0
+
+    @property
+    def gyro_range_dps(self) -> float:
+        """The gyro's identified clipping level in deg/s (inf when it never clipped)."""
+        v = self.figures.get("gyro_saturation_dps")
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else math.inf
+
+    @property
+    def gyro_scale(self) -> float:
+        """What ``model`` divides the gyro by: the identified scale when 1 lies outside its 90 % interval,
+        else 1 (also for files written before the scale was identified)."""
+        f = self.figures
+        try:
+            g = GyroScale(float(f["gyro_scale"]), (float(f["gyro_scale_low"]), float(f["gyro_scale_high"])))
+        except (KeyError, TypeError, ValueError):
+            return 1.0
+        return g.correction if math.isfinite(g.scale) and g.scale > 0 else 1.0
+
+    def delay_samples(self, sample_rate_hz: float | None = None) -> int:
+        """Pure delay N in samples of ``sample_rate_hz`` (default: the identified log's rate)."""
+        return to_samples(self.delay_s, self.sample_rate_hz if sample_rate_hz is None else sample_rate_hz)
+
+    def group_delay_samples(self, sample_rate_hz: float | None = None) -> int:
+        """Group delay in samples of ``sample_rate_hz`` (what the delay-only filters compensate)."""
+        return to_samples(self.group_delay_s, self.sample_rate_hz if sample_rate_hz is None else sample_rate_hz)
 
     def to_dict(self) -> dict:
-        """The same keys as :meth:`Identification.to_dict` that this object holds."""
-        return {
-            "sample_rate_hz": float(self.sample_rate_hz),
-            "reference": self.reference,
-            "delay_s": float(self.delay_s),
-            "delay_samples": self.delay_samples,
-            "group_delay_s": float(self.group_delay_s),
-            "group_delay_samples": self.group_delay_samples,
-            "bandwidth_hz": _finite_or_none(self.bandwidth_hz),
-            "model": self.model.to_dict(),
-            "gyro_bias_dps": _finite_or_none(self.gyro_bias_dps),
-            "gyro_saturation_fraction": float(self.gyro_saturation_fraction),
-            "quality": _finite_or_none(self.quality),
-            "gyro_scale": _finite_or_none(self.gyro_scale),
-            "gyro_scale_low": _finite_or_none(self.gyro_scale_interval[0]),
-            "gyro_scale_high": _finite_or_none(self.gyro_scale_interval[1]),
-            "gyro_scale_correction": float(self.gyro_scale_correction),
-            "warnings": list(self.warnings),
-        }
+        """The figures with the model's own delays and model (what :meth:`from_table` reads back)."""
+        return {**dict(self.figures), "delay_s": self.delay_s, "group_delay_s": self.group_delay_s,
+                "model": self.sensor.to_dict()}
+
+    @classmethod
+    def from_identification(cls, ident: "Identification") -> "Identified":
+        """From an :class:`Identification` (same as ``ident.summary()``)."""
+        return cls(sensor=ident.model, figures=ident.to_dict())
+
+    @classmethod
+    def from_table(cls, table: Mapping) -> "Identified":
+        """From the ``[identified]`` table of a params file or an ``identify --json`` object.
+
+        Raises
+        ------
+        ParamsError
+            The table lacks a valid ``model`` / ``delay_s`` or its values are negative or not finite.
+        """
+        try:
+            model = dict(table["model"])
+            model.setdefault("delay_s", table["delay_s"])
+            sensor = SensorModel.from_dict(model)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ParamsError(f"[identified] table is incomplete or invalid ({exc}); re-run `tiltlog identify -o`") from None
+        values = [sensor.delay_s, *sensor.params().values()]
+        if not all(math.isfinite(v) and v >= 0 for v in values):
+            raise ParamsError(f"[identified.model] values must be finite and >= 0, got {sensor.to_dict()}")
+        return cls(sensor=sensor, figures=dict(table))
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,23 +294,32 @@ class Identification(_Figures):
         """The warning that the excited band does not split pure delay from lag (None when it does)."""
         return next((w for w in self.warnings if w.startswith(SEPARATION_WARNING_START)), None)
 
-    def summary(self) -> IdentifiedSensor:
+    def summary(self) -> Identified:
         """The figures a parameter file keeps."""
-        return IdentifiedSensor(
-            sample_rate_hz=self.sample_rate_hz,
-            model=self.model,
-            quality=self.quality,
-            gyro_bias_dps=self.gyro.bias_dps,
-            gyro_saturation_fraction=self.gyro.saturation_fraction,
-            reference=self.reference,
-            warnings=self.warnings,
-            gyro_scale=1.0 if self.gyro_scale is None else self.gyro_scale.scale,
-            gyro_scale_interval=(math.nan, math.nan) if self.gyro_scale is None else self.gyro_scale.interval,
-        )
+        return Identified.from_identification(self)
 
     def to_dict(self) -> dict:
         """The ``identify --json`` object (JSON-safe: unknown numbers are ``None``)."""
-        d = self.summary().to_dict()
+        scale = 1.0 if self.gyro_scale is None else self.gyro_scale.scale
+        interval = (math.nan, math.nan) if self.gyro_scale is None else self.gyro_scale.interval
+        d = {
+            "sample_rate_hz": float(self.sample_rate_hz),
+            "reference": self.reference,
+            "delay_s": float(self.delay_s),
+            "delay_samples": self.delay_samples,
+            "group_delay_s": float(self.group_delay_s),
+            "group_delay_samples": self.group_delay_samples,
+            "bandwidth_hz": _finite_or_none(self.bandwidth_hz),
+            "model": self.model.to_dict(),
+            "gyro_bias_dps": _finite_or_none(self.gyro.bias_dps),
+            "gyro_saturation_fraction": float(self.gyro.saturation_fraction),
+            "quality": _finite_or_none(self.quality),
+            "gyro_scale": _finite_or_none(scale),
+            "gyro_scale_low": _finite_or_none(interval[0]),
+            "gyro_scale_high": _finite_or_none(interval[1]),
+            "gyro_scale_correction": float(GyroScale(scale, interval).correction),
+            "warnings": list(self.warnings),
+        }
         fit = self.fit
         d.update(
             {
@@ -269,27 +352,12 @@ class Identification(_Figures):
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> IdentifiedSensor:
-        """Read a :meth:`to_dict` object (or a params.toml ``[identified]`` table) back.
+    def from_dict(cls, d: Mapping) -> Identified:
+        """Read a :meth:`to_dict` object (or a params.toml ``[identified]`` table) back as :class:`Identified`.
 
         Raises
         ------
-        NotIdentifiable
-            Never; a malformed table raises ``KeyError``/``ValueError`` for the params reader to
-            turn into a :class:`~tiltlog.errors.ParamsError`.
+        ParamsError
+            A malformed table (see :meth:`Identified.from_table`).
         """
-        m = dict(d["model"])
-        if "delay_s" not in m:
-            m["delay_s"] = d["delay_s"]
-        return IdentifiedSensor(
-            sample_rate_hz=float(d["sample_rate_hz"]),
-            model=SensorModel.from_dict(m),
-            quality=float(d["quality"]) if d.get("quality") is not None else float("nan"),
-            gyro_bias_dps=None if d.get("gyro_bias_dps") is None else float(d["gyro_bias_dps"]),
-            gyro_saturation_fraction=float(d.get("gyro_saturation_fraction") or 0.0),
-            reference=str(d.get("reference", "")),
-            warnings=tuple(d.get("warnings", ())),
-            gyro_scale=float(d["gyro_scale"]) if d.get("gyro_scale") is not None else 1.0,
-            gyro_scale_interval=tuple(float(d[k]) if d.get(k) is not None else math.nan
-                                      for k in ("gyro_scale_low", "gyro_scale_high")),
-        )
+        return Identified.from_table(d)

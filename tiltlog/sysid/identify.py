@@ -49,7 +49,7 @@ from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measur
 from tiltlog.sysid.gyro import GyroCheck, check_gyro
 from tiltlog.sysid.gyro_lag import estimate_gyro_lag
 from tiltlog.sysid.gyro_scale import estimate_gyro_scale
-from tiltlog.sysid.identification import Identification, IdentifiedSensor
+from tiltlog.sysid.identification import Identification, Identified
 from tiltlog.sysid.refine import refine_in_time_domain
 from tiltlog.sysid.signals import prepare
 
@@ -59,7 +59,7 @@ __all__ = [
     "BodeFit",
     "GyroCheck",
     "Identification",
-    "IdentifiedSensor",
+    "Identified",
     "identify",
     "MIN_DURATION_S",
 ]

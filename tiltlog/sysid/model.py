@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tiltlog.timebase import to_samples
+
 __all__ = ["SensorModel", "MODEL_KINDS"]
 
 MODEL_KINDS = ("first_order", "second_order", "moving_average", "none")
@@ -109,7 +111,7 @@ class SensorModel:
             b, a = signal.bilinear([w0 * w0], [1.0, 2 * self.zeta * w0, w0 * w0], fs)
         elif self.kind == "moving_average":
             # a running sum, O(n) for any window (an L-tap FIR would be O(n L)); at rest before x[0]
-            L = max(1, int(round(self.window_s * fs)))
+            L = max(1, to_samples(self.window_s, fs))
             c = np.cumsum(np.concatenate([np.full(L, x[0]), x]))
             y = (c[L:] - c[:-L]) / L
             b = a = None
@@ -121,7 +123,7 @@ class SensorModel:
             y = signal.lfilter(b, a, x, zi=signal.lfilter_zi(b, a) * x[0])[0]
         else:
             y = x.copy()
-        n = int(round(self.delay_s * fs))
+        n = to_samples(self.delay_s, fs)
         if n > 0:
             y = np.concatenate([np.full(min(n, y.size), y[0]), y[: max(y.size - n, 0)]])
         return y

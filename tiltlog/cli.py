@@ -16,6 +16,8 @@ import traceback
 import click
 
 from tiltlog.cli_options import MAX_RATE_HZ, NONNEGATIVE, POSITIVE, POSITIVE_OR_INF, Number, check_against_log
+from tiltlog.defaults import (A1_DEG2, BETA_RAD_S, DEFAULT_SKIP_S, GYRO_NOISE_DENSITY_DPS_RTHZ,
+                              GYRO_RATE_RANDOM_WALK_DPS_RTS)
 from tiltlog.errors import TiltlogError
 from tiltlog.messages import clean_message, name_once
 from tiltlog.methods import METHODS, REGISTRY
@@ -330,15 +332,15 @@ def _delay_option(value: str | None):
 @click.option("--method", "method", default=None,
               help=f"{_choices(METHODS)}. Default: the params file's 'recommended', else paper.")
 @click.option("--beta", "beta_rad_s", type=POSITIVE, default=None,
-              help="Complementary-filter crossover in rad/s (default 1, the paper's).")
+              help=f"Complementary-filter crossover in rad/s (default {BETA_RAD_S:g}, the paper's).")
 @click.option("--A1", "A1_deg2", type=POSITIVE, default=None,
-              help="Tilt measurement variance at update instants, deg^2 (default 0.5).")
+              help=f"Tilt measurement variance at update instants, deg^2 (default {A1_DEG2:g}).")
 @click.option("--A2", "A2_deg2", type=POSITIVE_OR_INF, default=None,
               help="mkf measurement variance between updates, deg^2 (default inf: M = F^(N-1), eq. 33).")
 @click.option("--q-angle", "q_angle_deg2", type=NONNEGATIVE, default=None,
-              help="Process-noise variance of the angle per sample, deg^2 (default: (0.03 deg/s/sqrt(Hz))^2 x Ts, a gyro's white noise over one sample).")
+              help=f"Process-noise variance of the angle per sample, deg^2 (default: ({GYRO_NOISE_DENSITY_DPS_RTHZ:g} deg/s/sqrt(Hz))^2 x Ts, a gyro's white noise over one sample).")
 @click.option("--q-bias", "q_bias_dps2", type=NONNEGATIVE, default=None,
-              help="Process-noise variance of the bias per sample, (deg/s)^2 (default: (0.003 deg/s/sqrt(s))^2 x Ts, a rate random walk over one sample).")
+              help=f"Process-noise variance of the bias per sample, (deg/s)^2 (default: ({GYRO_RATE_RANDOM_WALK_DPS_RTS:g} deg/s/sqrt(s))^2 x Ts, a rate random walk over one sample).")
 @click.option("--gyro-lag", "gyro_lag_s", type=NONNEGATIVE, default=None,
               help="Gyro low-pass time constant to compensate, s (default: the identified one for model, 0 otherwise).")
 @click.option("--gyro-range", "gyro_range_dps", type=POSITIVE_OR_INF, default=None,
@@ -359,7 +361,7 @@ def _delay_option(value: str | None):
                    "in rad and rad/s (REP 103).")
 @click.option("--append", "append", is_flag=True,
               help="MCAP output: a copy of the source MCAP with the estimate topics added (the source is untouched).")
-@click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
+@click.option("--skip", "skip_s", type=NONNEGATIVE, default=DEFAULT_SKIP_S, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")
 @click.option("--inputs", "with_inputs", is_flag=True,
@@ -455,7 +457,7 @@ def _print_schema(ctx, _param, value) -> None:
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
               help="params.toml from identify / tune (default: identify each log, default parameters).")
 @click.option("--methods", "methods", default=None, help="Comma-separated methods (default: all).")
-@click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
+@click.option("--skip", "skip_s", type=NONNEGATIVE, default=DEFAULT_SKIP_S, show_default=True,
               help="Seconds of filter warm-up left out of every error figure.")
 @click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True,
               help="Figure file format.")
@@ -529,7 +531,7 @@ def check(log_paths, expected_path, update, channels) -> None:
               help="Take [identified] from this params.toml instead of identifying the logs.")
 @click.option("-o", "--output", "out_path", required=True, type=click.Path(dir_okay=False),
               help="params.toml to write ([identified], one table per method, recommended).")
-@click.option("--skip", "skip_s", type=NONNEGATIVE, default=2.0, show_default=True,
+@click.option("--skip", "skip_s", type=NONNEGATIVE, default=DEFAULT_SKIP_S, show_default=True,
               help="Seconds of warm-up left out of the errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print the tuning table as JSON.")
 def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_json, load) -> None:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from tiltlog.defaults import DEFAULT_SKIP_S
 from tiltlog.sysid.spectra import auto_density, cross_density, segment_fft
 from tiltlog.timebase import to_samples
 
@@ -23,8 +24,6 @@ __all__ = [
     "estimate_bandwidth",
 ]
 
-#: Default warm-up skipped before errors are computed, seconds.
-DEFAULT_SKIP_S = 2.0
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from tiltlog.analysis import FUSED_METHODS, LogAnalysis, analyse
+from tiltlog.defaults import DEFAULT_SKIP_S
 from tiltlog.errors import ParamsError, TiltlogError
 from tiltlog.filters import METHODS
 from tiltlog.io import load_log, sanity
@@ -105,7 +106,7 @@ def fresh_metrics(log_path: Path, entry: dict, base: Path, methods: Sequence[str
     log = _load(log_path, entry.get("channels") or {})
     if not log.has_encoder:
         raise ParamsError(f"{log_path}: check needs an encoder to measure errors against")
-    analysis = analyse(log, paramset=paramset, methods=methods, skip_s=float(entry.get("skip_s", 2.0)))
+    analysis = analyse(log, paramset=paramset, methods=methods, skip_s=float(entry.get("skip_s", DEFAULT_SKIP_S)))
     metrics = {m: {"rms_deg": r.errors.rms_deg, "max_deg": r.errors.max_deg} for m, r in analysis.results.items()}
     from_params = paramset is not None and paramset.identified is not None
     identified = None if from_params else identified_entry(analysis.identified)
@@ -186,7 +187,7 @@ def run_check(
         raise ParamsError(f"{expected_path} has no expectations for {missing}; add them with --update")
     entries = {}
     for key in keys:
-        entry = dict(expected["logs"].get(key) or {"skip_s": 2.0, "params": None,
+        entry = dict(expected["logs"].get(key) or {"skip_s": DEFAULT_SKIP_S, "params": None,
                                                    "methods": {m: {} for m in METHODS}})
         recorded = entry.get("channels") or channel_entry()
         if given is not None and given != recorded:
@@ -222,7 +223,7 @@ def run_check(
             entry = entries[key]
             methods = expected["logs"].get(key, {}).get("methods") or fresh[key].metrics
             chosen = {m: fresh[key].metrics[m] for m in methods if m in fresh[key].metrics}
-            expected["logs"][key] = expected_entry(chosen, float(entry.get("skip_s", 2.0)), entry.get("params"),
+            expected["logs"][key] = expected_entry(chosen, float(entry.get("skip_s", DEFAULT_SKIP_S)), entry.get("params"),
                                                    channels=entry["channels"], identified=fresh[key].identified)
         expected["format"] = FORMAT
         expected = {"format": FORMAT, **{k: v for k, v in expected.items() if k != "format"}}

@@ -21,6 +21,7 @@ from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Callable, Sequence
 
+from tiltlog.defaults import DEFAULT_SKIP_S
 from tiltlog.messages import name_once as _name_once, without_name as _without_name
 from tiltlog.parallel import worker_pool
 
@@ -105,7 +106,7 @@ def run_report(
     *,
     paramset: ParamSet | None = None,
     methods: Sequence[str] | None = None,
-    skip_s: float = 2.0,
+    skip_s: float = DEFAULT_SKIP_S,
     progress: Callable[[str], None] = lambda message: None,
     warn: Callable[[str], None] = lambda message: None,
     fmt: str = "png",

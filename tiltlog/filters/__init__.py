@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import math
 
+from tiltlog import defaults
+from tiltlog.defaults import GYRO_NOISE_DENSITY_DPS_RTHZ, GYRO_RATE_RANDOM_WALK_DPS_RTS
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import Estimate, FilterParams
 from tiltlog.filters.complementary import complementary
@@ -45,11 +47,6 @@ __all__ = [
     "remove_dynamic_acceleration",
 ]
 
-#: Gyro white noise density used for the default ``q_angle``, deg/s/sqrt(Hz)
-#: (the MLX90609's data-sheet figure, 0.03 deg/s/sqrt(Hz)).
-GYRO_NOISE_DENSITY_DPS_RTHZ = 0.03
-#: Gyro rate random walk used for the default ``q_bias``, deg/s/sqrt(s).
-GYRO_RATE_RANDOM_WALK_DPS_RTS = 0.003
 
 
 def params_used(name: str) -> tuple[str, ...]:
@@ -69,11 +66,11 @@ def default_params(log: Log, sensor: SensorModel | None = None, delay_samples: i
     """
     dt = log.dt_s
     if delay_samples is None:
-        delay_samples = 0 if sensor is None else int(round(sensor.group_delay_s / dt))
+        delay_samples = defaults.DELAY_SAMPLES if sensor is None else int(round(sensor.group_delay_s / dt))
     return FilterParams(
-        beta_rad_s=1.0,
-        A1_deg2=0.5,
-        A2_deg2=math.inf,
+        beta_rad_s=defaults.BETA_RAD_S,
+        A1_deg2=defaults.A1_DEG2,
+        A2_deg2=defaults.A2_DEG2,
         q_angle_deg2=GYRO_NOISE_DENSITY_DPS_RTHZ ** 2 * dt,
         q_bias_dps2=GYRO_RATE_RANDOM_WALK_DPS_RTS ** 2 * dt,
         delay_samples=int(delay_samples),

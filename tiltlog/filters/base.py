@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tiltlog import defaults
 from tiltlog.errors import ParamsError
 
 __all__ = ["FilterParams", "Estimate", "as_signal_pair"]
@@ -84,16 +85,16 @@ class FilterParams:
         90 % interval.
     """
 
-    beta_rad_s: float = 1.0
-    A1_deg2: float = 0.5
-    A2_deg2: float = math.inf
-    q_angle_deg2: float = 1e-5
-    q_bias_dps2: float = 1e-7
-    delay_samples: int = 0
-    p0_bias_dps2: float = 1.0
-    gyro_lag_s: float = 0.0
-    gyro_range_dps: float = math.inf
-    gyro_scale: float = 1.0
+    beta_rad_s: float = defaults.BETA_RAD_S
+    A1_deg2: float = defaults.A1_DEG2
+    A2_deg2: float = defaults.A2_DEG2
+    q_angle_deg2: float = defaults.Q_ANGLE_DEG2
+    q_bias_dps2: float = defaults.Q_BIAS_DPS2
+    delay_samples: int = defaults.DELAY_SAMPLES
+    p0_bias_dps2: float = defaults.P0_BIAS_DPS2
+    gyro_lag_s: float = defaults.GYRO_LAG_S
+    gyro_range_dps: float = defaults.GYRO_RANGE_DPS
+    gyro_scale: float = defaults.GYRO_SCALE
 
     def __post_init__(self) -> None:
         for name in ("beta_rad_s", "A1_deg2", "A2_deg2", "q_angle_deg2", "q_bias_dps2", "p0_bias_dps2", "gyro_lag_s",

@@ -173,6 +173,7 @@ def test_fuse_rejects_bad_delay(swing_csv):
     assert res.exit_code == 2
 
 
+@pytest.mark.slow
 def test_check_passes_then_fails_on_a_doctored_expectation(tmp_path):
     logs = tmp_path / "logs"
     logs.mkdir()
@@ -236,6 +237,7 @@ def test_one_answer_through_csv_and_ros2_mcap(name):
         assert (b["params"][k] == pytest.approx(v, rel=1e-6)) if isinstance(v, float) else b["params"][k] == v
 
 
+@pytest.mark.slow
 def test_fuse_model_rebuilds_clipped_peaks_and_the_flag_overrides_it():
     fast = SAMPLES / "fast.csv"               # its gyro clips at ~75 deg/s in ~1 % of the samples
     auto = json.loads(run("fuse", fast, "--method", "model", "--json").stdout)

@@ -115,6 +115,7 @@ def test_a_file_never_switches_off_the_clipping_the_new_log_shows(tmp_path):
     assert with_file["rms_deg"] < 0.8 * off["rms_deg"]
 
 
+@pytest.mark.slow
 def test_tune_several_logs_with_a_validate_log_at_another_rate(tmp_path):
     a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
     run("simulate", "swing", "-o", a, "--duration-s", "30", "--seed", "1")

@@ -25,6 +25,7 @@ def _delayed(spec, f, n, delay_s):
     return x
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fs, delay_samples", [(100.0, 37), (500.0, 37), (200.0, 12.4)])
 def test_pure_delay_is_found_against_the_encoder(fs, delay_samples):
     n = int(120 * fs)

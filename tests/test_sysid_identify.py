@@ -137,6 +137,7 @@ def test_too_short_is_not_identifiable():
         identify(log.slice(0, 950))          # 9.5 s: under the 10 s identify needs
 
 
+@pytest.mark.slow
 def test_motion_too_slow_for_the_sensor_identifies_the_group_delay_and_warns():
     # one slow sinusoid (0.02 Hz) through a pure delay of 0.35 s: the tilt follows it, but no band around
     # a roll-off is excited -- the group delay is known, its split into pure delay and lag is not

@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 from tiltlog.filters.reference_inputs import ref_repair_clipped
 from tiltlog.errors import ParamsError
 from tiltlog.filters import FilterParams, repair_clipped_gyro, run_method
-from tiltlog.filters.gyro_lag import CLIP_SLOPE_WINDOW_S
+from tiltlog.filters.inputs import CLIP_SLOPE_WINDOW_S
 from tiltlog.log import Log
 from tiltlog.paramset import Identified, resolve_params
 from tiltlog.simulate import RigConfig, simulate
@@ -132,7 +132,7 @@ def test_the_acceleration_term_differentiates_the_rate_not_the_integral_correcti
     # theta'' for the tilt's dynamic-acceleration term is the gyro's derivative: a rebuilt peak's
     # one-sample integral correction would put a doublet of +-I/dt into it
     from tiltlog.filters import compensate_gyro_lag, rebuild_clipped_gyro
-    from tiltlog.filters.gyro_lag import remove_dynamic_acceleration
+    from tiltlog.filters.inputs import remove_dynamic_acceleration
     from tiltlog.filters.lagmodel import model_kalman
 
     fs = 1000.0

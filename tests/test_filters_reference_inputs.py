@@ -13,7 +13,7 @@ from numpy.testing import assert_allclose
 from filters_sim import simulate
 from tiltlog.filters import FilterParams, run_method
 from tiltlog.filters.reference_inputs import ref_compensate_gyro_lag, ref_method, ref_remove_dynamic_acceleration
-from tiltlog.filters.gyro_lag import compensate_gyro_lag, remove_dynamic_acceleration
+from tiltlog.filters.inputs import compensate_gyro_lag, remove_dynamic_acceleration
 from tiltlog.sysid.model import SensorModel
 
 SENSORS = {

@@ -137,7 +137,7 @@ def _horizon(x: Inputs, p: FilterParams):
 
 
 def _model(x: Inputs, p: FilterParams):
-    from tiltlog.filters.gyro_lag import remove_dynamic_acceleration
+    from tiltlog.filters.inputs import remove_dynamic_acceleration
     from tiltlog.filters.lagmodel import model_kalman
 
     # the sensor's identified dynamic-acceleration term (lever arm), taken out with the gyro

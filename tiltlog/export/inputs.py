@@ -13,7 +13,7 @@ import math
 from scipy import signal
 
 from tiltlog.export.cgen import Block, Const, Field
-from tiltlog.filters.gyro_lag import CLIP_SLOPE_WINDOW_S, _OMEGA_MIN_STRETCH
+from tiltlog.filters.inputs import CLIP_SLOPE_WINDOW_S, _OMEGA_MIN_STRETCH
 from tiltlog.timebase import to_samples
 
 __all__ = ["clip_block", "gyro_lag_block", "gyro_scale_block", "dynamic_acceleration_block"]

@@ -28,7 +28,7 @@ from tiltlog.defaults import GYRO_NOISE_DENSITY_DPS_RTHZ, GYRO_RATE_RANDOM_WALK_
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import Estimate, FilterParams
 from tiltlog.filters.complementary import complementary
-from tiltlog.filters.gyro_lag import (compensate_gyro_lag, rebuild_clipped_gyro, remove_dynamic_acceleration,
+from tiltlog.filters.inputs import (compensate_gyro_lag, rebuild_clipped_gyro, remove_dynamic_acceleration,
                                       repair_clipped_gyro)
 from tiltlog.filters.horizon import delayed_horizon
 from tiltlog.filters.kalman import kalman

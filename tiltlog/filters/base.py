@@ -70,12 +70,12 @@ class FilterParams:
         angle is the first tilt sample with variance ``A1_deg2``.
     gyro_lag_s : float
         Time constant of the gyro's own first-order low-pass (MLX90609: 16 Hz, ~10 ms),
-        compensated before the gyro is used (:func:`tiltlog.filters.gyro_lag.compensate_gyro_lag`).
+        compensated before the gyro is used (:func:`tiltlog.filters.inputs.compensate_gyro_lag`).
         Default 0 (no compensation; the paper's filters do not model it). ``tiltlog`` sets
         it from the identification for the ``model`` method.
     gyro_range_dps : float
         The gyro's clipping level (its rail, both signs), deg/s: stretches on the rail are
-        reconstructed before the gyro is used (:func:`tiltlog.filters.gyro_lag.repair_clipped_gyro`).
+        reconstructed before the gyro is used (:func:`tiltlog.filters.inputs.repair_clipped_gyro`).
         Default ``inf`` (no clipping; the paper's filters do not model it). ``tiltlog`` sets it
         from the identified saturation for the ``model`` method.
     gyro_scale : float

@@ -31,7 +31,7 @@ def ref_rebuild_clipped(gyro, dt, rail, m, min_stretch=2):
     """The clipped-gyro rebuild, one sample at a time: each output reads only the samples so far.
 
     Returns the rebuilt rate and the end-of-stretch integral corrections, shape (n,) each
-    (:func:`tiltlog.filters.gyro_lag.rebuild_clipped_gyro`).
+    (:func:`tiltlog.filters.inputs.rebuild_clipped_gyro`).
     """
     n = len(gyro)
     level = rail * (1 - 1e-9)

@@ -131,7 +131,6 @@ def _interval(tau: float, f: np.ndarray, coh: np.ndarray, resid: np.ndarray, n_s
 def _lag_in_time_domain(prep: Prepared, rate_dps: np.ndarray) -> GyroLag:
     """The lag fitted on the unclipped samples when no clean stretch suits a spectrum."""
     fs = prep.rate_hz
-    n = rate_dps.size
     start = int(round(_SETTLE_S * fs))
     use = ~prep.gyro_bad
     use[:start] = False

@@ -50,7 +50,7 @@ from tiltlog.sysid.gyro import GyroCheck, check_gyro
 from tiltlog.sysid.gyro_lag import estimate_gyro_lag
 from tiltlog.sysid.gyro_scale import estimate_gyro_scale
 from tiltlog.sysid.identification import Identification, Identified
-from tiltlog.sysid.refine import refine_in_time_domain
+from tiltlog.sysid.refine import TimeDomainFit, refine_in_time_domain
 from tiltlog.sysid.signals import prepare
 
 __all__ = [

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import indep_rig  # noqa: E402  (a sibling module of the study, not part of the package)

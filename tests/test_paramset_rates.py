@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import pytest
 
 from tiltlog.cli import cli
 from tiltlog.errors import ParamsError
 from tiltlog.io.params import read_params, write_params
-from tiltlog.log import Log
 from tiltlog.paramset import ParamSet, params_from_table, resolve_params, table_from_params
 from tiltlog.filters import FilterParams
 from tiltlog.simulate import RigConfig, simulate

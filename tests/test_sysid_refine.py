@@ -1,6 +1,5 @@
 """Time-domain refinement: its predictor, its effective sample count, and what it fixes on short swings."""
 
-import math
 
 import numpy as np
 import pytest

@@ -61,12 +61,13 @@ def test_horizon(log, switches, N):
     assert len(switches) == 1
 
 
-# (sensor, switch taken): the lightly damped lag (zeta 0.3) makes the bound's constants large, so the
-# closed-form window ends (Phi below 1e-15) before the bound proves the switch -- the exact full window runs
+# (sensor, switch taken): the lightly damped lag (zeta 0.3) makes the bound's constants large; the closed-form
+# window, checking the bound at a few chunk ends, ended before proving the switch, the scan's start-up search
+# (tiltlog.filters._startup, every period) proves it inside that window
 SENSORS = [
     (SensorModel("first_order", delay_s=0.05, tau_s=0.2), True),
     (SensorModel("second_order", delay_s=0.03, f0_hz=1.0, zeta=0.7), True),
-    (SensorModel("second_order", delay_s=0.0, f0_hz=2.0, zeta=0.3), False),
+    (SensorModel("second_order", delay_s=0.0, f0_hz=2.0, zeta=0.3), True),
     (SensorModel("moving_average", delay_s=0.04, window_s=0.1), True),
     (SensorModel("none", delay_s=0.05), True),
 ]

@@ -19,6 +19,7 @@ import scipy.linalg
 from scipy.signal import lfilter
 
 from tiltlog.filters._linear import discrete_noise_sum, riccati_step, steady_state
+from tiltlog.filters._startup import scan_until_switch
 from tiltlog.filters._transient import DROP_TOL, GainSwitch, free_response, transient, transient_length
 
 __all__ = ["periodic_reference", "periodic_updates"]
@@ -105,6 +106,15 @@ def periodic_updates(d, F, Q, H, R, P_first, e_init, pat, C):
     if Jb:
         Ap = [ref["IKH"][r] @ ref["Fg"][(r - 1) % p] for r in range(p)]
         switch = GainSwitch.build(d, ref, D0, Psi, Ap, e_init, H, R, C)
+    if switch is not None and not np.any(e_init):
+        scanned = scan_until_switch(d, F, Q, H, R, P_first, ref, Psi, switch, pat, steady.block_state, Jb)
+        if scanned is not None:     # exact filter on [0, stop) by the blocked scan, then the correction propagates
+            e_post, delta = scanned
+            stop = e_post.shape[0]
+            out[:, :stop] = C @ e_post.T
+            W = np.stack([C @ ref["IKH"][r] @ Psi[r] for r in range(p)])
+            out[:, stop:] += free_response(Phi_per, delta, W, B - stop // p)[:, :U - stop]
+            return out
     while Jb:
         Jc = min(Jb * p, U)
         corr_out, bound, stop, delta = transient(d[:Jc], ref, D0, Psi, steady.outputs(np.eye(dim), Jb)[:, :Jc].T,
@@ -164,6 +174,10 @@ class _SteadyRun:
         self.y0 = y0
         cvec = np.stack([Zh @ Gam[p - 1][q] for q in range(p)])    # (p, dim): drive of each Schur coordinate
         self.Y = _run_sections(T, blocks, cvec, self.D2, y0)
+
+    def block_state(self, n):
+        """Posterior error state at the last update of block ``n - 1`` (update ``n p - 1``)."""
+        return (self.Z @ self.Y[:, n - 1]).real
 
     def outputs(self, C, nblocks):
         """``C x+`` at the updates of the first ``nblocks`` blocks, shape (k, min(nblocks p, U))."""

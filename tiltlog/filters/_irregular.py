@@ -93,7 +93,9 @@ def irregular_updates(d: np.ndarray, F: np.ndarray, Q: np.ndarray, H: np.ndarray
     b2 = max(1, math.isqrt(nb1 - 1) + 1)
     nb2 = -(-nb1 // b2)
     steps = _StepTable(F, Q, H, R, np.asarray(gaps, dtype=np.int64), nb1 * b1)
-    gi = steps.index.reshape(nb1, b1)
+    if nb1 * b1 > n:                # padding repeats the previous block's gaps (its values are never used)
+        steps.index[n:] = steps.index[n - b1:nb1 * b1 - b1]
+    gi = _columns(steps.index.reshape(nb1, b1))
     dd = np.zeros(nb1 * b1)
     dd[:n] = d[1:]
     dd = dd.reshape(nb1, b1)
@@ -251,8 +253,12 @@ class _StepTable:
 
 
     def take(self, name, g):
-        """Table ``name`` at entries ``g``, contiguous (dim, dim, n) or (dim, n)."""
-        return np.take(getattr(self, name), g, axis=-1)
+        """Table ``name`` at entries ``g``, contiguous (dim, dim, n) or (dim, n); for a slice (one entry
+        for the whole column, see :func:`_columns`) a (dim, dim, 1) or (dim, 1) view that broadcasts."""
+        tab = getattr(self, name)
+        if isinstance(g, slice):
+            return tab[..., g]
+        return np.take(tab, g, axis=-1)
 
 
 def _advance_noise(F, Q, Fp, Qs, k):
@@ -264,18 +270,25 @@ def _advance_noise(F, Q, Fp, Qs, k):
     return 0.5 * (out + out.T)
 
 
+def _columns(gi):
+    """Per step of the blocks, the step-table entries: a one-entry slice when every block has the same
+    gap there (a constant or periodic pattern: no gather, the table entry broadcasts), else the column."""
+    same = (gi == gi[:1]).all(axis=0)
+    return [slice(int(gi[0, r]), int(gi[0, r]) + 1) if same[r] else gi[:, r] for r in range(gi.shape[1])]
+
+
 def _block_elements(steps, gi, dd):
     """Associative elements ``(A, b, C, eta, J)`` of the blocks, shapes (dim, dim, nb) / (dim, nb).
 
     Built by appending the blocks' steps one at a time (:func:`_append_step`), vectorised
     across blocks, from the identity element ``(I, 0, 0, 0, 0)``.
     """
-    nb, nstep = gi.shape
+    nb, nstep = dd.shape
     dim = steps.H.shape[0]
     el = (np.repeat(np.eye(dim)[:, :, None], nb, axis=2), np.zeros((dim, nb)), np.zeros((dim, dim, nb)),
           np.zeros((dim, nb)), np.zeros((dim, dim, nb)))
     for r in range(nstep):
-        el = _append_step(*el, steps, gi[:, r], dd[:, r])
+        el = _append_step(*el, steps, gi[r], dd[:, r])
     return el
 
 
@@ -307,13 +320,13 @@ def _append_step(A, b, C, eta, J, steps, g, y):
 
 def _filter_pass(steps, gi, dd, P_start, e_start, R):
     """The plain KF (the twin's formulas) inside every block from its start; ``e+`` of shape (b, dim, nb)."""
-    nb, nstep = gi.shape
+    nb, nstep = dd.shape
     dim = P_start.shape[0]
     Hc = steps.Hc
     out = np.empty((nstep, dim, nb))
     P, e = P_start, e_start
     for r in range(nstep):
-        g = gi[:, r]
+        g = gi[r]
         Fg = steps.take("Fg", g)
         P = _mmT(_mm(Fg, P), Fg) + steps.take("Qg", g)
         e = _mv(Fg, e)

@@ -134,7 +134,8 @@ def scan_until_switch(d, F, Q, H, R, P_first, ref, Psi, switch, pat, steady_post
         n, A, X = found
         J = n * p
         gaps = np.tile(np.asarray(pat, dtype=np.int64), n)[:J - 1]
-        e_post = irregular_updates(d[:J], F, Q, H, R, P_first, gaps)
+        block = p * max(1, round(max(16.0, J ** (1 / 3)) / p))     # whole periods: every block step has one gap
+        e_post = irregular_updates(d[:J], F, Q, H, R, P_first, gaps, block=block)
         Fg_last = ref["Fg"][p - 1]
         delta = Fg_last @ (e_post[J - 1] - steady_post(n))
         if switch.bound(A, X, delta) < DROP_TOL:

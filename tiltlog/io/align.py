@@ -203,12 +203,25 @@ def _clean(ch: RawChannel, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]
     return t, v
 
 
-def _info(ch: RawChannel, t: np.ndarray, v: np.ndarray) -> tuple[ChannelInfo, np.ndarray, float]:
-    """The channel's facts, its new-sample flags and its median step."""
-    d = np.diff(t)
-    step = float(np.median(d))
-    typical = d[np.abs(d - step) <= 0.25 * step]
-    rate = _rate_from_step(float(typical.mean()) if typical.size else step)
+def _info(ch: RawChannel, t: np.ndarray, v: np.ndarray, shared: dict | None = None
+          ) -> tuple[ChannelInfo, np.ndarray, float]:
+    """The channel's facts, its new-sample flags and its median step.
+
+    ``shared`` memoises the timestamp facts per time array (channels read from one time column
+    share it: its steps and their median are computed once).
+    """
+    key = id(t)
+    if shared is not None and key in shared:
+        step, rate, jitter = shared[key]
+    else:
+        d = np.diff(t)
+        step = float(np.median(d))
+        dev = np.abs(d - step)
+        typical = d[dev <= 0.25 * step]
+        rate = _rate_from_step(float(typical.mean()) if typical.size else step)
+        jitter = float(1.4826 * np.median(dev))
+        if shared is not None:
+            shared[key] = (step, rate, jitter)
     if ch.name == "tilt":
         new, period = new_samples(t, v, step)
         held = float(np.count_nonzero(v[1:] == v[:-1])) / v.size
@@ -221,15 +234,22 @@ def _info(ch: RawChannel, t: np.ndarray, v: np.ndarray) -> tuple[ChannelInfo, np
     info = ChannelInfo(
         name=ch.name, source=ch.source, unit=ch.unit, rate_hz=rate, n_samples=int(v.size),
         held_fraction=held, update_rate_hz=rate if held == 0.0 else 1.0 / period,
-        jitter_s=float(1.4826 * np.median(np.abs(d - step))), min=lo, max=hi,
+        jitter_s=jitter, min=lo, max=hi,
         problem=channel_problem(ch.name, ch.source, int(v.size), lo, hi),
     )
     return info, new, step
 
 
-def _gaps(name: str, t_rel: np.ndarray, step: float, gap_steps: float, warnings: list[str]) -> list[Gap]:
+def _gaps(name: str, t_rel: np.ndarray, step: float, gap_steps: float, warnings: list[str],
+          shared: dict | None = None) -> list[Gap]:
     limit = gap_steps * step
-    idx = np.flatnonzero(np.diff(t_rel) > limit)
+    key = (id(t_rel), limit)                # channels of one time column: one pass over its steps
+    if shared is not None and key in shared:
+        idx = shared[key]
+    else:
+        idx = np.flatnonzero(np.diff(t_rel) > limit)
+        if shared is not None:
+            shared[key] = idx
     gaps = [Gap(name, float(t_rel[i]), float(t_rel[i + 1])) for i in idx]
     if gaps:
         longest = max(gaps, key=lambda g: g.duration_s)
@@ -297,7 +317,8 @@ def align_channels(
         raise ValueError(f"rate_hz must be a positive number, not {rate_hz!r}")
     out_warnings = list(warnings)
     data = {name: _clean(ch, out_warnings) for name, ch in raw.items() if ch is not None}
-    facts = {name: _info(raw[name], t, v) for name, (t, v) in data.items()}
+    shared: dict = {}
+    facts = {name: _info(raw[name], t, v, shared) for name, (t, v) in data.items()}
     infos = {name: f[0] for name, f in facts.items()}
     out_warnings += [info.problem for info in infos.values() if info.problem]
     spanning = [c for c in ("tilt", "gyro", "encoder") if c in data]
@@ -313,14 +334,24 @@ def align_channels(
                           f"{MIN_SAMPLES} samples and {MIN_DURATION_S:g} s are needed")
     k = np.arange(n, dtype=np.float64)
     grid = k / rate
-    rel = {c: (t - start, v) for c, (t, v) in data.items()}
+    rel_t: dict = {}                                    # one relative time array per shared time column
+    rel = {c: (rel_t[id(t)] if id(t) in rel_t else rel_t.setdefault(id(t), t - start), v)
+           for c, (t, v) in data.items()}
     gaps: list[Gap] = []
     for c, (t, _) in rel.items():
-        gaps += _gaps(c, t, facts[c][2], gap_steps, out_warnings)
+        gaps += _gaps(c, t, facts[c][2], gap_steps, out_warnings, shared)
 
     t_tilt, v_tilt = rel["tilt"]
     first = int(np.searchsorted(t_tilt, 1e-6 / rate, side="right")) - 1
-    if _on_grid(t_tilt[max(first, 0):], k, rate):
+    on_grid: dict = {}                                  # per (time column, first index): on the grid?
+
+    def grid_aligned(t: np.ndarray, i0: int) -> bool:
+        key = (id(t), i0)
+        if key not in on_grid:
+            on_grid[key] = _on_grid(t[i0:], k, rate)
+        return on_grid[key]
+
+    if grid_aligned(t_tilt, max(first, 0)):
         idx = np.arange(max(first, 0), max(first, 0) + n)
     else:
         idx = np.maximum(np.searchsorted(t_tilt, grid + 1e-6 / rate, side="right") - 1, 0)
@@ -334,7 +365,7 @@ def align_channels(
             return None
         t, v = rel[c]
         i0 = int(np.searchsorted(t, -1e-6 / rate))
-        if _on_grid(t[i0:], k, rate):
+        if grid_aligned(t, i0):
             return v[i0 : i0 + n].copy()
         return np.interp(grid, t, v)
 

@@ -8,8 +8,9 @@ Usage::
     python benchmarks/bench_fuse.py --table [--repeat 5]
 
 ``--table`` times every method on two logs -- the tilt new at every sample (an accelerometer tilt
-logged at full rate) and held at 75 Hz -- and prints one table of M samples/s (medians) with the
-load average, for the issue notes.
+logged at full rate) and held at 75 Hz -- and prints one table of M samples/s (medians) per wall
+second and per process-CPU second (the figure a loaded, shared machine does not inflate; equal to
+the wall figure on an idle one for single-threaded BLAS) with the load average, for the issue notes.
 
 Each method runs once to warm up, then ``--repeat`` times; the median is reported.
 The log is built in memory (a swinging angle, a sensor lag -- first order of 0.5 s by
@@ -137,13 +138,16 @@ def main(argv=None) -> None:
 
 
 def _median_time(m, log, params, sensor, repeat):
+    """Median wall and process-CPU seconds of ``repeat`` warm runs (CPU: what a shared machine's load
+    does not inflate, for a single-threaded run)."""
     run_method(m, log, params, sensor=sensor)            # warm run
-    times = []
+    times, cpu = [], []
     for _ in range(max(repeat, 1)):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         run_method(m, log, params, sensor=sensor)
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(times), statistics.median(cpu)
 
 
 def table(args) -> None:
@@ -153,22 +157,25 @@ def table(args) -> None:
     cases = {"every sample": None, "held 75 Hz": 75.0}
     logs = {k: synthetic_log(args.seconds, args.rate, r, sensor_kind=args.sensor) for k, r in cases.items()}
     load0 = os.getloadavg()[0]
-    rows = {}
+    rows, rows_cpu = {}, {}
     for m in args.methods.split(","):
-        rows[m] = {}
+        rows[m], rows_cpu[m] = {}, {}
         for k, (log, sensor) in logs.items():
             params = default_params(log, sensor=sensor)
-            rows[m][k] = log.n_samples / _median_time(m, log, params, sensor, args.repeat) / 1e6
+            wall, cpu = _median_time(m, log, params, sensor, args.repeat)
+            rows[m][k], rows_cpu[m][k] = log.n_samples / wall / 1e6, log.n_samples / cpu / 1e6
     load1 = os.getloadavg()[0]
     if args.json:
-        print(json.dumps({"M_samples_per_s": rows, "loadavg_1min": [load0, load1], "repeat": args.repeat}))
+        print(json.dumps({"M_samples_per_s": rows, "M_samples_per_cpu_s": rows_cpu, "loadavg_1min": [load0, load1],
+                          "repeat": args.repeat, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS")}))
         return
     n = next(iter(logs.values()))[0].n_samples
     print(f"{n} samples ({args.seconds:g} s at {args.rate:g} Hz), sensor {args.sensor}, median of {args.repeat}; "
-          f"load average {load0:.1f} -> {load1:.1f}")
-    print(f"{'method':8s} " + " ".join(f"{k:>14s}" for k in cases) + "   (M samples/s)")
+          f"load average {load0:.1f} -> {load1:.1f}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
+    print(f"{'method':8s} " + " ".join(f"{k + ' wall':>18s} {k + ' CPU':>18s}" for k in cases)
+          + "   (M samples/s: per wall second, per process-CPU second)")
     for m, r in rows.items():
-        print(f"{m:8s} " + " ".join(f"{r[k]:14.1f}" for k in cases))
+        print(f"{m:8s} " + " ".join(f"{r[k]:18.1f} {rows_cpu[m][k]:18.1f}" for k in cases))
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ import numpy as np
 
 from tiltlog.filters._fill import angle_bias_block, fill_linear, fill_states
 from tiltlog.filters._irregular import irregular_updates
-from tiltlog.filters._linear import discrete_noise_sum, riccati_step
+from tiltlog.filters._linear import discrete_noise_sum, riccati_step, skinny_matmul
 from tiltlog.filters._periodic import periodic_reference, periodic_updates
 
 __all__ = ["kalman_updates", "fill_states", "fill_linear", "angle_bias_block", "prior_at", "periodic_reference"]
@@ -87,7 +87,7 @@ def kalman_updates(d: np.ndarray, F: np.ndarray, Q: np.ndarray, H: np.ndarray, R
         gaps = np.asarray(gaps, dtype=np.int64)
         pat, j0 = _repeating_tail(gaps) if gaps.size else (np.array([1]), 0)
     if pat is None or j0 > _PREFIX_MAX or U - j0 < 2 * pat.size:
-        return C @ irregular_updates(d, F, Q, H, R, P_first, gaps).T
+        return skinny_matmul(C, irregular_updates(d, F, Q, H, R, P_first, gaps).T)
     out = np.empty((C.shape[0], U))
     P, e_init = P_first, np.zeros(dim)
     if j0:

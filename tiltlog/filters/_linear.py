@@ -21,7 +21,7 @@ from scipy.signal import lfilter
 
 from tiltlog.errors import ParamsError
 
-__all__ = ["lti_run", "affine_run", "matrix_powers", "steady_state", "riccati_step", "discrete_noise_sum"]
+__all__ = ["lti_run", "affine_run", "matrix_powers", "steady_state", "riccati_step", "discrete_noise_sum", "skinny_matmul"]
 
 #: Below this many steps :func:`affine_run` loops in Python (cheaper than a scan).
 _LOOP_MAX = 256
@@ -157,3 +157,17 @@ def steady_state(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: float) -> tuple
         P = 0.5 * (P + P.T)
     _, K, S = riccati_step(P, H, R)
     return P, K, S
+
+
+def skinny_matmul(W: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """``W @ Y`` for a small inner dimension (the states) and a long one (the samples), as a sum of
+    scaled rows: no BLAS call, so no BLAS threads (a multi-threaded BLAS spends more than it gains on
+    such products on a shared machine; the default environment has one thread per core)."""
+    W = np.asarray(W)
+    Y = np.asarray(Y)
+    if W.ndim == 1:
+        return skinny_matmul(W[None], Y)[0]
+    out = W[:, :1] * Y[0]
+    for j in range(1, W.shape[1]):
+        out += W[:, j:j + 1] * Y[j]
+    return out

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg
 from scipy.signal import lfilter
 
-from tiltlog.filters._linear import discrete_noise_sum, riccati_step, steady_state
+from tiltlog.filters._linear import discrete_noise_sum, riccati_step, skinny_matmul, steady_state
 from tiltlog.filters._startup import scan_until_switch
 from tiltlog.filters._transient import DROP_TOL, GainSwitch, free_response, transient, transient_length
 
@@ -111,7 +111,7 @@ def periodic_updates(d, F, Q, H, R, P_first, e_init, pat, C):
         if scanned is not None:     # exact filter on [0, stop) by the blocked scan, then the correction propagates
             e_post, delta = scanned
             stop = e_post.shape[0]
-            out[:, :stop] = C @ e_post.T
+            out[:, :stop] = skinny_matmul(C, e_post.T)
             W = np.stack([C @ ref["IKH"][r] @ Psi[r] for r in range(p)])
             out[:, stop:] += free_response(Phi_per, delta, W, B - stop // p)[:, :U - stop]
             return out
@@ -189,8 +189,8 @@ class _SteadyRun:
         if p == 1:                       # one product: the outputs are C Z y_m
             W = C @ self.Z
             if cplx:
-                return np.ascontiguousarray((W @ Y).real[:, :self.U])
-            return (W @ Y)[:, :self.U]
+                return np.ascontiguousarray(skinny_matmul(W, Y).real[:, :self.U])
+            return skinny_matmul(W, Y[:, :self.U])
         out = np.empty((C.shape[0], nb, p))
         Yprev = None
         if p > 1:

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from tiltlog.filters._linear import matrix_powers
+from tiltlog.filters._linear import matrix_powers, skinny_matmul
 
 __all__ = ["transient", "transient_length", "solve_small", "free_response", "GainSwitch", "DROP_TOL"]
 
@@ -219,13 +219,21 @@ def free_response(Phi_per, delta, W, nblocks):
     filled, At = 1, np.array(Phi_per, dtype=float).T
     while filled < M:
         m = min(filled, M - filled)
-        V[filled:filled + m] = V[:m] @ At
+        V[filled:filled + m] = _rows_at(V[:m], At)
         filled += m
         At = At @ At
     out = np.zeros((k, nblocks, p))
     for r in range(p):
-        out[:, :M, r] = W[r] @ V.T
+        out[:, :M, r] = skinny_matmul(W[r], V.T)
     return out.reshape(k, nblocks * p)
+
+
+def _rows_at(V, A):
+    """``V @ A`` for long ``V`` (m, dim) and a small ``A`` (dim, dim), without BLAS (see skinny_matmul)."""
+    out = V[:, :1] * A[0]
+    for j in range(1, A.shape[0]):
+        out += V[:, j:j + 1] * A[j]
+    return out
 
 
 def solve_small(M, rhs):

@@ -131,7 +131,7 @@ def _tuned(method, **params):
 
 def test_tune_text_shows_the_gyro_scale_used():
     res = SimpleNamespace(start=SimpleNamespace(sources={}), paper_default_rms_deg=2.0, paper_default_held_out_deg=[],
-                          recommended="model", recommend_reason="lowest held-out RMS",
+                          recommended="model", recommend_reason="lowest held-out RMS", advice="",
                           methods={"kf": _tuned("kf"), "model": _tuned("model", gyro_scale=0.9)})
     text = format_tuning(res, ["log.csv"], [])
     (model_row,) = [ln for ln in text.splitlines() if ln.startswith("model ")]

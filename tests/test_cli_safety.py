@@ -15,21 +15,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from click.testing import CliRunner
 
-from tiltlog.cli import cli
 from tiltlog.messages import clean_message, name_once
 from tiltlog.io.outputs import Output, OutputError, check_outputs, same_file
 from tiltlog.report.check import compare, read_expected
+from cli_run import run
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
-
-
-def run(*args, ok=True):
-    res = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-    if ok:
-        assert res.exit_code == 0, res.output + res.stderr
-    return res
 
 
 @pytest.fixture(scope="module")

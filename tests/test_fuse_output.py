@@ -6,27 +6,19 @@ import shutil
 import numpy as np
 import pandas as pd
 import pytest
-from click.testing import CliRunner
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
 import tiltlog
-from tiltlog.cli import cli
 from tiltlog.io.ros2_msgs import FLOAT64, IMU, JOINT_STATE
 from tiltlog.io.writers import _ros2_message, seconds_to_ns
 from tiltlog.simulate import RigConfig, simulate
+from cli_run import run
 
 #: 2024-01-01T00:00:00Z plus an odd number of ns: not representable as float64 seconds.
 T0_NS = 1_704_067_200_123_456_789
-
-
-def run(*args, ok=True):
-    res = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-    if ok:
-        assert res.exit_code == 0, res.output + res.stderr
-    return res
 
 
 @pytest.fixture(scope="module")

@@ -7,24 +7,16 @@ import math
 
 import pytest
 
-from tiltlog.cli import cli
 from tiltlog.errors import ParamsError
 from tiltlog.io.params import read_params, write_params
 from tiltlog.paramset import ParamSet, params_from_table, resolve_params, table_from_params
 from tiltlog.filters import FilterParams
 from tiltlog.simulate import RigConfig, simulate
 
-from click.testing import CliRunner
+from cli_run import run
 
 _200 = dict(gyro_rate_hz=200.0, encoder_rate_hz=200.0, truth_rate_hz=200.0)
 _IDENT = {"sample_rate_hz": 100.0, "delay_s": 0.2, "model": {"kind": "moving_average", "window_s": 0.6}}
-
-
-def run(*args, ok=True):
-    res = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-    if ok:
-        assert res.exit_code == 0, res.output + res.stderr
-    return res
 
 
 @pytest.fixture(scope="module")

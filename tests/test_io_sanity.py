@@ -13,8 +13,8 @@ from tiltlog.io.writers import write_channels
 from tiltlog.log import RawChannel
 
 
-def _raw(**const):
-    raw = make_raw(seed=2, dur_s=6.0, channels=("tilt", "gyro", "encoder"))
+def _raw(dur_s=6.0, **const):
+    raw = make_raw(seed=2, dur_s=dur_s, channels=("tilt", "gyro", "encoder"))
     for name, value in const.items():
         ch = raw[name]
         raw[name] = RawChannel(name, ch.t_s, np.full_like(ch.values, value), f"column {name!r}", "deg/s")
@@ -101,3 +101,19 @@ def test_an_all_absurd_channel_is_an_error():
     raw = _with("gyro", slice(None), 1e308)
     with pytest.raises(LogFormatError, match=r"channel gyro: all \d+ samples beyond 1e\+06 deg/s in magnitude"):
         align_channels(raw)
+
+
+def test_python_api_makes_the_commands_check():
+    """``tiltlog.fuse`` / ``analyse`` / ``identify`` / ``tune`` refuse what the commands refuse (not a silent answer)."""
+    import tiltlog
+
+    dead_gyro = align_channels(_raw(gyro=0.0), source="x.csv")
+    for call in (lambda: tiltlog.fuse(dead_gyro, "paper"), lambda: tiltlog.analyse(dead_gyro),
+                 lambda: tiltlog.identify(dead_gyro), lambda: tiltlog.tune(dead_gyro, methods=["cf"])):
+        with pytest.raises(UnusableChannel, match="x.csv: gyro is 0 "):
+            call()
+    dead_encoder = align_channels(_raw(dur_s=15.0, encoder=12.5), source="x.csv")
+    fused = tiltlog.fuse(dead_encoder, "cf")  # the encoder is optional here: left out, not measured against
+    assert fused.to_frame().shape[0] == dead_encoder.t_s.size and fused.to_dict()["rms_deg"] is None
+    with pytest.raises(UnusableChannel, match="x.csv: encoder is 12.5 "):
+        tiltlog.tune(dead_encoder, methods=["cf"])

@@ -75,6 +75,14 @@ def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None 
     return load_log(path, spec, rate_hz=rate, time_source=time_source)
 
 
+def _usable(log: Log, need=("tilt", "gyro"), optional=("encoder",)) -> Log:
+    """``log`` as the commands compute from it: a needed channel without signal raises, an optional one is left out
+    (:func:`tiltlog.io.sanity.require_usable`, the same check every command makes)."""
+    from tiltlog.io.sanity import require_usable
+
+    return require_usable(log, need, optional=optional)
+
+
 def as_paramset(params):
     """``None``, a :class:`~tiltlog.paramset.ParamSet` or the path of a ``params.toml`` -> ParamSet or None."""
     from tiltlog.paramset import ParamSet
@@ -155,6 +163,7 @@ def identify(log_or_logs: Log | Sequence[Log], *, separately: bool = False) -> I
     logs = [log_or_logs] if isinstance(log_or_logs, Log) else list(log_or_logs)
     if not logs or not all(isinstance(x, Log) for x in logs):
         raise ParamsError("identify takes a Log or a non-empty sequence of Logs (tiltlog.load(path))")
+    logs = [_usable(x) for x in logs]
     if separately or len(logs) == 1:
         return IdentifyResult(tuple(run_identify(x) for x in logs), tuple(x.source for x in logs))
     return IdentifyResult((run_identify(logs),), (" + ".join(x.source for x in logs),))
@@ -202,7 +211,7 @@ def fuse(log: Log, method: str | None = None, params=None, *, skip_s: float | No
     if unused:
         raise ParamsError(f"method {method} does not use {', '.join(unused)} (it uses "
                           f"{', '.join(params_used(method)) or 'no parameters'})")
-    return fuse_log(log, method=method, paramset=paramset, overrides=given,
+    return fuse_log(_usable(log), method=method, paramset=paramset, overrides=given,
                     skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s)
 
 
@@ -218,7 +227,7 @@ def analyse(log: Log, params=None, *, methods: Sequence[str] | None = None, skip
     from tiltlog.filters import METHODS
     from tiltlog.metrics import DEFAULT_SKIP_S
 
-    return run_analyse(log, paramset=as_paramset(params), methods=METHODS if methods is None else tuple(methods),
+    return run_analyse(_usable(log), paramset=as_paramset(params), methods=METHODS if methods is None else tuple(methods),
                        skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s)
 
 
@@ -278,6 +287,8 @@ def tune(logs: Log | Sequence[Log], params=None, *, methods: Sequence[str] | Non
     logs = [logs] if isinstance(logs, Log) else list(logs)
     if not logs or not all(isinstance(x, Log) for x in logs):
         raise ParamsError("tune takes a Log or a non-empty sequence of Logs")
+    logs = [_usable(x, ("tilt", "gyro", "encoder"), ()) if x.encoder_deg is not None else x for x in logs]
+    validate = [_usable(x, ("tilt", "gyro", "encoder"), ()) if x.encoder_deg is not None else x for x in validate]
     for lg in logs:
         if lg.encoder_deg is None:
             raise TiltlogError(f"{lg.source or 'the log'}: tuning needs an encoder in the log to measure errors against")

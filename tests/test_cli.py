@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tiltlog.io.params import read_params
+from tiltlog.io.params_file import read_params
 from cli_run import run
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"

@@ -18,7 +18,7 @@ import pytest
 
 from tiltlog.messages import clean_message, name_once
 from tiltlog.io.outputs import Output, OutputError, check_outputs, same_file
-from tiltlog.report.check import compare, read_expected
+from tiltlog.expected import compare, read_expected
 from cli_run import run
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"

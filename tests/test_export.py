@@ -21,7 +21,7 @@ from filters_sim import simulate
 from tiltlog.analysis import fuse_log
 from tiltlog.cli import cli
 from tiltlog.export import EXPORTABLE, export_filter, write_export
-from tiltlog.io.params import read_params
+from tiltlog.io.params_file import read_params
 from tiltlog.paramset import ParamSet
 from tiltlog.sysid.model import SensorModel
 

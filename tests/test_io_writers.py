@@ -9,7 +9,7 @@ from mcap.reader import make_reader
 
 from tiltlog.errors import LogFormatError, ParamsError
 from tiltlog.io.atomic import atomic_write
-from tiltlog.io.params import read_params, write_params
+from tiltlog.io.params_file import read_params, write_params
 from tiltlog.io.writers import write_channels, write_estimate
 from tiltlog.log import RawChannel
 

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from tiltlog.errors import ParamsError
-from tiltlog.io.params import read_params, write_params
+from tiltlog.io.params_file import read_params, write_params
 from tiltlog.paramset import ParamSet, params_from_table, resolve_params, table_from_params
 from tiltlog.filters import FilterParams
 from tiltlog.simulate import RigConfig, simulate

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sysid_sim import simulate_log
-from tiltlog.report.bode_plot import plot_bode
+from tiltlog.render.bode_plot import plot_bode
 from tiltlog.sysid.identify import identify
 from tiltlog.sysid.model import SensorModel
 
@@ -20,7 +20,7 @@ def ident():
 
 
 def test_bode_figure_structure(ident, tmp_path):
-    from tiltlog.report.bode_plot import COHERENCE_HOLDS, coherent_band
+    from tiltlog.render.bode_plot import COHERENCE_HOLDS, coherent_band
 
     fig = plot_bode(ident)
     ax_mag, ax_ph = fig.axes[:2]

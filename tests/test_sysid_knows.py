@@ -180,7 +180,7 @@ def test_gyro_scale_is_an_input_correction_and_survives_the_params_file(tmp_path
     with pytest.raises(Exception, match="gyro_scale"):
         FilterParams(gyro_scale=0.0)
     # the params file carries it; a file without it (older) loads with 1
-    from tiltlog.io.params import read_params, write_params
+    from tiltlog.io.params_file import read_params, write_params
 
     ident = identify(simulate_log(7, model, rate_hz=100, duration_s=60, gyro_scale=0.9)[0])
     path = tmp_path / "p.toml"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from tiltlog.io.params import read_params, write_params
+from tiltlog.io.params_file import read_params, write_params
 from tiltlog.log import Log
 from tiltlog.paramset import Identified, ParamSet
 from tiltlog.simulate import RigConfig, simulate
@@ -79,7 +79,7 @@ def test_kept_start_is_written_and_reported(tmp_path):
         assert res.methods[m].kept_start, m
     assert ps.methods["kf"]["A1_deg2"] == res.methods["kf"].start["A1_deg2"]
     assert ps.methods["cf"]["beta_rad_s"] == res.methods["cf"].start["beta_rad_s"]
-    from tiltlog.report.tune_text import format_tuning
+    from tiltlog.render.tune_text import format_tuning
 
     assert "cf: kept the starting values" in format_tuning(res, ["x"], [])
     p = tmp_path / "p.toml"
@@ -88,7 +88,7 @@ def test_kept_start_is_written_and_reported(tmp_path):
     assert "kept the starting values" in back.notes["kf"]["note"]
     # and report --params says so too
     from tiltlog.analysis import analyse
-    from tiltlog.report.markdown import render_markdown
+    from tiltlog.render.markdown import render_markdown
 
     md = render_markdown([analyse(log, paramset=back, methods=("tilt", "gyro", "cf", "kf"))], ["x"], [{}])
     assert "`kf`: kept the starting values" in md
@@ -109,7 +109,7 @@ def test_a_search_that_ends_on_its_box_is_flagged_in_the_output_and_the_file(tmp
     assert any(f.startswith("A1_deg2 (upper bound") for f in t_.at_bound)
     assert t_.tuned["A1_deg2"] == pytest.approx(1e-3, rel=0.15)    # on the edge, not past it
     assert "ended on their bound" in t_.reason
-    from tiltlog.report.tune_text import format_tuning, tuning_dict
+    from tiltlog.render.tune_text import format_tuning, tuning_dict
 
     from tiltlog.tune import TuneResult, StartingValues
 
@@ -154,7 +154,7 @@ def test_several_logs_mean_error_and_leave_one_log_out():
 
 
 def test_one_run_without_validate_is_told_to_tune_other_motions_too():
-    from tiltlog.report.tune_text import format_tuning, tuning_dict
+    from tiltlog.render.tune_text import format_tuning, tuning_dict
     from tiltlog.tune import one_motion_advice
 
     a = simulate(RigConfig(profile="swing", duration_s=30.0, seed=1)).to_log()

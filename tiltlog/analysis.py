@@ -168,7 +168,7 @@ def analyse(
     when a sensor model is known, else ``horizon``).
 
     Sequential and pure: a command that wants a second core runs whole calls in a pool around it
-    (see :mod:`tiltlog.reporting`).
+    (see :mod:`tiltlog.commands.report`).
     """
     from tiltlog.errors import NotIdentifiable
     from tiltlog.sysid.identify import identify

@@ -82,7 +82,7 @@ def as_paramset(params):
     if params is None or isinstance(params, ParamSet):
         return params
     if isinstance(params, (str, os.PathLike)):
-        from tiltlog.io.params import read_params
+        from tiltlog.io.params_file import read_params
 
         return ParamSet.from_tables(read_params(params), source=str(params))
     raise ParamsError(f"params must be None, a ParamSet or the path of a params.toml, not {type(params).__name__}")
@@ -241,7 +241,7 @@ class TuneReport:
 
     def to_dict(self) -> dict:
         """``tune --json``'s object."""
-        from tiltlog.report.tune_text import tuning_dict
+        from tiltlog.render.tune_text import tuning_dict
 
         return tuning_dict(self.result, self.log_label, list(self.validate_labels))
 
@@ -259,7 +259,7 @@ class TuneReport:
         return pd.DataFrame(rows)
 
     def format(self) -> str:
-        from tiltlog.report.tune_text import format_tuning
+        from tiltlog.render.tune_text import format_tuning
 
         return format_tuning(self.result, self.log_label, list(self.validate_labels))
 

@@ -222,7 +222,7 @@ def cli() -> None:
               help="Also list every topic and numeric field (or CSV column) with its rate, count and range.")
 def info(log_path: str, as_json: bool, list_all: bool, load) -> None:
     """What is in LOG: channels, sources, units, rates, gaps, held samples, saturation, warnings."""
-    from tiltlog.report.info import format_listing, format_summary, listing_dicts, log_summary
+    from tiltlog.render.info_text import format_listing, format_summary, listing_dicts, log_summary
 
     listing = None
     if list_all:
@@ -257,7 +257,7 @@ def _progress(message: str) -> None:
 def _read_paramset(path: str | None):
     if path is None:
         return None
-    from tiltlog.io.params import read_params
+    from tiltlog.io.params_file import read_params
     from tiltlog.paramset import ParamSet
 
     return ParamSet.from_tables(read_params(path), source=path)
@@ -282,7 +282,7 @@ def identify(log_paths: tuple[str, ...], as_json: bool, params_out: str | None, 
     sensor model fitted to all of them.
     """
     from tiltlog import api
-    from tiltlog.report.identify_text import format_identification
+    from tiltlog.render.identify_text import format_identification
 
     _outputs(list(log_paths), _out(params_out), _out(plot_path, "--plot"))
     logs = [load(p) for p in log_paths]
@@ -291,13 +291,13 @@ def identify(log_paths: tuple[str, ...], as_json: bool, params_out: str | None, 
     ident = found.identification
     d = found.to_dict()
     if params_out:
-        from tiltlog.io.params import write_params
+        from tiltlog.io.params_file import write_params
         from tiltlog.paramset import Identified, ParamSet
 
         write_params(params_out, ParamSet(identified=Identified.from_identification(ident)).to_tables())
     if plot_path:
-        from tiltlog.report.bode_plot import plot_bode
-        from tiltlog.report.write import write_figure
+        from tiltlog.render.bode_plot import plot_bode
+        from tiltlog.render.write import write_figure
 
         write_figure(plot_bode(ident), plot_path)
     for w in ident.warnings:
@@ -443,7 +443,7 @@ def _methods_option(text: str | None):
 def _print_schema(ctx, _param, value) -> None:
     if not value or ctx.resilient_parsing:
         return
-    from tiltlog.report.schema import schema_text
+    from tiltlog.render.schema import schema_text
 
     click.echo(schema_text(), nl=False)
     ctx.exit(0)
@@ -469,8 +469,8 @@ def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
     The error tables have the form of the paper's Tables II-IV (RMS and max error against the
     encoder, before = raw tilt, after = each method), with the bandwidth before and after.
     """
-    from tiltlog.report.write import report_members
-    from tiltlog.reporting import run_report
+    from tiltlog.render.write import report_members
+    from tiltlog.commands.report import run_report
 
     _outputs([*log_paths, params_path], _out(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
     methods = _methods_option(methods)
@@ -510,7 +510,7 @@ def check(log_paths, expected_path, update, channels) -> None:
     bandwidth, model family). Each log is read with the channel options recorded for it; --map /
     --unit / --rate / --time-source given here apply to the LOGs named and are recorded by --update.
     """
-    from tiltlog.regression import run_check
+    from tiltlog.commands.check import run_check
 
     outcome = run_check(expected_path, log_paths, update=update, channels=channels, progress=_progress)
     for line in outcome.lines:
@@ -542,7 +542,7 @@ def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_j
     hold out; parameters that end on their search bound are flagged.
     """
     from tiltlog import api
-    from tiltlog.io.params import write_params
+    from tiltlog.io.params_file import write_params
 
     names = None if methods is None else tuple(m.strip() for m in methods.split(",") if m.strip())
     if names is not None:

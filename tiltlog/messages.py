@@ -1,6 +1,6 @@
 """Message hygiene: every error and warning names its file once and shows no library reprs.
 
-Used by the CLI and by the command-level modules (:mod:`tiltlog.reporting`) that print per-log lines.
+Used by the CLI and by the command-level modules (:mod:`tiltlog.commands.report`) that print per-log lines.
 """
 
 from __future__ import annotations

@@ -158,7 +158,7 @@ class ParamSet:
 
     @classmethod
     def from_tables(cls, tables: Mapping, source: str = "") -> "ParamSet":
-        """Build from the dict :func:`tiltlog.io.params.read_params` returns."""
+        """Build from the dict :func:`tiltlog.io.params_file.read_params` returns."""
         known = {"identified", "recommended", *METHODS}
         unknown = sorted(set(tables) - known)
         if unknown:
@@ -190,7 +190,7 @@ class ParamSet:
         return cls(identified=identified, methods=methods, recommended=rec, source=source, notes=notes)
 
     def to_tables(self) -> dict:
-        """The dict :func:`tiltlog.io.params.write_params` writes."""
+        """The dict :func:`tiltlog.io.params_file.write_params` writes."""
         out: dict = {}
         if self.recommended is not None:
             out["recommended"] = self.recommended

@@ -1,7 +1,7 @@
 """``tiltlog export``: the tuned filter as plain C99 for the microcontroller, equal to the replay.
 
 :mod:`~tiltlog.export.build` resolves the parameters and assembles the files;
-:mod:`~tiltlog.export.inputs` and :mod:`~tiltlog.export.core` hold the C of each stage, written
+:mod:`~tiltlog.export.inputs_c` and :mod:`~tiltlog.export.filters_c` hold the C of each stage, written
 from the per-sample references (:mod:`tiltlog.filters.reference`,
 :mod:`tiltlog.filters.reference_inputs`); :mod:`~tiltlog.export.cgen` the C text helpers.
 """

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from tiltlog.errors import ParamsError
-from tiltlog.export import core, inputs
+from tiltlog.export import filters_c as core, inputs_c as inputs
 from tiltlog.export.cgen import Block, Field, c_real, render, render_const, state_bytes, to_float
 from tiltlog.filters import REGISTRY, FilterParams, params_used
 from tiltlog.filters.kalman import angle_bias_model

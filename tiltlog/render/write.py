@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from tiltlog.io.atomic import atomic_write
-from tiltlog.report.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_bias, plot_gyro_drift
-from tiltlog.report.markdown import metrics_dict, render_markdown
+from tiltlog.render.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_bias, plot_gyro_drift
+from tiltlog.render.markdown import metrics_dict, render_markdown
 
 __all__ = [
     "write_report", "report_members", "FIGURE_KEYS", "write_json", "write_figure", "render_png", "render_figure",
@@ -80,7 +80,7 @@ def figure_makers(analysis) -> dict[str, Callable[[], object]]:
     Each value draws its figure when called (``bode`` only with a Bode fit, ``errors`` only with an
     encoder). Of a partial analysis only the :data:`EARLY_FIGURES` can be drawn.
     """
-    from tiltlog.report.bode_plot import plot_bode
+    from tiltlog.render.bode_plot import plot_bode
 
     makers = {"delay": lambda: plot_delay(analysis), "gyro_drift": lambda: plot_gyro_drift(analysis)}
     if analysis.identification is not None and getattr(analysis.identification, "fit", None) is not None:

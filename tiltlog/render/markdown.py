@@ -45,8 +45,8 @@ def log_metrics(analysis, label: str) -> dict:
 
 
 def metrics_dict(analyses: Sequence, labels: Sequence[str]) -> dict:
-    """The whole ``metrics.json`` object (its JSON Schema: :mod:`tiltlog.report.schema`)."""
-    from tiltlog.report.schema import SCHEMA_VERSION
+    """The whole ``metrics.json`` object (its JSON Schema: :mod:`tiltlog.render.schema`)."""
+    from tiltlog.render.schema import SCHEMA_VERSION
 
     return {"schema_version": SCHEMA_VERSION, "logs": [log_metrics(a, lab) for a, lab in zip(analyses, labels)]}
 

@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 import tiltlog.parallel as parallel
-import tiltlog.report.write as write
+import tiltlog.render.write as write
 from tiltlog.cli import cli
 from tiltlog.parallel import parallel_unavailable
 

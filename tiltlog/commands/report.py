@@ -1,13 +1,13 @@
 """``tiltlog report`` end to end: read, analyse, draw and write -- with the figures drawn in a worker pool.
 
-Command-level orchestration (like :mod:`tiltlog.regression`, it touches files and filters at
+Command-level orchestration (like :mod:`tiltlog.commands.check`, it touches files and filters at
 once). The domain runs sequentially: each log is read and analysed here
 (:func:`tiltlog.analysis.analyse`). Concurrency stays at this edge: once a log's analysis exists, its
-figures -- independent pure calls, :func:`tiltlog.report.write.render_figures` -- are handed to a
+figures -- independent pure calls, :func:`tiltlog.render.write.render_figures` -- are handed to a
 standard pool (:func:`tiltlog.parallel.worker_pool`: fork start method, so the workers inherit the
 analysis instead of unpickling it; BLAS limited to one thread in each worker) and are drawn while
 the next log is read and analysed here. Only the figures' bytes come back; this process writes
-every file (atomically, :func:`tiltlog.report.write.write_report`).
+every file (atomically, :func:`tiltlog.render.write.write_report`).
 
 Without a pool (one CPU, no ``fork``: said on stderr; ``TILTLOG_SERIAL=1``: silently) or when a
 worker dies (said on stderr), the figures are drawn here instead. The files are the same either way.
@@ -37,7 +37,7 @@ _ANALYSES: dict[int, object] = {}
 
 def _draw(index: int, key: str, fmt: str) -> dict[str, bytes]:
     """In a worker: one figure of the ``index``-th log's analysis, as ``fmt`` bytes."""
-    from tiltlog.report.write import render_figures
+    from tiltlog.render.write import render_figures
 
     return render_figures(_ANALYSES[index], (key,), fmt)
 
@@ -53,7 +53,7 @@ class _Figures:
 
     def start(self, index: int, analysis, fmt: str) -> None:
         """Hand the figures of ``analysis`` (the ``index``-th log's) to a new pool, unless there is none."""
-        from tiltlog.report.write import figure_makers
+        from tiltlog.render.write import figure_makers
 
         if self._serial:
             return
@@ -149,7 +149,7 @@ def run_report(
     from tiltlog.analysis import analyse
     from tiltlog.errors import TiltlogError
     from tiltlog.filters import METHODS
-    from tiltlog.report.write import write_report
+    from tiltlog.render.write import write_report
 
     methods = tuple(METHODS if methods is None else methods)
     figures = _Figures(warn)

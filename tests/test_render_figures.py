@@ -14,9 +14,9 @@ from click.testing import CliRunner
 
 import tiltlog
 from tiltlog.cli import cli
-from tiltlog.report.figures import plot_comparison, plot_errors, plot_gyro_bias, zoom_window
-from tiltlog.report.schema import load_schema, schema_text, validate
-from tiltlog.report.write import figure_makers, render_figure
+from tiltlog.render.figures import plot_comparison, plot_errors, plot_gyro_bias, zoom_window
+from tiltlog.render.schema import load_schema, schema_text, validate
+from tiltlog.render.write import figure_makers, render_figure
 
 SWING = Path(__file__).resolve().parents[1] / "sample_logs" / "swing.csv"
 
@@ -151,7 +151,7 @@ def test_delay_figure_zooms_where_the_sensor_follows_and_its_legend_covers_no_da
     tilt barely moves and no shift lines it up. The delay figure zooms where the sensor moves most instead."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from tiltlog.report.figures import delay_window, plot_delay
+    from tiltlog.render.figures import delay_window, plot_delay
 
     a = tiltlog.analyse(tiltlog.load(FAST), methods=["kf"])
     n = a.identified.group_delay_samples(a.log.sample_rate_hz)
@@ -178,7 +178,7 @@ def test_delay_figure_zooms_where_the_sensor_follows_and_its_legend_covers_no_da
 def test_gyro_drift_legend_is_under_the_axes(analysis):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from tiltlog.report.figures import plot_gyro_drift
+    from tiltlog.render.figures import plot_gyro_drift
 
     fig = plot_gyro_drift(analysis)
     (ax,) = fig.axes

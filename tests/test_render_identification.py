@@ -16,9 +16,9 @@ import pytest
 
 import tiltlog
 from tiltlog.log import Log
-from tiltlog.report.markdown import metrics_dict, render_markdown
-from tiltlog.report.schema import validate
-from tiltlog.report.tune_text import format_tuning
+from tiltlog.render.markdown import metrics_dict, render_markdown
+from tiltlog.render.schema import validate
+from tiltlog.render.tune_text import format_tuning
 from tiltlog.sysid.band import SEPARATION_WARNING_START
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -29,7 +29,7 @@ _TYPES = {
 
 def schema_text() -> str:
     """The schema file's text."""
-    return resources.files("tiltlog.report").joinpath("schemas/metrics.schema.json").read_text(encoding="utf-8")
+    return resources.files("tiltlog.render").joinpath("schemas/metrics.schema.json").read_text(encoding="utf-8")
 
 
 def load_schema() -> dict:

@@ -1,7 +1,7 @@
 """``tiltlog check`` end to end: load each log of ``expected.json``, analyse it, compare, or ``--update``.
 
 Command-level orchestration (like :mod:`tiltlog.cli`, it touches files and filters at once); the
-comparison itself is :mod:`tiltlog.report.check`.
+comparison itself is :mod:`tiltlog.expected`.
 
 Each log is read with the channel options its entry records (``channels``: ``--map``, ``--unit``,
 ``--rate``, ``--time-source``, ``--decimal``); options given on the command line must agree with them unless
@@ -25,10 +25,10 @@ from tiltlog.errors import ParamsError, TiltlogError
 from tiltlog.filters import METHODS
 from tiltlog.io import load_log, sanity
 from tiltlog.io.outputs import Output, check_outputs
-from tiltlog.io.params import read_params
+from tiltlog.io.params_file import read_params
 from tiltlog.io.spec import parse_spec
 from tiltlog.paramset import ParamSet
-from tiltlog.report.check import (
+from tiltlog.expected import (
     DEFAULT_TOLERANCE,
     FORMAT,
     channel_entry,
@@ -38,7 +38,7 @@ from tiltlog.report.check import (
     read_expected,
     resolve,
 )
-from tiltlog.report.write import write_json
+from tiltlog.render.write import write_json
 
 __all__ = ["CheckOutcome", "FreshLog", "run_check", "fresh_metrics", "channel_problems", "HUGE_ERROR_FRACTION"]
 

@@ -1,4 +1,6 @@
-"""Option types and checks of the ``tiltlog`` commands: ranges for numeric options, limits set by the log.
+"""Option types and checks of the ``tiltlog`` commands: ranges for numeric options, limits set by the log,
+the channel options every command that reads a log shares, the parsing of ``--delay`` / ``--methods``,
+the ``simulate`` options (one per :class:`~tiltlog.simulate.RigConfig` field).
 
 A bad value is a one-line error that names the option (click's ``BadParameter``, turned into one
 line by :mod:`tiltlog.cli`), or a :class:`~tiltlog.errors.TiltlogError` naming the log.
@@ -6,13 +8,17 @@ line by :mod:`tiltlog.cli`), or a :class:`~tiltlog.errors.TiltlogError` naming t
 
 from __future__ import annotations
 
+import functools
 import math
 
 import click
 
 from tiltlog.errors import TiltlogError
+from tiltlog.methods import METHODS
 
-__all__ = ["Number", "MAX_RATE_HZ", "POSITIVE", "NONNEGATIVE", "POSITIVE_OR_INF", "check_against_log"]
+__all__ = ["Number", "MAX_RATE_HZ", "POSITIVE", "NONNEGATIVE", "POSITIVE_OR_INF", "check_against_log",
+           "channel_options", "log_options", "parse_delay", "parse_report_methods", "parse_tune_methods",
+           "simulate_options", "choices"]
 
 
 class Number(click.ParamType):
@@ -73,3 +79,120 @@ def check_against_log(log, log_path: str, *, delay=None, skip_s=None, gyro_lag_s
         raise TiltlogError(f"{log_path}: --skip {skip_s:g} s leaves no samples to evaluate (the log lasts {dur:.3g} s)")
     if gyro_lag_s is not None and gyro_lag_s >= dur:
         raise TiltlogError(f"{log_path}: --gyro-lag {gyro_lag_s:g} s is longer than the log ({dur:.3g} s)")
+
+
+def channel_options(func):
+    """The channel-spec options (``--map``, ``--unit``, ``--rate``, ``--time-source``, ``--decimal``), passed raw
+    as ``channels``."""
+
+    @click.option(
+        "--map",
+        "map_items",
+        multiple=True,
+        metavar="CHANNEL=SOURCE",
+        help="Where a channel comes from: a CSV column or an MCAP TOPIC.FIELD.PATH "
+        "(e.g. gyro=/imu/data.angular_velocity.y). CHANNEL: time, tilt, gyro, encoder. Repeatable.",
+    )
+    @click.option(
+        "--unit",
+        "unit_items",
+        multiple=True,
+        metavar="CHANNEL=UNIT",
+        help="Unit of a channel in the file: deg, rad, deg/s, rad/s, s, ms, us, ns; "
+        "a leading '-' flips the sign (gyro=-rad/s). Repeatable.",
+    )
+    @click.option("--rate", "rate_hz", type=Number(0.0, high=MAX_RATE_HZ), default=None,
+                  help=f"Base rate in Hz, > 0 and <= {MAX_RATE_HZ:g} (default: the gyro's rate).")
+    @click.option(
+        "--time-source",
+        type=click.Choice(["header", "log", "publish"]),
+        default=None,
+        help="MCAP timestamps: header.stamp (default when present), log time or publish time.",
+    )
+    @click.option("--decimal", type=click.Choice([".", ","]), default=None,
+                  help="CSV decimal mark (default: detected; ',' needs ';' or tab separators).")
+    @functools.wraps(func)
+    def wrapper(*args, map_items, unit_items, rate_hz, time_source, decimal, **kwargs):
+        kwargs["channels"] = {"map": list(map_items), "unit": list(unit_items), "rate_hz": rate_hz,
+                              "time_source": time_source, "decimal": decimal}
+        return func(*args, **kwargs)
+
+    return wrapper
+
+
+def log_options(func):
+    """The channel-spec options every command that reads a log takes; the command gets ``load``, a
+    :class:`~tiltlog.commands.session.Loader`."""
+    from tiltlog.commands.session import Loader
+
+    @channel_options
+    @functools.wraps(func)
+    def wrapper(*args, channels, **kwargs):
+        load = Loader(tuple(channels["map"]), tuple(channels["unit"]), channels["rate_hz"], channels["time_source"],
+                      channels.get("decimal"))
+        load.spec()  # a bad option fails before any file is read
+        kwargs["load"] = load
+        return func(*args, **kwargs)
+
+    return wrapper
+
+
+def parse_delay(value: str | None):
+    """``--delay``: a whole number of samples >= 0, or ``auto``."""
+    if value is None or value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        raise click.BadParameter(f"must be a whole number of samples >= 0 or 'auto', not {value!r}",
+                                 param_hint="--delay") from None
+    if n < 0:
+        raise click.BadParameter(f"must be >= 0, not {n}", param_hint="--delay")
+    return n
+
+
+def parse_report_methods(text: str | None) -> tuple[str, ...]:
+    """``report --methods a,b``: the methods to run, the "before" references ``tilt`` and ``gyro`` first."""
+    if text is None:
+        return METHODS
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in names if m not in METHODS]
+    if bad or not names:
+        raise click.BadParameter(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}", param_hint="--methods")
+    # tilt and gyro are the "before" references every table and figure needs.
+    return tuple(dict.fromkeys(["tilt", "gyro", *names]))
+
+
+def parse_tune_methods(text: str | None) -> tuple[str, ...] | None:
+    """``tune --methods a,b``: the methods to tune (None: the default)."""
+    names = None if text is None else tuple(m.strip() for m in text.split(",") if m.strip())
+    if names is not None:
+        if not names or not set(names) <= set(METHODS):
+            raise click.BadParameter(f"methods are {', '.join(METHODS)}; got {', '.join(names) or 'none'}",
+                                     param_hint="--methods")
+    return names
+
+
+def choices(names) -> str:
+    """``a, b or c``: the methods a help text lists (from the registry)."""
+    names = list(names)
+    return ", ".join(names[:-1]) + " or " + names[-1]
+
+
+def simulate_options(func):
+    """One option per :class:`~tiltlog.simulate.RigConfig` field but ``profile`` (None: the field's default)."""
+    import dataclasses
+
+    # config only (not the simulator package): keeps `import tiltlog.cli` light.
+    from tiltlog.simulate.config import TILT_FILTERS, RigConfig
+
+    for f in reversed([f for f in dataclasses.fields(RigConfig) if f.name != "profile"]):
+        default = f.default
+        typ = {"int": int, "float": float, "str": str}.get(type(default).__name__, float)
+        if f.name == "tilt_filter":
+            typ = click.Choice(TILT_FILTERS)
+        func = click.option(
+            "--" + f.name.replace("_", "-"), f.name, type=typ, default=None,
+            help=f"RigConfig.{f.name} (default {default!r}; see tiltlog.simulate.RigConfig).",
+        )(func)
+    return func

@@ -40,7 +40,7 @@ from tiltlog.expected import (
 )
 from tiltlog.render.write import write_json
 
-__all__ = ["CheckOutcome", "FreshLog", "run_check", "fresh_metrics", "channel_problems", "HUGE_ERROR_FRACTION"]
+__all__ = ["CheckOutcome", "FreshLog", "run_check", "check_command", "fresh_metrics", "channel_problems", "HUGE_ERROR_FRACTION"]
 
 #: ``--update`` refuses a log whose best fused method's RMS error exceeds this fraction of the
 #: encoder's own standard deviation (and 2 deg): the estimate does not follow the encoder at all.
@@ -244,3 +244,17 @@ def run_check(
            if ungated else "")
     )
     return CheckOutcome(result.ok, tuple(lines))
+
+
+def check_command(expected_path: str, log_paths: Sequence[str] = (), *, update: bool = False,
+                  channels: Mapping | None = None) -> None:
+    """What the CLI calls: :func:`run_check`, its lines on stdout, exit status 1 on a regression."""
+    import click
+
+    from tiltlog.commands.session import progress
+
+    outcome = run_check(expected_path, log_paths, update=update, channels=channels, progress=progress)
+    for line in outcome.lines:
+        click.echo(line)
+    if not outcome.ok:
+        raise SystemExit(1)

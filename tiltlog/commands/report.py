@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from tiltlog.log import Log
     from tiltlog.paramset import ParamSet
 
-__all__ = ["run_report"]
+__all__ = ["run_report", "report_command"]
 
 #: The analyses the figure workers draw from: set before a pool forks, read in the workers.
 _ANALYSES: dict[int, object] = {}
@@ -188,3 +188,45 @@ def run_report(
                             failed=failed, order=list(paths), fmt=fmt)
     finally:
         figures.close()
+
+
+def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path: str | None = None,
+                   methods: Sequence[str] | None = None, skip_s: float = DEFAULT_SKIP_S, fmt: str = "png") -> None:
+    """What the CLI calls: the outputs checked, :func:`run_report`, one line per log on stdout.
+
+    Parameters
+    ----------
+    log_paths : sequence of str
+        The logs.
+    load : tiltlog.commands.session.Loader
+        The command's channel options.
+    out_dir : str
+        The report directory.
+    params_path : str, optional
+        A params file (default: identify each log, default parameters).
+    methods, skip_s, fmt
+        As :func:`run_report`.
+
+    Raises
+    ------
+    TiltlogError
+        When a log could not be reported (the others are, and its error is in ``report.md``).
+    """
+    import functools
+
+    import click
+
+    from tiltlog.commands.session import check_outputs, output, progress, read_paramset, warn
+    from tiltlog.errors import TiltlogError
+    from tiltlog.render.report_text import format_report_summary
+    from tiltlog.render.write import report_members
+
+    check_outputs([*log_paths, params_path], output(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
+    paramset = read_paramset(params_path)
+    metrics = run_report(log_paths, functools.partial(load, quiet=True), out_dir, paramset=paramset, methods=methods,
+                         skip_s=skip_s, progress=progress, warn=warn, fmt=fmt)
+    click.echo(format_report_summary(metrics, out_dir))
+    failed = metrics.get("failed", [])
+    if failed:
+        raise TiltlogError(f"{len(failed)} of {len(log_paths)} logs could not be reported ("
+                           + ", ".join(f["log"] for f in failed) + "); their errors are in report.md")

@@ -298,24 +298,6 @@ class FuseResult:
             "bandwidth_lower_bound": r["bandwidth_lower_bound"],
         }
 
-    def format(self, label: str = "") -> str:
-        """Human-readable summary lines."""
-        r = self.result
-        p = r.params
-        lines = [f"{label}: method {r.method}  (delay N = {p.delay_samples} samples, {self.delay_source})"]
-        used = {k: v for k, v in r.estimate.params.items() if k != "method"}
-        lines.append("  parameters: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in used.items()))
-        if r.errors is not None:
-            bw = r.bandwidth
-            bw_text = "n/a" if bw is None or not math.isfinite(bw.bandwidth_hz) else (">= " if bw.lower_bound else "") + f"{bw.bandwidth_hz:.3g} Hz"
-            lines.append(
-                f"  against the encoder from {self.window.start_s:.1f} s: RMS {r.errors.rms_deg:.3f} deg, "
-                f"max {r.errors.max_deg:.3f} deg, bandwidth {bw_text}"
-            )
-        else:
-            lines.append("  no encoder in the log: errors unavailable")
-        return "\n".join(lines)
-
 
 def fuse_log(
     log: Log,

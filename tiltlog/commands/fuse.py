@@ -78,6 +78,8 @@ def fuse_command(log_path: str, load: Loader, *, method: str | None = None, para
     if as_json:
         print_json(summary)
     else:
-        click.echo(result.format(log_path))
+        from tiltlog.render.fuse_text import format_fuse
+
+        click.echo(format_fuse(result, log_path))
         if out_path:
             click.echo(f"wrote {out_path}")

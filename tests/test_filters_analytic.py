@@ -102,7 +102,7 @@ def test_causal_future_perturbation_leaves_past_unchanged(method, corrections):
     sensor = SensorModel("first_order", delay_s=0.1, tau_s=0.3, accel_s2=0.005 if corrections else 0.0)
     log, _ = simulate(seed=10, fs=100, duration_s=20, sensor=sensor, update_hz=75)
     p = default_params(log, sensor=sensor)
-    if corrections:  # a clipping, lagging gyro: the repair and the lag compensation must stay causal too
+    if corrections:  # a clipping, lagging gyro: the rebuild and the lag compensation must stay causal too
         from dataclasses import replace as _replace
 
         rail = float(np.quantile(np.abs(log.gyro_dps), 0.8))

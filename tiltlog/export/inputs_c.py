@@ -66,7 +66,7 @@ static $T tl_omega_of($T slope, $T d)
 """
 
 _CLIP_STEP = r"""
-    /* --- clipped-gyro rebuild (tiltlog.filters.reference_inputs.ref_rebuild_clipped) */
+    /* --- clipped-gyro rebuild (tiltlog.filters.reference_inputs.ref_rebuild_clipped_parts) */
     {
         int si, j;
         $T gk = gyro_dps;

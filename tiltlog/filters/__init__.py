@@ -28,8 +28,8 @@ from tiltlog.defaults import GYRO_NOISE_DENSITY_DPS_RTHZ, GYRO_RATE_RANDOM_WALK_
 from tiltlog.errors import ParamsError
 from tiltlog.filters.base import Estimate, FilterParams
 from tiltlog.filters.complementary import complementary
-from tiltlog.filters.inputs import (compensate_gyro_lag, rebuild_clipped_gyro, remove_dynamic_acceleration,
-                                      repair_clipped_gyro)
+from tiltlog.filters.inputs import (compensate_gyro_lag, rebuild_clipped_gyro, rebuild_clipped_gyro_parts,
+                                      remove_dynamic_acceleration)
 from tiltlog.filters.horizon import delayed_horizon
 from tiltlog.filters.kalman import kalman
 from tiltlog.filters.lagmodel import model_kalman
@@ -43,7 +43,7 @@ __all__ = [
     "METHODS", "REGISTRY", "FUSED_METHODS", "DELAY_METHODS", "Method", "method",
     "FilterParams", "Estimate", "run_method", "default_params", "params_used",
     "complementary", "kalman", "modified_kalman", "paper_scheme", "delayed_horizon", "model_kalman",
-    "gyro_integral", "tilt_only", "compensate_gyro_lag", "repair_clipped_gyro", "rebuild_clipped_gyro",
+    "gyro_integral", "tilt_only", "compensate_gyro_lag", "rebuild_clipped_gyro", "rebuild_clipped_gyro_parts",
     "remove_dynamic_acceleration",
 ]
 
@@ -119,7 +119,7 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
         # the rail clips the gyro's (lagged) output, so the clipped peaks are rebuilt first
         correction = None
         if math.isfinite(p.gyro_range_dps):
-            gyro, correction = rebuild_clipped_gyro(gyro, dt, p.gyro_range_dps)
+            gyro, correction = rebuild_clipped_gyro_parts(gyro, dt, p.gyro_range_dps)
         if p.gyro_lag_s > 0:
             gyro = compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
         rate = gyro

@@ -75,7 +75,7 @@ class FilterParams:
         it from the identification for the ``model`` method.
     gyro_range_dps : float
         The gyro's clipping level (its rail, both signs), deg/s: stretches on the rail are
-        reconstructed before the gyro is used (:func:`tiltlog.filters.inputs.repair_clipped_gyro`).
+        reconstructed before the gyro is used (:func:`tiltlog.filters.inputs.rebuild_clipped_gyro`).
         Default ``inf`` (no clipping; the paper's filters do not model it). ``tiltlog`` sets it
         from the identified saturation for the ``model`` method.
     gyro_scale : float

@@ -8,7 +8,7 @@ with a backward difference keeps it causal; integrated, the extra term telescope
 
 A gyro driven past its range reads its rail: a swing at 60 deg/s on a 40 deg/s gyro loses
 ~7 deg of angle per half period, which no choice of filter gains recovers in time.
-:func:`repair_clipped_gyro` reconstructs each clipped stretch causally (see there).
+:func:`rebuild_clipped_gyro` reconstructs each clipped stretch causally (see there).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import math
 import numpy as np
 from scipy import optimize
 
-__all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration", "repair_clipped_gyro", "rebuild_clipped_gyro",
-           "CLIP_SLOPE_WINDOW_S"]
+__all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration", "rebuild_clipped_gyro",
+           "rebuild_clipped_gyro_parts", "CLIP_SLOPE_WINDOW_S"]
 
 #: Span of the secant that measures the rate's slope as it reaches a rail, s.
 CLIP_SLOPE_WINDOW_S = 0.03
@@ -67,17 +67,17 @@ def remove_dynamic_acceleration(tilt_deg: np.ndarray, gyro_dps: np.ndarray, dt_s
     return np.asarray(tilt_deg, dtype=float) - sensor.accel_s2 * sensor.apply(acc, 1.0 / dt_s)
 
 
-def repair_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
+def rebuild_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
                         slope_window_s: float = CLIP_SLOPE_WINDOW_S) -> np.ndarray:
     """Reconstruct the stretches where the gyro sat on its rail, causally.
 
-    The sum of the two parts :func:`rebuild_clipped_gyro` returns (see there).
+    The sum of the two parts :func:`rebuild_clipped_gyro_parts` returns (see there).
     """
-    rate, correction = rebuild_clipped_gyro(gyro_dps, dt_s, range_dps, slope_window_s)
+    rate, correction = rebuild_clipped_gyro_parts(gyro_dps, dt_s, range_dps, slope_window_s)
     return rate if correction is None else rate + correction
 
 
-def rebuild_clipped_gyro(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
+def rebuild_clipped_gyro_parts(gyro_dps: np.ndarray, dt_s: float, range_dps: float,
                          slope_window_s: float = CLIP_SLOPE_WINDOW_S) -> tuple[np.ndarray, np.ndarray | None]:
     """Reconstruct the stretches where the gyro sat on its rail, causally: the rate and its correction.
 

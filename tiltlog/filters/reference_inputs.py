@@ -1,7 +1,7 @@
 """Literal per-sample twins of the input corrections, and of a method as ``fuse`` runs it.
 
 The gyro is corrected before any method sees it -- the peaks where it sat on its rail rebuilt
-(:func:`ref_repair_clipped`), then its own lag undone (:func:`ref_compensate_gyro_lag`), then its
+(:func:`ref_rebuild_clipped`), then its own lag undone (:func:`ref_compensate_gyro_lag`), then its
 scale divided out (``gyro_scale``) -- and
 ``model`` also takes the identified dynamic acceleration out of the tilt
 (:func:`ref_remove_dynamic_acceleration`). :func:`ref_method` composes them with the per-sample
@@ -17,21 +17,21 @@ import numpy as np
 
 from tiltlog.filters import reference as ref
 
-__all__ = ["ref_repair_clipped", "ref_rebuild_clipped", "ref_compensate_gyro_lag",
+__all__ = ["ref_rebuild_clipped", "ref_rebuild_clipped_parts", "ref_compensate_gyro_lag",
            "ref_remove_dynamic_acceleration", "ref_method"]
 
 
-def ref_repair_clipped(gyro, dt, rail, m, min_stretch=2):
-    """The clipped-gyro repair, one sample at a time: the rebuilt rate plus its integral corrections."""
-    rate, extra = ref_rebuild_clipped(gyro, dt, rail, m, min_stretch)
+def ref_rebuild_clipped(gyro, dt, rail, m, min_stretch=2):
+    """The clipped-gyro rebuild, one sample at a time: the rebuilt rate plus its integral corrections."""
+    rate, extra = ref_rebuild_clipped_parts(gyro, dt, rail, m, min_stretch)
     return rate + extra
 
 
-def ref_rebuild_clipped(gyro, dt, rail, m, min_stretch=2):
+def ref_rebuild_clipped_parts(gyro, dt, rail, m, min_stretch=2):
     """The clipped-gyro rebuild, one sample at a time: each output reads only the samples so far.
 
     Returns the rebuilt rate and the end-of-stretch integral corrections, shape (n,) each
-    (:func:`tiltlog.filters.inputs.rebuild_clipped_gyro`).
+    (:func:`tiltlog.filters.inputs.rebuild_clipped_gyro_parts`).
     """
     n = len(gyro)
     level = rail * (1 - 1e-9)
@@ -183,7 +183,7 @@ def ref_method(name, tilt, gyro, new, dt, params, sensor=None, slope_window_s=0.
     new = np.asarray(new, bool)
     corr = np.zeros(len(gyro))
     if math.isfinite(p.gyro_range_dps):
-        gyro, corr = ref_rebuild_clipped(gyro, dt, p.gyro_range_dps, max(2, int(round(slope_window_s / dt))))
+        gyro, corr = ref_rebuild_clipped_parts(gyro, dt, p.gyro_range_dps, max(2, int(round(slope_window_s / dt))))
     rate = ref_compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
     u = rate + corr
     if p.gyro_scale != 1.0:   # the reading is scale x rate: each sample divided by it

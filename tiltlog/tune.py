@@ -1,18 +1,18 @@
 """Parameter search over the filters, judged by held-out error.
 
-1. Starting values from the data (:func:`starting_params`): ``q_angle`` and ``q_bias`` from the
-   gyro's Allan deviation (angle and rate random walk), ``A1`` from the tilt sensor's noise (rest
+1. Starting values from the data (:func:`tiltlog.tune_start.starting_params`): ``q_angle`` and
+   ``q_bias`` from the gyro's Allan deviation (angle and rate random walk), ``A1`` from the tilt sensor's noise (rest
    segments, or the residual against the identified model driven by the encoder), ``beta`` from the
    identified bandwidth (``beta = 2 pi f_-3dB``; the paper's 1 rad/s for its 0.16 Hz sensor). With
    several logs, the geometric mean of each log's values. All in rate-free units (the params file's:
    noises as densities, the delay in seconds), so logs at different rates tune together.
-2. For each method a search (:func:`scipy.optimize.minimize`, Nelder-Mead in log10 of the
-   parameters) of the mean RMS error against the encoder, *regularised* towards the start: the cost
+2. For each method a search (:func:`tiltlog.tune_search.search`: :func:`scipy.optimize.minimize`,
+   Nelder-Mead in log10 of the parameters) of the mean RMS error against the encoder, *regularised* towards the start: the cost
    is ``rms * (1 + 0.02 * sum(decades from the start ** 2))`` inside a box of two decades for the
    noise variances and one for ``beta``. For the delay-only methods the delay is then refined over
    +-3 samples and kept only if that lowers the cost by more than 1 %.
-3. The search is judged on data it did not fit: with one log, it fits alternate time blocks and
-   is scored on the others (:func:`tiltlog.tune_score.blocked_split`); with several logs, it is run
+3. The search is judged on data it did not fit (here, :func:`tune_method`): with one log, it fits
+   alternate time blocks and is scored on the others (:func:`tiltlog.tune_score.blocked_split`); with several logs, it is run
    once per log leaving that log out, and scored on it. The parameters written are those of a
    search over all the data, *unless* the held-out error of the searched parameters is worse than
    the starting values' (on the held-out blocks / logs, or on a ``--validate`` log): then the
@@ -36,50 +36,24 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
-from scipy import optimize
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters import DELAY_METHODS, METHODS, REGISTRY, default_params, params_used
+from tiltlog.filters import METHODS, params_used
 from tiltlog.log import Log
 from tiltlog.metrics import DEFAULT_SKIP_S
-from tiltlog.paramset import Identified, ParamSet, resolve_params, table_from_params
-from tiltlog.sysid.noise import gyro_noise, tilt_noise_var
-from tiltlog.tune_score import Piece, blocked_split, mean_rms, whole_log
+from tiltlog.paramset import Identified, ParamSet
+from tiltlog.tune_score import blocked_split, mean_rms, whole_log
+from tiltlog.tune_search import BOX_DECADES, REGULARISATION, SEARCH_SPACE, SearchResult, search
+from tiltlog.tune_start import StartingValues, identify_for_tuning, method_start, paper_default_table, starting_params
 
-__all__ = ["StartingValues", "MethodTuning", "TuneResult", "starting_params", "search", "tune_method", "tune",
-           "identify_for_tuning", "method_start", "one_motion_advice", "recommend", "SEARCH_SPACE", "REGULARISATION", "BOX_DECADES",
-           "PREFER_MODEL"]
+__all__ = ["MethodTuning", "TuneResult", "tune_method", "tune", "one_motion_advice", "recommend", "PREFER_MODEL",
+           # the starting values (tune_start) and the search (tune_search), the steps this module judges:
+           "StartingValues", "starting_params", "identify_for_tuning", "method_start", "paper_default_table",
+           "SearchResult", "search", "SEARCH_SPACE", "REGULARISATION", "BOX_DECADES"]
 
-#: Which rate-free parameters each method's search moves (methods not listed are not tunable).
-SEARCH_SPACE: Mapping[str, tuple[str, ...]] = {name: m.searched for name, m in REGISTRY.items() if m.searched}
-#: Half-width of the search box around the start, decades of each parameter.
-BOX_DECADES: Mapping[str, float] = {"beta_rad_s": 1.0, "A1_deg2": 2.0, "q_angle_deg2_per_s": 2.0,
-                                    "q_bias_dps2_per_s": 2.0}
-#: Relative cost of one decade (squared) away from the start.
-REGULARISATION = 0.02
 #: With one tuning log and no --validate log, another method must reach this fraction of
 #: ``model``'s held-out RMS to be recommended over it.
 PREFER_MODEL = 0.5
-_BOUND_TOL = 0.05  # decades: closer than this to the box's edge is "on the bound"
-
-
-@dataclass(frozen=True)
-class StartingValues:
-    """Data-driven starting values (a rate-free method table) and where each came from."""
-
-    table: Mapping[str, float]
-    sources: Mapping[str, str]
-
-
-@dataclass(frozen=True)
-class SearchResult:
-    """One regularised search: where it ended, its cost there and at the start, the flags."""
-
-    table: Mapping[str, float]
-    rms_start_deg: float
-    rms_deg: float
-    at_bound: tuple[str, ...]
-    evaluations: int
 
 
 @dataclass(frozen=True)
@@ -172,146 +146,6 @@ def _used(method: str, table: Mapping[str, float]) -> dict:
     return {k: v for k, v in table.items() if k in names}
 
 
-def identify_for_tuning(logs: Sequence[Log]) -> Identified:
-    """One identification for all tuning logs.
-
-    ``tiltlog.sysid.identify.identify`` fits one sensor model to all of them; the gyro's rail is
-    the rig's: the first clipping level seen in any of the logs.
-    """
-    from tiltlog.sysid.identify import identify
-
-    ident = Identified.from_identification(identify(list(logs) if len(logs) > 1 else logs[0]))
-    if not math.isfinite(ident.gyro_range_dps):
-        seen = [lg.gyro_saturation_dps for lg in logs if lg.gyro_saturation_dps]
-        if seen:
-            ident = Identified(ident.sensor, {**ident.figures, "gyro_saturation_dps": float(seen[0])})
-    return ident
-
-
-def _log_start(log: Log, identified: Identified) -> tuple[dict, dict]:
-    base = default_params(log, identified.sensor, delay_samples=identified.group_delay_samples(log.sample_rate_hz))
-    d = base.to_dict()
-    sources = {}
-    allan = gyro_noise(log)
-    if math.isfinite(allan.arw_dps_rt_hz) and allan.arw_dps_rt_hz > 0:
-        d["q_angle_deg2"] = allan.q_angle_deg2(log.dt_s)
-        sources["q_angle_deg2_per_s"] = f"Allan deviation ({allan.source}): N = {allan.arw_dps_rt_hz:.3g} deg/s/sqrt(Hz)"
-    if math.isfinite(allan.rrw_dps_rt_s) and allan.rrw_dps_rt_s > 0:
-        d["q_bias_dps2"] = allan.q_bias_dps2(log.dt_s)
-        sources["q_bias_dps2_per_s"] = f"Allan deviation ({allan.source}): K = {allan.rrw_dps_rt_s:.3g} deg/s/sqrt(s)"
-    var, how = tilt_noise_var(log, identified.sensor)
-    if math.isfinite(var) and var > 0:
-        d["A1_deg2"] = var
-        sources["A1_deg2"] = f"tilt noise ({how}): {math.sqrt(var):.3g} deg rms"
-    table = table_from_params(type(base).from_dict(d), log.sample_rate_hz)
-    table["delay_s"] = identified.group_delay_s  # exact, not rounded to this log's samples
-    return table, sources
-
-
-def starting_params(logs: Log | Sequence[Log], identified: Identified) -> StartingValues:
-    """Starting values of every parameter from the data (see the module docstring)."""
-    logs = [logs] if isinstance(logs, Log) else list(logs)
-    per_log = [_log_start(lg, identified) for lg in logs]
-    table = dict(per_log[0][0])
-    sources = {k: v for k, v in per_log[0][1].items()}
-    if len(logs) > 1:
-        for k in ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s"):
-            table[k] = float(np.exp(np.mean([np.log(t[k]) for t, _ in per_log])))
-            if k in sources:
-                sources[k] = f"geometric mean over {len(logs)} logs; first: " + sources[k]
-    bw = identified.sensor.bandwidth_hz
-    if math.isfinite(bw) and bw > 0:
-        table["beta_rad_s"] = float(np.clip(2 * math.pi * bw, 0.05, 50.0))
-        sources["beta_rad_s"] = f"identified bandwidth {bw:.3g} Hz"
-    sources["delay_s"] = f"identified group delay {1e3 * identified.group_delay_s:.1f} ms"
-    return StartingValues(table, sources)
-
-
-def method_start(start: StartingValues, method: str, log: Log, identified: Identified) -> dict:
-    """``start`` plus what ``method`` runs with by default beyond the shared values.
-
-    That is the gyro's lag and clipping level: :func:`~tiltlog.paramset.resolve_params` gives
-    ``model`` the identified ones and the paper's methods none. A search that started without them
-    would tune ``model`` around a 10 ms-late (or clipped) gyro, with A1 and q_angle pushed to
-    trusting the tilt.
-    """
-    r = resolve_params(method, log, identified)
-    t = {k: v for k, v in start.table.items() if k not in ("gyro_lag_s", "gyro_range_dps", "gyro_scale")}
-    t["gyro_lag_s"] = r.gyro_lag_s
-    t["gyro_scale"] = r.gyro_scale
-    if method == "model" and math.isfinite(identified.gyro_range_dps):
-        t["gyro_range_dps"] = identified.gyro_range_dps
-    return t
-
-
-def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    # Steps of half a decade (the cost is flat at finer scales), inwards where the start is near a bound.
-    s = [x0]
-    for i in range(x0.size):
-        x = x0.copy()
-        x[i] += 0.5 if x0[i] + 0.5 <= hi[i] else -0.5
-        s.append(np.clip(x, lo, hi))
-    return np.array(s)
-
-
-def search(method: str, logs: Sequence[Log], pieces: Sequence[Piece], identified: Identified,
-           start: Mapping[str, float], *, x_from: Mapping[str, float] | None = None,
-           max_evals: int | None = None) -> SearchResult:
-    """The regularised, bounded search of ``method``'s parameters on ``pieces`` (see the module docstring).
-
-    ``start`` is the centre of the box and of the penalty; ``x_from`` (default ``start``) where the
-    simplex begins (a warm start). Returns the table with the lowest penalised cost.
-    """
-    names = SEARCH_SPACE[method]
-    x0 = np.log10([start[n] for n in names])
-    lo = x0 - np.array([BOX_DECADES[n] for n in names])
-    hi = x0 + np.array([BOX_DECADES[n] for n in names])
-    xs = np.clip(np.log10([(x_from or start)[n] for n in names]), lo, hi)
-    evals = 0
-
-    def table_at(x, delay_s=None) -> dict:
-        t = {**start, **{n: float(10.0**v) for n, v in zip(names, x)}}
-        if delay_s is not None:
-            t["delay_s"] = delay_s
-        return t
-
-    def cost(x, delay_s=None) -> tuple[float, float]:
-        nonlocal evals
-        evals += 1
-        x = np.clip(x, lo, hi)
-        r = mean_rms(method, logs, pieces, table_at(x, delay_s), identified)
-        return r * (1.0 + REGULARISATION * float(np.sum((x - x0) ** 2))), r
-
-    c0, r0 = cost(x0)
-    res = optimize.minimize(
-        lambda x: cost(x)[0], xs, method="Nelder-Mead", bounds=list(zip(lo, hi)),
-        options={"maxfev": max_evals or 40 * len(names), "xatol": 0.03, "fatol": 1e-3 * c0,
-                 "initial_simplex": _simplex(xs, lo, hi)},
-    )
-    x_best, c_best = (np.clip(res.x, lo, hi), float(res.fun)) if res.fun < c0 else (x0, c0)
-    delay = start.get("delay_s")
-    if method in DELAY_METHODS and delay is not None:
-        step = 1.0 / logs[pieces[0].log].sample_rate_hz
-        best_d = delay
-        for k in (-3, -2, -1, 1, 2, 3):
-            d = delay + k * step
-            if d < 0:
-                continue
-            c, _ = cost(x_best, d)
-            if c < c_best * 0.99:
-                c_best, best_d = c, d
-        delay = best_d
-    table = table_at(x_best, delay)
-    r_best = mean_rms(method, logs, pieces, table, identified)
-    flags = []
-    for n, v, a, b in zip(names, x_best, lo, hi):
-        if v <= a + _BOUND_TOL:
-            flags.append(f"{n} (lower bound {10 ** a:.3g})")
-        elif v >= b - _BOUND_TOL:
-            flags.append(f"{n} (upper bound {10 ** b:.3g})")
-    return SearchResult(table, r0, r_best, tuple(flags), evals)
-
-
 def tune_method(method: str, logs: Log | Sequence[Log], identified: Identified, start: Mapping[str, float], *,
                 validate: Sequence[Log] = (), skip_s: float = DEFAULT_SKIP_S) -> MethodTuning:
     """Search ``method`` on ``logs``, judge it held out, and keep the start when the search does not hold."""
@@ -390,7 +224,7 @@ def tune(
     if not results:
         raise ParamsError("nothing to tune: choose some of " + ", ".join(SEARCH_SPACE))
     recommended, why = recommend(results, n_logs=len(logs), validated=bool(validate))
-    pd = _paper_default_table(logs[0], identified)
+    pd = paper_default_table(logs[0], identified)
     pd_rms = mean_rms("paper", logs, [whole_log(i, lg, skip_s) for i, lg in enumerate(logs)], pd, identified)
     pd_held = tuple(mean_rms("paper", [v], [whole_log(0, v, skip_s)], pd, identified) for v in validate)
     return TuneResult(identified, start, results, recommended, pd_rms, pd_held, untuned, logs[0].sample_rate_hz,
@@ -435,12 +269,3 @@ def recommend(results: Mapping[str, MethodTuning], *, n_logs: int, validated: bo
                    f"model's {mod:.3f} deg, and model carries the rig's physics to other motions")
             recommended = "model"
     return recommended, why
-
-
-def _paper_default_table(log: Log, identified: Identified) -> dict:
-    """The paper's defaults (beta 1 rad/s, A1 0.5 deg^2, data-sheet gyro noise) with the identified group delay."""
-    p = default_params(log, identified.sensor, delay_samples=identified.group_delay_samples(log.sample_rate_hz))
-    t = table_from_params(p, log.sample_rate_hz)
-    t["delay_s"] = identified.group_delay_s
-    return t
-

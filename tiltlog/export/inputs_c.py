@@ -14,7 +14,7 @@ from scipy import signal
 
 from tiltlog.export.cgen import Block, Const, Field
 from tiltlog.filters.inputs import CLIP_SLOPE_WINDOW_S, _OMEGA_MIN_STRETCH
-from tiltlog.timebase import to_samples
+from tiltlog.timebase import to_samples, to_samples_dt
 
 __all__ = ["clip_block", "gyro_lag_block", "gyro_scale_block", "dynamic_acceleration_block"]
 
@@ -138,7 +138,7 @@ def clip_block(range_dps: float, dt_s: float, source: str, single: bool) -> Bloc
     """The clipped-peak rebuild (None when ``range_dps`` is inf)."""
     if not math.isfinite(range_dps):
         return None
-    m = max(2, int(round(CLIP_SLOPE_WINDOW_S / dt_s)))
+    m = max(2, to_samples_dt(CLIP_SLOPE_WINDOW_S, dt_s))
     consts = (
         Const("TL_RAIL_DPS", range_dps, f"gyro rail (clipping level), deg/s: gyro_range_dps, {source}"),
         Const("TL_LEVEL_DPS", range_dps * (1 - 1e-9), "a sample at or above this is on the rail: rail * (1 - 1e-9)"),

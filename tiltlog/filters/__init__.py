@@ -38,6 +38,7 @@ from tiltlog.methods import DELAY_METHODS, FUSED_METHODS, METHODS, REGISTRY, Inp
 from tiltlog.filters.simple import gyro_integral, tilt_only
 from tiltlog.log import Log
 from tiltlog.sysid.model import SensorModel
+from tiltlog.timebase import to_samples_dt
 
 __all__ = [
     "METHODS", "REGISTRY", "FUSED_METHODS", "DELAY_METHODS", "Method", "method",
@@ -66,7 +67,7 @@ def default_params(log: Log, sensor: SensorModel | None = None, delay_samples: i
     """
     dt = log.dt_s
     if delay_samples is None:
-        delay_samples = defaults.DELAY_SAMPLES if sensor is None else int(round(sensor.group_delay_s / dt))
+        delay_samples = defaults.DELAY_SAMPLES if sensor is None else to_samples_dt(sensor.group_delay_s, dt)
     return FilterParams(
         beta_rad_s=defaults.BETA_RAD_S,
         A1_deg2=defaults.A1_DEG2,

@@ -18,6 +18,8 @@ import math
 import numpy as np
 from scipy import optimize
 
+from tiltlog.timebase import to_samples_dt
+
 __all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration", "rebuild_clipped_gyro",
            "rebuild_clipped_gyro_parts", "CLIP_SLOPE_WINDOW_S"]
 
@@ -132,7 +134,7 @@ def rebuild_clipped_gyro_parts(gyro_dps: np.ndarray, dt_s: float, range_dps: flo
     n = g.size
     out = g.copy()
     extra = np.zeros(n)
-    m = max(2, int(round(slope_window_s / dt_s)))
+    m = max(2, to_samples_dt(slope_window_s, dt_s))
     level = range_dps * (1 - 1e-9)
     runs, on_rail, signed = [], {}, {}
     for sign in (1.0, -1.0):

@@ -36,6 +36,7 @@ from tiltlog.filters.horizon import horizon_core
 from tiltlog.filters.angle_bias import angle_bias_model, check_kalman_params, check_mask
 from tiltlog.filters.simple import gyro_angle_increments
 from tiltlog.sysid.model import SensorModel
+from tiltlog.timebase import to_samples_dt
 
 __all__ = ["model_kalman", "lag_state_model", "window_length", "delay_in_samples"]
 
@@ -44,14 +45,14 @@ def delay_in_samples(sensor: SensorModel, dt_s: float) -> int:
     """The sensor's pure delay rounded to whole samples."""
     if not (math.isfinite(sensor.delay_s) and sensor.delay_s >= 0):
         raise ParamsError(f"sensor delay_s must be finite and >= 0, got {sensor.delay_s!r}")
-    return int(round(sensor.delay_s / dt_s))
+    return to_samples_dt(sensor.delay_s, dt_s)
 
 
 def window_length(sensor: SensorModel, dt_s: float) -> int:
     """Moving-average window in samples, ``L = round(window_s / Ts)`` (at least 1)."""
     if not (math.isfinite(sensor.window_s) and sensor.window_s >= 0):
         raise ParamsError(f"moving_average needs a finite window_s >= 0, got {sensor.window_s!r}")
-    return max(1, int(round(sensor.window_s / dt_s)))
+    return max(1, to_samples_dt(sensor.window_s, dt_s))
 
 
 def lag_state_model(sensor: SensorModel, dt_s: float, q_angle_deg2: float, q_bias_dps2: float):

@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from tiltlog.timebase import to_samples_dt
+
 __all__ = ["model_2state", "ref_gyro", "ref_cf", "ref_kf", "ref_horizon", "ref_mkf", "ref_paper",
            "lag_model_continuous", "ref_model", "ref_moving_average"]
 
@@ -181,7 +183,7 @@ def ref_model(tilt, gyro, dt, sensor, A1, qa, qb, new=None, p0b=1.0):
 
     n = len(tilt)
     new = np.ones(n, bool) if new is None else new
-    N = int(round(sensor.delay_s / dt))
+    N = to_samples_dt(sensor.delay_s, dt)
     if sensor.kind == "moving_average":
         return ref_moving_average(tilt, gyro, dt, sensor, A1, qa, qb, new, p0b)
     if sensor.kind == "none":
@@ -227,8 +229,8 @@ def ref_moving_average(tilt, gyro, dt, sensor, A1, qa, qb, new, p0b=1.0):
     s = k - N - L + 1; fused at the horizon s as a measurement of theta_s - b dt (L-1)/2.
     """
     n = len(tilt)
-    N = int(round(sensor.delay_s / dt))
-    L = max(1, int(round(sensor.window_s / dt)))
+    N = to_samples_dt(sensor.delay_s, dt)
+    L = max(1, to_samples_dt(sensor.window_s, dt))
     Nh = N + L - 1
     yp = np.array(tilt, float)
     for k in range(Nh, n):

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from tiltlog.filters import reference as ref
+from tiltlog.timebase import to_samples, to_samples_dt
 
 __all__ = ["ref_rebuild_clipped", "ref_rebuild_clipped_parts", "ref_compensate_gyro_lag",
            "ref_remove_dynamic_acceleration", "ref_method"]
@@ -149,7 +150,7 @@ def ref_remove_dynamic_acceleration(tilt, rate, dt, sensor):
     lagged = []
     for k in range(n):
         if sensor.kind == "moving_average":
-            L = max(1, int(round(sensor.window_s * fs)))
+            L = max(1, to_samples(sensor.window_s, fs))
             lagged.append(sum(acc[i] if i >= 0 else 0.0 for i in range(k - L + 1, k + 1)) / L)
         elif b is not None:   # a_0 y_k = sum b_i x_{k-i} - sum_{i>0} a_i y_{k-i}, at rest before
             y = sum(b[i] * acc[k - i] for i in range(len(b)) if k - i >= 0)
@@ -157,7 +158,7 @@ def ref_remove_dynamic_acceleration(tilt, rate, dt, sensor):
             lagged.append(y / a[0])
         else:
             lagged.append(acc[k])
-    nd = int(round(sensor.delay_s * fs))
+    nd = to_samples(sensor.delay_s, fs)
     return np.array([tilt[k] - sensor.accel_s2 * (lagged[k - nd] if k >= nd else 0.0) for k in range(n)])
 
 
@@ -183,7 +184,7 @@ def ref_method(name, tilt, gyro, new, dt, params, sensor=None, slope_window_s=0.
     new = np.asarray(new, bool)
     corr = np.zeros(len(gyro))
     if math.isfinite(p.gyro_range_dps):
-        gyro, corr = ref_rebuild_clipped_parts(gyro, dt, p.gyro_range_dps, max(2, int(round(slope_window_s / dt))))
+        gyro, corr = ref_rebuild_clipped_parts(gyro, dt, p.gyro_range_dps, max(2, to_samples_dt(slope_window_s, dt)))
     rate = ref_compensate_gyro_lag(gyro, dt, p.gyro_lag_s)
     u = rate + corr
     if p.gyro_scale != 1.0:   # the reading is scale x rate: each sample divided by it

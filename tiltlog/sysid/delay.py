@@ -23,6 +23,7 @@ from scipy import signal
 
 from tiltlog.errors import NotIdentifiable
 from tiltlog.sysid.signals import Prepared, central_rate
+from tiltlog.timebase import to_samples
 
 __all__ = ["DelayEstimate", "estimate_delay", "reference_rates"]
 
@@ -143,7 +144,7 @@ def estimate_delay(
     delay_s = (lags[i] + shift) / fs
     return DelayEstimate(
         delay_s=float(delay_s),
-        delay_samples=int(round(delay_s * sample_rate_hz)),
+        delay_samples=to_samples(delay_s, sample_rate_hz),
         quality=float(min(1.0, abs(peak))),
         reference=reference,
         sample_rate_hz=float(sample_rate_hz),

@@ -1,9 +1,10 @@
-"""Option types and checks of the ``tiltlog`` commands: ranges for numeric options, limits set by the log,
-the channel options every command that reads a log shares, the parsing of ``--delay`` / ``--methods``,
-the ``simulate`` options (one per :class:`~tiltlog.simulate.RigConfig` field).
+"""Option types of the ``tiltlog`` commands: ranges for numeric options (the limits a log sets are
+:func:`tiltlog.commands.session.check_against_log`), the channel options every command that reads a log
+shares, the parsing of ``--delay`` / ``--methods``, the ``simulate`` options (one per
+:class:`~tiltlog.simulate.RigConfig` field).
 
 A bad value is a one-line error that names the option (click's ``BadParameter``, turned into one
-line by :mod:`tiltlog.cli`), or a :class:`~tiltlog.errors.TiltlogError` naming the log.
+line by :mod:`tiltlog.cli`).
 """
 
 from __future__ import annotations
@@ -13,10 +14,9 @@ import math
 
 import click
 
-from tiltlog.errors import TiltlogError
 from tiltlog.methods import METHODS
 
-__all__ = ["Number", "MAX_RATE_HZ", "POSITIVE", "NONNEGATIVE", "POSITIVE_OR_INF", "check_against_log",
+__all__ = ["Number", "MAX_RATE_HZ", "POSITIVE", "NONNEGATIVE", "POSITIVE_OR_INF",
            "channel_options", "log_options", "parse_delay", "parse_report_methods", "parse_tune_methods",
            "simulate_options", "choices"]
 
@@ -67,18 +67,6 @@ MAX_RATE_HZ = 100_000.0
 POSITIVE = Number(0.0, open_low=True)
 NONNEGATIVE = Number(0.0, open_low=False)
 POSITIVE_OR_INF = Number(0.0, open_low=True, allow_inf=True)
-
-
-def check_against_log(log, log_path: str, *, delay=None, skip_s=None, gyro_lag_s=None) -> None:
-    """Options that only make sense within the log's length (checked after reading, before any work)."""
-    dur = log.duration_s
-    if isinstance(delay, int) and delay >= log.n_samples:
-        raise TiltlogError(f"{log_path}: --delay {delay} samples is longer than the log "
-                           f"({log.n_samples} samples, {dur:.3g} s at {log.sample_rate_hz:g} Hz)")
-    if skip_s is not None and skip_s >= dur:
-        raise TiltlogError(f"{log_path}: --skip {skip_s:g} s leaves no samples to evaluate (the log lasts {dur:.3g} s)")
-    if gyro_lag_s is not None and gyro_lag_s >= dur:
-        raise TiltlogError(f"{log_path}: --gyro-lag {gyro_lag_s:g} s is longer than the log ({dur:.3g} s)")
 
 
 def channel_options(func):

@@ -8,8 +8,8 @@ from typing import Mapping
 
 import click
 
-from tiltlog.cli_options import check_against_log
-from tiltlog.commands.session import Loader, check_outputs, output, print_json, read_paramset, warn
+from tiltlog.commands.session import (Loader, check_against_log, check_outputs, output, print_json, read_paramset,
+                                      warn)
 from tiltlog.messages import name_once
 from tiltlog.methods import METHODS
 

@@ -18,7 +18,7 @@ from tiltlog.errors import TiltlogError
 from tiltlog.messages import clean_message, name_once
 
 __all__ = ["SESSION", "Session", "Loader", "error_text", "warn", "progress", "check_outputs", "output",
-           "print_json", "read_paramset"]
+           "print_json", "read_paramset", "check_against_log"]
 
 
 class Session:
@@ -148,3 +148,15 @@ def read_paramset(path: str | None):
     from tiltlog.paramset import ParamSet
 
     return ParamSet.from_tables(read_params(path), source=path)
+
+
+def check_against_log(log, log_path: str, *, delay=None, skip_s=None, gyro_lag_s=None) -> None:
+    """Options that only make sense within the log's length (checked after reading, before any work)."""
+    dur = log.duration_s
+    if isinstance(delay, int) and delay >= log.n_samples:
+        raise TiltlogError(f"{log_path}: --delay {delay} samples is longer than the log "
+                           f"({log.n_samples} samples, {dur:.3g} s at {log.sample_rate_hz:g} Hz)")
+    if skip_s is not None and skip_s >= dur:
+        raise TiltlogError(f"{log_path}: --skip {skip_s:g} s leaves no samples to evaluate (the log lasts {dur:.3g} s)")
+    if gyro_lag_s is not None and gyro_lag_s >= dur:
+        raise TiltlogError(f"{log_path}: --gyro-lag {gyro_lag_s:g} s is longer than the log ({dur:.3g} s)")

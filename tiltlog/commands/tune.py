@@ -7,9 +7,8 @@ from typing import Sequence
 
 import click
 
-from tiltlog.cli_options import check_against_log
-from tiltlog.commands.session import (SESSION, Loader, check_outputs, output, print_json, progress,
-                                      read_paramset)
+from tiltlog.commands.session import (SESSION, Loader, check_against_log, check_outputs, output, print_json,
+                                      progress, read_paramset)
 from tiltlog.errors import TiltlogError
 
 __all__ = ["tune_command"]

@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from tiltlog.io.params_file import read_params
+from tiltlog.methods import METHODS
 from cli_run import run
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
@@ -99,10 +100,17 @@ def test_identify_refuses_a_log_without_motion(tmp_path):
     assert res.exit_code == 2 and "tiltlog: error:" in res.stderr
 
 
-def test_fuse_json_agrees_with_report_metrics(swing_csv, tmp_path):
+@pytest.fixture(scope="module")
+def swing_report(swing_csv, tmp_path_factory):
+    """``report`` of the swing log with every method, run once for the tests that read it: (dir, stdout)."""
+    out = tmp_path_factory.mktemp("swing_report") / "rep"
+    res = run("report", swing_csv, "-o", out)
+    return out, res.stdout
+
+
+def test_fuse_json_agrees_with_report_metrics(swing_csv, swing_report):
     before = swing_csv.read_bytes()
-    out = tmp_path / "rep"
-    run("report", swing_csv, "-o", out, "--methods", "paper,horizon,model")
+    out, _ = swing_report
     metrics = json.loads((out / "metrics.json").read_text())
     entry = metrics["logs"][0]
     assert entry["window_s"][0] == pytest.approx(2.0)
@@ -114,14 +122,13 @@ def test_fuse_json_agrees_with_report_metrics(swing_csv, tmp_path):
     assert swing_csv.read_bytes() == before  # input never modified
 
 
-def test_report_writes_tables_and_figures(swing_csv, tmp_path):
-    out = tmp_path / "rep"
-    res = run("report", swing_csv, "-o", out)
+def test_report_writes_tables_and_figures(swing_report):
+    out, stdout = swing_report
     md = (out / "report.md").read_text()
     assert "RMS error [deg]" in md and "max error [deg]" in md and "Recommendation" in md
     metrics = json.loads((out / "metrics.json").read_text())
     methods = metrics["logs"][0]["methods"]
-    assert set(methods) == {"tilt", "gyro", "cf", "kf", "mkf", "paper", "horizon", "model"}
+    assert set(methods) == set(METHODS)  # every registered method, none named here (a new one needs no edit)
     # the paper's framing: fused beats the raw sensor by a wide margin on this log
     assert methods["paper"]["rms_deg"] < methods["tilt"]["rms_deg"] / 5
     rec = metrics["logs"][0]["recommended"]
@@ -129,7 +136,7 @@ def test_report_writes_tables_and_figures(swing_csv, tmp_path):
     for png in ("delay.png", "gyro_drift.png", "bode.png", "comparison.png", "errors.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
         assert f"]({png})" in md
-    assert "recommended" in res.stdout
+    assert "recommended" in stdout
     assert not list(out.glob(".*.tmp"))  # atomic writes leave no temp files
 
 
@@ -184,6 +191,7 @@ def test_check_passes_then_fails_on_a_doctored_expectation(tmp_path):
     assert "model.rms_deg" not in res.stdout
 
 
+@pytest.mark.slow
 def test_tune_writes_params_that_fuse_and_report_use(tmp_path):
     run("simulate", "swing", "-o", tmp_path / "a.csv", "--duration-s", "45", "--seed", "1")
     run("simulate", "swing", "-o", tmp_path / "b.csv", "--duration-s", "45", "--seed", "2")

@@ -158,6 +158,7 @@ def test_an_error_without_a_file_name_gets_one(tmp_path):
 
 
 # --------------------------------------------------------------------------------------- batch report
+@pytest.mark.slow
 def test_batch_report_goes_on_past_a_bad_log_and_drops_stale_files(logs, tmp_path):
     out = tmp_path / "rep"
     out.mkdir()

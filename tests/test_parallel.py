@@ -28,7 +28,9 @@ def in_worker(i):
 
 
 @needs_pool
-def test_work_runs_in_children_that_see_the_parent_memory_with_blas_limited():
+def test_work_runs_in_children_that_see_the_parent_memory_with_blas_limited(monkeypatch):
+    for var in parallel._BLAS_ENV:  # not what tests/conftest.py sets: "1" below is the workers' own doing
+        monkeypatch.setenv(var, "7")
     pool, why = worker_pool(2, nice=3)
     assert why is None and pool is not None
     with pool:

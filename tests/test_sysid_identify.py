@@ -141,7 +141,8 @@ def test_too_short_is_not_identifiable():
 def test_motion_too_slow_for_the_sensor_identifies_the_group_delay_and_warns():
     # one slow sinusoid (0.02 Hz) through a pure delay of 0.35 s: the tilt follows it, but no band around
     # a roll-off is excited -- the group delay is known, its split into pure delay and lag is not
-    fs, n = 100.0, 18000
+    # (180 s at 50 Hz: the same motion as at 100 Hz, a fifth of the identification time)
+    fs, n = 50.0, 9000
     t = np.arange(n) / fs
     rng = np.random.default_rng(21)
     theta = 20 * np.sin(2 * np.pi * 0.02 * t)

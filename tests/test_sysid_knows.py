@@ -148,7 +148,7 @@ def test_several_logs_get_one_model():
 
 def test_gyro_scale_is_identified_and_model_divides_it_out():
     model = SensorModel("first_order", delay_s=0.1, tau_s=0.3)
-    log, _ = simulate_log(7, model, rate_hz=100, duration_s=60, gyro_scale=0.9, gyro_bias_dps=0.0)
+    log, _ = simulate_log(7, model, rate_hz=100, duration_s=30, gyro_scale=0.9, gyro_bias_dps=0.0)
     ident = identify(log)
     g = ident.gyro_scale
     assert g.interval[0] <= 0.9 <= g.interval[1] and g.significant
@@ -161,7 +161,7 @@ def test_gyro_scale_is_identified_and_model_divides_it_out():
                                      ident.model).theta_deg, log.truth_deg)
     assert with_scale.rms_deg < 0.8 * without.rms_deg
     # a right gyro is left alone
-    log1, _ = simulate_log(7, model, rate_hz=100, duration_s=60)
+    log1, _ = simulate_log(7, model, rate_hz=100, duration_s=30)
     ident1 = identify(log1)
     assert ident1.gyro_scale.interval[0] <= 1.0 <= ident1.gyro_scale.interval[1]
     assert resolve_params("model", log1, Identified.from_identification(ident1)).gyro_scale == 1.0

@@ -48,7 +48,7 @@ def test_run_method_every_method_and_errors():
         e = run_method(m, log, p, sensor=s)
         assert isinstance(e, Estimate) and e.method == m
         assert e.theta_deg.shape == (log.n_samples,)
-        assert (e.bias_dps is None) == (m in ("tilt", "gyro", "cf"))
+        assert (e.bias_dps is None) == ("q_bias_dps2" not in params_used(m))  # a bias estimate iff a bias state
         assert set(params_used(m)) <= set(e.params)
     assert run_method("model", log, p, sensor=s).params["sensor_kind"] == "first_order"
     with pytest.raises(ParamsError, match="unknown method"):

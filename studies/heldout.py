@@ -52,6 +52,7 @@ from tiltlog.io import load_log  # noqa: E402
 from tiltlog.log import Log  # noqa: E402
 from tiltlog.metrics import DEFAULT_SKIP_S, error_metrics, evaluation_window  # noqa: E402
 from tiltlog.paramset import Identified, ParamSet, resolve_params  # noqa: E402
+from tiltlog.sensor_choice import choose_sensor  # noqa: E402
 from tiltlog.sysid.identify import identify  # noqa: E402
 from tiltlog.tune import identify_for_tuning, method_start, starting_params, tune  # noqa: E402
 from heldout_tables import render  # noqa: E402
@@ -81,10 +82,11 @@ class Replay:
     held_out_rms_deg: tuple[float, ...]
     tuned_rms_deg: float = math.nan
     error: str = ""
+    sensor_used: tuple[str, ...] = ()  # per held-out log: file / log / combined (tiltlog.sensor_choice)
 
 
 def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float = DEFAULT_SKIP_S,
-                    validate: Sequence[Log] = ()) -> Replay:
+                    validate: Sequence[Log] = (), held_identifications: Sequence | None = None) -> Replay:
     """Identify and tune on ``tune_logs`` as ``tiltlog tune A [B ...] [--validate V ...] -o p.toml`` does,
     replay ``p.toml`` on each of ``held`` as ``tiltlog report --params p.toml`` does.
 
@@ -93,7 +95,10 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
     several, ``validate`` logs held out for the recommendation), the params file written as text
     and read back (:meth:`ParamSet.to_tables` / :meth:`ParamSet.from_tables`: rate-free, what a
     file carries), and per held-out log :func:`run_one` with the file's ``[identified]`` and
-    tables, :func:`resolve_params` taking what that log shows afresh (rate, clipping, bias).
+    tables, :func:`resolve_params` taking what that log shows afresh (rate, clipping, bias) -- and,
+    as ``report --params`` does on a log with an encoder, the sensor model chosen by
+    :func:`tiltlog.sensor_choice.choose_sensor` (the file's, the held-out log's own identification,
+    or both; ``held_identifications``: the held-out logs identified already, None where refused).
     """
     try:
         identified = identify_for_tuning(list(tune_logs))
@@ -102,12 +107,21 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
         return Replay("", tuple(math.nan for _ in held), error=f"{type(exc).__name__}: {exc}")
     ps = ParamSet.from_tables(result.paramset().to_tables(), source="tuned")
     rec = ps.recommended
-    out = []
-    for h in held:
+    out, used = [], []
+    idents = list(held_identifications) if held_identifications is not None else [None] * len(held)
+    for h, ident in zip(held, idents):
+        err = None
+        if held_identifications is None:
+            try:
+                ident = identify(h)
+            except TiltlogError as exc:
+                err = str(exc)
+        choice = choose_sensor(h, ps, ident, err)
         window = evaluation_window(h.n_samples, h.sample_rate_hz, skip_s)
-        r = run_one(rec, h, ps.identified, ps, window=window, with_bandwidth=False)
+        r = run_one(rec, h, choice.identified, choice.paramset, window=window, with_bandwidth=False)
         out.append(float(r.errors.rms_deg))
-    return Replay(rec, tuple(out), float(result.methods[rec].rms_tuned_deg))
+        used.append(choice.used)
+    return Replay(rec, tuple(out), float(result.methods[rec].rms_tuned_deg), sensor_used=tuple(used))
 
 
 @dataclass(frozen=True)
@@ -202,20 +216,23 @@ def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "",
         tune_motions = [motions[r_i % len(motions)]] if quick else motions
         for tm in tune_motions:
             held_m = [m for m in motions if m != tm]
-            rep = tune_and_replay([logs[tm]], [logs[m] for m in held_m])
-            for m, rec_rms in zip(held_m, rep.held_out_rms_deg):
+            rep = tune_and_replay([logs[tm]], [logs[m] for m in held_m],
+                                  held_identifications=[base[m].identification for m in held_m])
+            for j, (m, rec_rms) in enumerate(zip(held_m, rep.held_out_rms_deg)):
                 b = base[m]
                 rows.append({"family": family, "rig": name, "tuned_on": tm, "held_out": m,
                              "recommended": rep.recommended, "error": rep.error, "rec_deg": rec_rms,
+                             "sensor_used": rep.sensor_used[j] if rep.sensor_used else "",
                              "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
                              "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
             print(f"  {name} tuned on {tm}: {rep.recommended or rep.error}", file=sys.stderr)
         for hm in (motions if multi else []):
             tms = [m for m in motions if m != hm]
-            rep = tune_and_replay([logs[m] for m in tms], [logs[hm]])
+            rep = tune_and_replay([logs[m] for m in tms], [logs[hm]], held_identifications=[base[hm].identification])
             b = base[hm]
             rows.append({"family": family + " several", "rig": name, "tuned_on": "+".join(tms), "held_out": hm,
                          "recommended": rep.recommended, "error": rep.error, "rec_deg": rep.held_out_rms_deg[0],
+                         "sensor_used": rep.sensor_used[0] if rep.sensor_used else "",
                          "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
                          "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
             print(f"  {name} tuned on {'+'.join(tms)}: {rep.recommended or rep.error}", file=sys.stderr)
@@ -260,19 +277,22 @@ BROAD_FAST = ("broad_06_x", "broad_07_x", "broad_09_y")
 
 
 def _broad_rows(how: str, tuned: Sequence[str], held: Sequence[str], logs: dict, base: dict) -> list[dict]:
-    rep = tune_and_replay([logs[k] for k in tuned], [logs[h] for h in held])
+    rep = tune_and_replay([logs[k] for k in tuned], [logs[h] for h in held],
+                          held_identifications=[base[h].identification for h in held])
     print(f"  BROAD {how} tuned on {'+'.join(tuned)}: {rep.recommended or rep.error}", file=sys.stderr)
+    used = rep.sensor_used or ("",) * len(held)
     return [{"split": how, "tuned_on": "+".join(tuned), "held_out": h, "recommended": rep.recommended,
              "error": rep.error, "rec_deg": v, "tilt_deg": base[h].tilt_deg, "gyro_deg": base[h].gyro_deg,
-             "paper_deg": base[h].paper_deg, "model0_deg": base[h].model0_deg}
-            for h, v in zip(held, rep.held_out_rms_deg)]
+             "paper_deg": base[h].paper_deg, "model0_deg": base[h].model0_deg, "sensor_used": u}
+            for h, v, u in zip(held, rep.held_out_rms_deg, used)]
 
 
-def broad_study(quick: bool, checkpoint=None) -> tuple[list[dict], list[dict], list[dict]]:
+def broad_study(quick: bool, checkpoint=None, several_only: bool = False) -> tuple[list[dict], list[dict], list[dict]]:
     """BROAD: each log tuned in turn (the others held out); and, tuned on several logs together,
     leave-one-log-out (tune on five, hold out the sixth) and slow <-> fast; each log's own baselines.
 
-    ``quick`` leaves out the several-log splits but one (tune on the slow trials, hold out the fast).
+    ``quick`` leaves out the several-log splits but one (tune on the slow trials, hold out the fast);
+    ``several_only`` the single-log rows.
     """
     paths = sorted(BROAD_DIR.glob("broad_*.csv"))
     if not paths:
@@ -294,7 +314,7 @@ def broad_study(quick: bool, checkpoint=None) -> tuple[list[dict], list[dict], l
         multi += _broad_rows(how, tuned, held, logs, base)
         if checkpoint is not None:
             checkpoint(rows, per_log, multi)
-    for k in logs:
+    for k in ([] if several_only else logs):
         rows += _broad_rows("one", [k], [h for h in logs if h != k], logs, base)
         if checkpoint is not None:
             checkpoint(rows, per_log, multi)
@@ -342,6 +362,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--multi", action="store_true",
                     help="also tune each rig on all motions but one together and hold out that one")
     ap.add_argument("--no-broad", action="store_true", help="skip the BROAD logs")
+    ap.add_argument("--broad-several-only", action="store_true",
+                    help="BROAD: only the splits tuned on several logs (leave-one-out, slow <-> fast)")
+    ap.add_argument("--no-rigs", action="store_true", help="skip the rig families (BROAD only)")
     ap.add_argument("--short", type=float, default=20.0, help="length of the short identification logs in s")
     args = ap.parse_args(argv)
     if args.from_json:
@@ -362,8 +385,10 @@ def main(argv: Sequence[str] | None = None) -> None:
                        "elapsed_s": time.time() - t0, "rigs": rows, "identification": ident_rows,
                        "commit": _commit()})
 
-        rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only, args.multi, checkpoint)
-        short_rows = short_ident_study(args.short, logs_dir, args.only)
+        rows, ident_rows, short_rows = [], [], []
+        if not args.no_rigs:
+            rows, ident_rows = rig_study(duration, logs_dir, args.quick, args.only, args.multi, checkpoint)
+            short_rows = short_ident_study(args.short, logs_dir, args.only)
     def broad_checkpoint(rows, per_log, multi):
         if args.json:
             _save(args.json.with_suffix(".broad.partial.json"),
@@ -371,7 +396,8 @@ def main(argv: Sequence[str] | None = None) -> None:
                    "rigs": [], "identification": [], "short_identification": [], "broad": rows,
                    "broad_logs": per_log, "broad_multi": multi, "commit": _commit()})
 
-    broad_rows, broad_logs, broad_multi = ([], [], []) if args.no_broad else broad_study(args.quick, broad_checkpoint)
+    broad_rows, broad_logs, broad_multi = ([], [], []) if args.no_broad else broad_study(args.quick, broad_checkpoint,
+                                                                                       args.broad_several_only)
     res = {"duration_s": duration, "short_s": args.short, "quick": args.quick, "elapsed_s": time.time() - t0,
            "rigs": rows, "identification": ident_rows, "short_identification": short_rows,
            "broad": broad_rows, "broad_logs": broad_logs,

@@ -85,7 +85,11 @@ def test_params_errors(tmp_path):
     assert (tmp_path / "r.toml").read_text().startswith('recommended = "model"\n')
     assert read_params(tmp_path / "r.toml") == {"recommended": "model", "identified": {"delay_s": 0.2}}
     with pytest.raises(ParamsError, match="cannot be written"):
-        write_params(tmp_path / "o.toml", {"a": {"x": [1, 2]}})
+        write_params(tmp_path / "o.toml", {"a": {"x": ["1", "2"]}})
+    # a list of numbers is an array (an interval, a band); None is written as nan
+    write_params(tmp_path / "l.toml", {"a": {"x": [1, 2.5], "b": {"y": [None, 0.1]}}})
+    back = read_params(tmp_path / "l.toml")
+    assert back["a"]["x"] == [1, 2.5] and math.isnan(back["a"]["b"]["y"][0]) and back["a"]["b"]["y"][1] == 0.1
     with pytest.raises(ParamsError, match="one level"):
         write_params(tmp_path / "o.toml", {"a": {"b": {"c": {"d": 1}}}})
     assert not (tmp_path / "o.toml").exists()

@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 
 import tiltlog
+from tiltlog.io.params_file import read_params
 from tiltlog.log import Log
+from tiltlog.paramset import ParamSet
 from tiltlog.render.markdown import metrics_dict, render_markdown
 from tiltlog.render.schema import validate
 from tiltlog.render.tune_text import format_tuning
@@ -109,15 +111,19 @@ def test_a_report_from_a_params_file_shows_the_same_intervals(swing, tmp_path):
     res = CliRunner().invoke(cli, ["identify", str(ROOT / "sample_logs" / "swing.csv"), "-o", str(p)])
     assert res.exit_code == 0, res.output
     again = tiltlog.analyse(tiltlog.load(ROOT / "sample_logs" / "swing.csv"), p, methods=["kf"])
-    assert again.identification is None
+    # the file's model and the log's own (the same log) agree within their intervals: combined
+    assert again.sensor_choice is not None and again.sensor_choice.used == "combined"
     md, ref = render_markdown([again], ["swing"], [{}]), render_markdown([swing], ["swing"], [{}])
     for name in ("pure delay", "group delay at low frequency", "gyro lag", "gyro scale"):
         assert _row(md, name)[1] == _row(ref, name)[1], name
-    # params.toml keeps scalars only (ParamSet.to_tables): the gyro scale's interval, the family's choice
-    assert _row(md, "gyro scale")[2] == _row(ref, "gyro scale")[2]
-    assert _row(md, "pure delay")[2] == "-" and "keeps no intervals" in md
-    assert _row(md, "lag family")[1].endswith("chosen by held-out prediction (blocked cross-validation in time, "
-                                              "one-standard-error rule)")
+        assert _row(md, name)[2] == _row(ref, name)[2], name
+    assert "keeps no intervals" not in md and "**Sensor model used: combined**" in md
+    # the file itself keeps the intervals and the excited band (ParamSet.to_tables)
+    ps = ParamSet.from_tables(read_params(p))
+    assert ps.identified.figures["intervals"]["delay_s"] == pytest.approx(swing.identify_dict()["intervals"]["delay_s"])
+    assert ps.identified.figures["excited_band_hz"] == pytest.approx(swing.identify_dict()["excited_band_hz"])
+    assert ("chosen by held-out prediction (blocked cross-validation in time, one-standard-error rule)"
+            in _row(md, "lag family")[1])
     assert validate(metrics_dict([again], ["swing"])) == []
 
 

@@ -23,6 +23,7 @@ from tiltlog.metrics import (
     evaluation_window,
 )
 from tiltlog.paramset import Identified, ParamSet, resolve_params
+from tiltlog.sensor_choice import SensorChoice, choose_sensor
 from tiltlog.sysid.identification import Identification
 
 __all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "gyro_check",
@@ -61,7 +62,7 @@ class LogAnalysis:
     """Everything ``report`` shows for one log."""
 
     log: Log
-    identification: Identification | None  # when identified here (else the params file's ``identified``)
+    identification: Identification | None  # this log identified by itself (None: not identified here)
     identified: Identified | None
     window: Window
     results: Mapping[str, MethodResult]
@@ -71,6 +72,14 @@ class LogAnalysis:
     paramset: ParamSet | None = None
     defaults: Mapping[str, FilterParams] = field(default_factory=dict)
     gyro_check: object | None = None  # tiltlog.sysid.gyro.GyroCheck: sign / unit / scale, when it could be made
+    sensor_choice: SensorChoice | None = None  # with a params file: which sensor model ran, and why
+
+    @property
+    def from_params(self) -> bool:
+        """True when the sensor model that ran is not this log's own identification (the file's, or combined)."""
+        if self.sensor_choice is not None:
+            return self.sensor_choice.used != "log"
+        return self.identification is None and self.identified is not None
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -81,18 +90,20 @@ class LogAnalysis:
 
     def identify_dict(self) -> dict:
         """The identification as ``identify --json`` prints it (or the params file's ``[identified]``)."""
-        if self.identification is not None:
-            return self.identification.to_dict()
-        if self.identified is not None:
-            d = {k: v for k, v in self.identified.figures.items() if k != "model"}
-            d["model"] = self.identified.sensor.to_dict()
-            d["from_params"] = self.paramset.source if self.paramset is not None else ""
-            return d
-        return {"error": self.identify_error}
+        if self.identification is not None and not self.from_params:
+            d = self.identification.to_dict()
+        elif self.identified is not None:
+            d = self.identified.to_dict()
+            if self.sensor_choice is None or self.sensor_choice.used == "file":
+                d["from_params"] = self.paramset.source if self.paramset is not None else ""
+        else:
+            return {"error": self.identify_error}
+        return d
 
     def to_dict(self, label: str | None = None) -> dict:
-        """This log's entry of ``metrics.json`` (``label`` defaults to the log's source)."""
-        return {
+        """This log's entry of ``metrics.json`` (``label`` defaults to the log's source; ``sensor_choice``
+        with a params file)."""
+        out = {
             "log": self.log.source if label is None else label,
             "identify": self.identify_dict(),
             "window_s": [self.window.start_s, self.window.end_s],
@@ -101,6 +112,9 @@ class LogAnalysis:
             "recommended": self.recommended,
             "recommended_reason": self.reason,
         }
+        if self.sensor_choice is not None:
+            out["sensor_choice"] = self.sensor_choice.to_dict()
+        return out
 
     def to_frame(self):
         """The error table: one row per method (``method``, ``rms_deg``, ``max_deg``, ``mean_deg``,
@@ -162,7 +176,12 @@ def analyse(
     methods: Sequence[str] = METHODS,
     skip_s: float = DEFAULT_SKIP_S,
 ) -> LogAnalysis:
-    """Identify ``log`` (unless ``paramset`` has ``[identified]``), run ``methods`` and measure them.
+    """Identify ``log``, run ``methods`` and measure them.
+
+    With a ``paramset`` that has ``[identified]``, a log with an encoder is identified too and the
+    sensor model the methods run with is chosen by :func:`tiltlog.sensor_choice.choose_sensor`
+    (the file's, the log's own or both, by held-out prediction of this log's tilt); without an
+    encoder the file's model is used.
 
     Without an encoder the error metrics are None and the recommendation is by design (``model``
     when a sensor model is known, else ``horizon``).
@@ -183,8 +202,16 @@ def analyse(
 
     ident = None
     ident_error = None
+    choice = None
+    run_params = paramset
     if paramset is not None and paramset.identified is not None:
-        identified = paramset.identified
+        if log.has_encoder:  # the new log is evidence too: its own identification, weighed against the file's
+            try:
+                ident = identify(log)
+            except NotIdentifiable as exc:
+                ident_error = str(exc)
+        choice = choose_sensor(log, paramset, ident, ident_error)
+        identified, run_params = choice.identified, choice.paramset
     else:
         try:
             ident = identify(log)
@@ -198,7 +225,7 @@ def analyse(
     meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window) if log.has_encoder else None
     runnable = [m for m in methods if not (REGISTRY[m].needs_sensor and identified is None)]  # else reported unavailable
     for m in runnable:
-        results[m] = run_one(m, log, identified, paramset, window=window, meter=meter)
+        results[m] = run_one(m, log, identified, run_params, window=window, meter=meter)
         if paramset is not None and m in paramset.methods:
             defaults[m] = resolve_params(m, log, identified, None)
 
@@ -216,6 +243,7 @@ def analyse(
         paramset=paramset,
         defaults=defaults,
         gyro_check=gyro,
+        sensor_choice=choice,
     )
 
 

@@ -196,6 +196,8 @@ class ParamSet:
             out["recommended"] = self.recommended
         if self.identified is not None:
             fig = {k: v for k, v in self.identified.figures.items() if isinstance(v, (int, float, str, bool))}
+            # What the identification knew travels with it (report --params weighs it against the new log)
+            fig.update(_evidence(self.identified.figures))
             # The delays derive from the model; written for people, read back from the model.
             fig["delay_s"] = self.identified.delay_s
             fig["group_delay_s"] = self.identified.group_delay_s
@@ -204,6 +206,21 @@ class ParamSet:
         for name, table in self.methods.items():
             out[name] = {**dict(table), **dict(self.notes.get(name, {}))}
         return out
+
+
+def _evidence(figures: Mapping) -> dict:
+    """The identification's excited band and 90 % intervals as a file keeps them (numbers only; NaN unknown)."""
+    def nums(v):
+        return [math.nan if x is None else float(x) for x in v]
+
+    out: dict = {}
+    band = figures.get("excited_band_hz")
+    if isinstance(band, (list, tuple)) and len(band) == 2:
+        out["excited_band_hz"] = nums(band)
+    iv = figures.get("intervals")
+    if isinstance(iv, Mapping) and iv:
+        out["intervals"] = {str(k): nums(r) for k, r in iv.items() if isinstance(r, (list, tuple)) and len(r) == 2}
+    return out
 
 
 def resolve_params(

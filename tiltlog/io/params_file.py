@@ -12,7 +12,8 @@ Example::
 
 Read with the standard library's :mod:`tomllib`; written by hand (the schema is
 simple): floats with ``repr`` (exact round trip), ``inf`` / ``-inf`` / ``nan`` as
-TOML spells them, strings as TOML basic strings. Written atomically.
+TOML spells them, strings as TOML basic strings, a list of numbers as an array (``None`` as
+``nan``). Written atomically.
 """
 
 from __future__ import annotations
@@ -85,7 +86,10 @@ def _value(v, where: str) -> str:
         return repr(x)
     if isinstance(v, str):
         return json.dumps(v)
-    raise ParamsError(f"{where}: value {v!r} of type {type(v).__name__} cannot be written (use float, int, str, bool)")
+    if isinstance(v, (list, tuple)) and all(x is None or (isinstance(x, numbers.Real) and not isinstance(x, bool))
+                                            for x in v):
+        return "[" + ", ".join("nan" if x is None else _value(x, where) for x in v) + "]"
+    raise ParamsError(f"{where}: value {v!r} of type {type(v).__name__} cannot be written (use float, int, str, bool or a list of numbers)")
 
 
 def write_params(path: str | os.PathLike, tables: Mapping[str, Mapping]) -> None:
@@ -95,7 +99,7 @@ def write_params(path: str | os.PathLike, tables: Mapping[str, Mapping]) -> None
     ----------
     path : str or os.PathLike
     tables : Mapping
-        Table name -> {key: float | int | str | bool | Mapping of such scalars}
+        Table name -> {key: float | int | str | bool | list of numbers | Mapping of such values}
         (a Mapping value becomes a ``[table.key]`` sub-table); a str value at the top
         level is a top-level setting (``recommended = "model"``), written first.
 

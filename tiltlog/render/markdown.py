@@ -180,7 +180,11 @@ def _identification(analysis) -> list[str]:
     d = identify_dict(analysis)
     params = ", ".join(f"{k} = {v:.4g}" for k, v in sm.params().items())
     lag_iv = "; ".join(f"{k} {_iv(d, k, '.4g')}" for k in sm.params() if _iv(d, k, ".4g") != "-") or "-"
-    src = f" (from {analysis.paramset.source})" if analysis.identification is None and analysis.paramset else ""
+    choice = getattr(analysis, "sensor_choice", None)
+    src = ""
+    if getattr(analysis, "from_params", analysis.identification is None) and analysis.paramset:
+        src = f" (from {analysis.paramset.source})" if choice is None or choice.used == "file" else \
+            f" ({analysis.paramset.source} combined with this log)"
     band = d.get("excited_band_hz")
     lines = [
         "| quantity | value | 90 % interval |",
@@ -211,6 +215,8 @@ def _identification(analysis) -> list[str]:
         lines.append(f"| fit quality | {d['quality']:.3f} | - |")
     if src and not d.get("intervals"):
         lines.append("\nThe params file keeps no intervals but the gyro scale's: `tiltlog identify` on the log shows them.")
+    if choice is not None:
+        lines.append(f"\n**Sensor model used: {choice.used}** -- {choice.reason}.")
     split = _delay_lag_warning(d)
     if split:
         lines.append(f"\n> **Pure delay or lag?** {split[0].upper() + split[1:]}")

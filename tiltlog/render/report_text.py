@@ -23,5 +23,8 @@ def format_report_summary(metrics: Mapping, out_dir: str | os.PathLike) -> str:
                          f"max {before['max_deg']:.2f} -> {m['max_deg']:.2f} deg")
         else:
             lines.append(f"{entry['log']}: recommended {rec} (no encoder: errors unavailable)")
+        choice = entry.get("sensor_choice")
+        if choice:  # report --params: which sensor model ran, and why
+            lines.append(f"{entry['log']}: sensor model: {choice['used']}: {choice['reason']}")
     lines.append(f"wrote {os.path.join(out_dir, 'report.md')}")
     return "\n".join(lines)

@@ -26,9 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tiltlog.sysid.model import SensorModel
 from tiltlog.sysid.output_error import refine_params, residuals
 
-__all__ = ["HoldOut", "N_FOLDS", "MIN_GAIN", "PLAUSIBLE_MARGIN", "fold_masks", "choose_by_holdout"]
+__all__ = ["HoldOut", "N_FOLDS", "MIN_GAIN", "PLAUSIBLE_MARGIN", "fold_masks", "choose_by_holdout", "held_out_sse"]
 
 #: Contiguous blocks per log; each is held out once.
 N_FOLDS = 5
@@ -135,3 +136,23 @@ def choose_by_holdout(fitted: dict, stretches, folds, preferred: str) -> HoldOut
     return HoldOut(chosen=chosen, sse=total, fold_sse={k: tuple(float(x) for x in v) for k, v in fold_sse.items()},
                    equivalent=tuple(sorted(equivalent, key=lambda k: total[k])), best=best,
                    plausible=tuple(sorted(plausible, key=lambda k: total[k])))
+
+
+def held_out_sse(model: SensorModel, stretches, n_folds: int = N_FOLDS) -> tuple[float, ...]:
+    """Per fold of :func:`fold_masks`, the squared error of ``model``'s prediction of the block left out.
+
+    The model is taken as it is (nothing of it is fitted here): only the tilt's gain and offset are
+    fitted on the rest of each log, as :func:`choose_by_holdout` does for the refitted families.
+    For a model identified on *another* log this is a genuinely held-out score, comparable
+    fold by fold with :attr:`HoldOut.fold_sse` of the log's own families on the same ``stretches``.
+    """
+    out = []
+    for fit_m, held_m in fold_masks(stretches, n_folds):
+        total = 0.0
+        for st, fm, hm in zip(stretches, fit_m, held_m):
+            yh = st.pred(model)
+            A = np.column_stack([yh[fm], np.ones(int(np.count_nonzero(fm)))])
+            c, *_ = np.linalg.lstsq(A, st.y[fm], rcond=None)
+            total += float(np.sum((st.y[hm] - (c[0] * yh[hm] + c[1])) ** 2))
+        out.append(total)
+    return tuple(out)

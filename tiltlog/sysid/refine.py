@@ -80,6 +80,9 @@ class TimeDomainFit:
         The held-out comparison of the families that chose the model.
     intervals : Intervals or None
         90 % intervals of the chosen model's figures.
+    stretches : tuple of Stretch
+        The stretches the fit used (not compared, not printed): what scores another model on the same
+        held-out blocks (:func:`tiltlog.sysid.holdout.held_out_sse`).
     """
 
     model: SensorModel
@@ -89,6 +92,7 @@ class TimeDomainFit:
     span_s: tuple[float, float] = (math.nan, math.nan)
     holdout: HoldOut | None = None
     intervals: Intervals | None = None
+    stretches: tuple = field(default=(), repr=False, compare=False)
 
 
 def _span(x: np.ndarray, fs: float) -> tuple[int, int]:
@@ -252,5 +256,5 @@ def refine_in_time_domain(prep: Prepared | list, candidates: dict, chosen: str, 
                                                          delay_floor_s=floor))
     return TimeDomainFit(
         model=m, candidates=scored, rms_residual_deg=math.sqrt(sse / n), n_effective=n_eff,
-        span_s=span, holdout=holdout, intervals=intervals,
+        span_s=span, holdout=holdout, intervals=intervals, stretches=tuple(stretches),
     )

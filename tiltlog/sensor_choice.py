@@ -1,0 +1,211 @@
+"""Which sensor model a params file's methods run with on a new log: the file's, the log's own, or both.
+
+A params file carries the sensor model of the log(s) it was identified on, with that
+identification's excited band and 90 % intervals. That model is only known inside the band that
+log excited: tuned on a swing (one frequency), the file says family ``none`` with the whole group
+delay as pure delay, which is wrong at every other frequency (``studies/RESULTS_heldout.md``). A
+new log that has an encoder is evidence too, so ``report --params`` (and ``check``) weigh the two
+by how well each **predicts the new log's tilt on stretches it was not fitted on**:
+
+* the file's model is scored as it is (:func:`tiltlog.sysid.holdout.held_out_sse`: only the
+  tilt's gain and offset are fitted, on the rest of each block split) -- it has never seen this
+  log, so this is a genuinely held-out score;
+* the log's own identification is scored by its blocked cross-validation (the chosen family
+  refitted without each block, :attr:`tiltlog.sysid.holdout.HoldOut.fold_sse`), on the same
+  five blocks.
+
+The log's own model is used when it predicts better by more than one standard error of the
+per-block differences and by more than :data:`tiltlog.sysid.holdout.MIN_GAIN` (5 %) -- the rule
+that chooses a lag family; otherwise the file's (a tie means the new log cannot tell them
+apart, and the file's parameters were tuned with its model). When both are of one family and
+each one's pure delay and lag lie inside the other's 90 % interval, they are **combined**: each
+parameter the inverse-variance mean (variances from the interval half-widths).
+
+The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's
+residual against the model it was tuned with (on a swing it came out ten times a one-direction
+run's), ``delay_s`` that model's group delay, and the noise densities and ``beta_rad_s`` were
+tuned jointly with them. So when the log's own (or the combined) model is used, those keys of
+every method table are taken from the log's own data-driven start (:func:`tiltlog.tune.starting_params`),
+what ``tune`` would start from on that log; with the file's model the file's tuned values stay.
+Without an encoder (or when the log cannot be identified) the file's model is used as it is.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiltlog.log import Log
+from tiltlog.paramset import Identified, ParamSet
+from tiltlog.sysid.holdout import MIN_GAIN, held_out_sse
+from tiltlog.sysid.model import SensorModel
+
+__all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED"]
+
+#: Method-table keys that belong to the sensor model they were tuned with (re-based with it).
+MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s")
+#: The possible values of :attr:`SensorChoice.used`.
+USED = ("file", "log", "combined")
+_Z90 = 1.6448536269514722  # half-width of a two-sided 90 % normal interval, in standard deviations
+
+
+@dataclass(frozen=True)
+class SensorChoice:
+    """The sensor model a params file's methods run with on one log, and why.
+
+    Attributes
+    ----------
+    used : str
+        ``"file"``, ``"log"`` (the log's own identification) or ``"combined"``.
+    identified : Identified
+        What the methods run with.
+    paramset : ParamSet
+        The file's tables as they run on this log (model-coupled keys re-based when ``used != "file"``).
+    reason : str
+        One sentence: why.
+    file_held_out_sse_deg2, log_held_out_sse_deg2 : float or None
+        The two models' held-out squared prediction errors of this log's tilt, over the same blocks
+        (None when not scored).
+    noise_from : str
+        ``"file"`` or ``"log"``: where the model-coupled method parameters came from.
+    """
+
+    used: str
+    identified: Identified
+    paramset: ParamSet
+    reason: str
+    file_held_out_sse_deg2: float | None = None
+    log_held_out_sse_deg2: float | None = None
+    noise_from: str = "file"
+
+    def to_dict(self) -> dict:
+        """The ``sensor_choice`` entry of ``metrics.json``."""
+        def num(x):
+            return float(x) if x is not None and math.isfinite(x) else None
+
+        return {"used": self.used, "reason": self.reason, "noise_from": self.noise_from,
+                "model": self.identified.sensor.to_dict(),
+                "file_held_out_sse_deg2": num(self.file_held_out_sse_deg2),
+                "log_held_out_sse_deg2": num(self.log_held_out_sse_deg2)}
+
+
+def _interval(figures, key: str):
+    iv = (figures.get("intervals") or {}).get(key)
+    if not isinstance(iv, (list, tuple)) or len(iv) != 2:
+        return None
+    lo, hi = iv
+    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (lo, hi)) or hi < lo:
+        return None
+    return float(lo), float(hi)
+
+
+def _agree(file_id: Identified, log_id: Identified) -> bool:
+    """Same family, and the pure delay and every lag parameter of each inside the other's 90 % interval."""
+    a, b = file_id.sensor, log_id.sensor
+    if a.kind != b.kind:
+        return False
+    keys = ("delay_s", *a.params().keys()) if a.kind != "none" else ("delay_s",)
+    for k in keys:
+        if k == "accel_s2":
+            continue
+        ia, ib = _interval(file_id.figures, k), _interval(log_id.figures, k)
+        va, vb = getattr(a, k), getattr(b, k)
+        if ia is None or ib is None or not (ia[0] <= vb <= ia[1] and ib[0] <= va <= ib[1]):
+            return False
+    return True
+
+
+def _combined(file_id: Identified, log_id: Identified) -> SensorModel:
+    """Each parameter the inverse-variance mean of the two (a parameter without both intervals: the log's)."""
+    a, b = file_id.sensor, log_id.sensor
+    out = {}
+    for k, vb in {"delay_s": b.delay_s, **b.params(), "accel_s2": b.accel_s2}.items():
+        key = "lever_arm_m" if k == "accel_s2" else k
+        ia, ib = _interval(file_id.figures, key), _interval(log_id.figures, key)
+        va = getattr(a, k)
+        if ia is None or ib is None:
+            out[k] = float(vb)
+            continue
+        wa, wb = (1.0 / max(((i[1] - i[0]) / (2 * _Z90)) ** 2, 1e-18) for i in (ia, ib))
+        out[k] = float((wa * va + wb * vb) / (wa + wb))
+    return SensorModel(b.kind, **out)
+
+
+def _rebased(paramset: ParamSet, log: Log, identified: Identified) -> ParamSet:
+    """The file's method tables with their model-coupled keys from ``log``'s own data-driven start."""
+    from dataclasses import replace
+
+    from tiltlog.tune import starting_params
+
+    start = starting_params(log, identified).table
+    methods = {}
+    for name, table in paramset.methods.items():
+        t = dict(table)
+        for k in MODEL_COUPLED_KEYS:
+            if k in t and k in start:
+                t[k] = float(start[k])
+        methods[name] = t
+    return replace(paramset, methods=methods)
+
+
+def choose_sensor(log: Log, paramset: ParamSet, identification=None, identify_error: str | None = None) -> SensorChoice:
+    """Weigh the params file's sensor model against ``log``'s own identification (see the module docstring).
+
+    Parameters
+    ----------
+    log : Log
+        The new log.
+    paramset : ParamSet
+        The params file; its ``identified`` must be set.
+    identification : tiltlog.sysid.identification.Identification, optional
+        ``log`` identified by itself (None: without an encoder, or not identifiable).
+    identify_error : str, optional
+        Why ``log`` could not be identified (for the reason).
+
+    Returns
+    -------
+    SensorChoice
+    """
+    file_id = paramset.identified
+    if file_id is None:
+        raise ValueError("choose_sensor needs a params file with an [identified] table")
+    src = paramset.source or "the params file"
+    if not log.has_encoder:
+        return SensorChoice("file", file_id, paramset, f"the sensor model of {src}: no encoder in this log to test it on")
+    if identification is None:
+        why = f" ({identify_error})" if identify_error else ""
+        return SensorChoice("file", file_id, paramset, f"the sensor model of {src}: this log could not be identified{why}")
+    refined = identification.refined
+    if refined is None or refined.holdout is None or not refined.stretches:
+        return SensorChoice("file", file_id, paramset,
+                            f"the sensor model of {src}: this log has no time-domain fit to test it on")
+    own = identification.summary()
+    log_folds = np.asarray(refined.holdout.fold_sse.get(refined.model.kind, ()), dtype=float)
+    file_folds = np.asarray(held_out_sse(file_id.sensor, refined.stretches, len(log_folds) or 5), dtype=float)
+    f_sse, l_sse = float(file_folds.sum()), float(log_folds.sum())
+    if log_folds.size != file_folds.size or not (np.all(np.isfinite(log_folds)) and np.all(np.isfinite(file_folds))):
+        return SensorChoice("file", file_id, paramset, f"the sensor model of {src}: the held-out scores are not finite",
+                            f_sse, l_sse)
+    scores = (f"held-out error of this log's tilt: {src}'s model {f_sse:.4g} deg^2, "
+              f"this log's own ({own.sensor.kind.replace('_', ' ')}) {l_sse:.4g} deg^2")
+    if _agree(file_id, own):
+        m = _combined(file_id, own)
+        bw = m.bandwidth_hz
+        ident = Identified(m, {**{k: v for k, v in own.figures.items() if k != "model"}, "delay_s": m.delay_s,
+                               "group_delay_s": m.group_delay_s, "bandwidth_hz": bw if math.isfinite(bw) else None})
+        return SensorChoice("combined", ident, _rebased(paramset, log, ident),
+                            f"{src}'s model and this log's agree within their 90 % intervals: their "
+                            f"inverse-variance mean ({scores})", f_sse, l_sse, "log")
+    d = file_folds - log_folds
+    se = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
+    if d.mean() > max(se, MIN_GAIN * float(file_folds.mean())):
+        return SensorChoice("log", own, _rebased(paramset, log, own),
+                            f"this log's own identification predicts its tilt clearly better than {src}'s model "
+                            f"({scores}); the noise parameters are this log's own starting values too -- "
+                            "tune on both logs together (tiltlog tune A B) for one file that holds on both",
+                            f_sse, l_sse, "log")
+    return SensorChoice("file", file_id, paramset,
+                        f"the sensor model of {src}: it predicts this log's tilt as well as its own identification "
+                        f"or better ({scores})", f_sse, l_sse)

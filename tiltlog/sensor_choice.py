@@ -23,10 +23,14 @@ parameter the inverse-variance mean (variances from the interval half-widths).
 
 The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's
 residual against the model it was tuned with (on a swing it came out ten times a one-direction
-run's), ``delay_s`` that model's group delay, and the noise densities and ``beta_rad_s`` were
-tuned jointly with them. So when the log's own (or the combined) model is used, those keys of
-every method table are taken from the log's own data-driven start (:func:`tiltlog.tune.starting_params`),
-what ``tune`` would start from on that log; with the file's model the file's tuned values stay.
+run's), ``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned
+jointly with them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification.
+So when the log's own (or the combined) model is used, those keys (:data:`MODEL_COUPLED_KEYS`)
+of every method table are taken from the log's own data-driven start
+(:func:`tiltlog.tune.starting_params`, :func:`tiltlog.tune.method_start`), what ``tune`` would
+start from on that log; with the file's model the file's tuned values stay. (On two decomposed
+study cases, the held-out log's identification with the file's noises was 6-8 % worse than with
+its own: S2 0.071 vs 0.067 deg, R5 0.216 vs 0.200.)
 Without an encoder (or when the log cannot be identified) the file's model is used as it is.
 """
 
@@ -44,8 +48,9 @@ from tiltlog.sysid.model import SensorModel
 
 __all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED"]
 
-#: Method-table keys that belong to the sensor model they were tuned with (re-based with it).
-MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s")
+#: Method-table keys that belong to the identification they were tuned (or copied) with: re-based with it.
+MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s", "gyro_lag_s",
+                      "gyro_scale")
 #: The possible values of :attr:`SensorChoice.used`.
 USED = ("file", "log", "combined")
 _Z90 = 1.6448536269514722  # half-width of a two-sided 90 % normal interval, in standard deviations
@@ -137,15 +142,16 @@ def _rebased(paramset: ParamSet, log: Log, identified: Identified) -> ParamSet:
     """The file's method tables with their model-coupled keys from ``log``'s own data-driven start."""
     from dataclasses import replace
 
-    from tiltlog.tune import starting_params
+    from tiltlog.tune import method_start, starting_params
 
-    start = starting_params(log, identified).table
+    start = starting_params(log, identified)
     methods = {}
     for name, table in paramset.methods.items():
+        own = method_start(start, name, log, identified)
         t = dict(table)
         for k in MODEL_COUPLED_KEYS:
-            if k in t and k in start:
-                t[k] = float(start[k])
+            if k in t and k in own:
+                t[k] = float(own[k])
         methods[name] = t
     return replace(paramset, methods=methods)
 

@@ -58,9 +58,9 @@ def make_case(i: int, duration_s: float):
     return cfg, log, truth
 
 
-def run(n_cases: int, duration_s: float) -> list[dict]:
+def run(n_cases: int, duration_s: float, only: list[int] | None = None) -> list[dict]:
     rows = []
-    for i in range(n_cases):
+    for i in (range(n_cases) if not only else only):
         cfg, log, truth = make_case(i, duration_s)
         t0 = time.perf_counter()
         try:
@@ -113,12 +113,15 @@ def table(rows: list[dict], duration_s: float) -> str:
         cells.append(f"{name} {len(cover)} / {len(have)}")
     lines += ["", f"The model-error floors of the intervals were set on cases 0-11; on cases 12-{len(rows) - 1} alone: "
               + ", ".join(cells) + "."]
-    lines += ["", "| target | cases |", "|---|---:|",
-              f"| pure delay within 2 samples | {len(d_ok)} / {len(ok)} |",
-              f"| bandwidth within 15 % | {len(b_ok)} / {len(ok)} |",
-              f"| family first order (the truth) | {len(fo)} / {len(ok)} |",
-              f"| 'cannot be told apart' warning | {len(warned)} / {len(ok)} |",
-              f"| median identify time | {statistics.median(r['seconds'] for r in ok):.2f} s |",
+    n_all = len(rows)
+    lines += ["", "Targets over the identified cases, and over all cases with a refusal counted as a miss:", "",
+              "| target | of the identified | of all cases (refused = missed) |", "|---|---:|---:|",
+              f"| pure delay within 2 samples | {len(d_ok)} / {len(ok)} | {len(d_ok)} / {n_all} |",
+              f"| bandwidth within 15 % | {len(b_ok)} / {len(ok)} | {len(b_ok)} / {n_all} |",
+              f"| family first order (the truth) | {len(fo)} / {len(ok)} | {len(fo)} / {n_all} |",
+              f"| 'cannot be told apart' warning | {len(warned)} / {len(ok)} | - |",
+              f"| refused (too little band) | - | {n_all - len(ok)} / {n_all} |",
+              f"| median identify time | {statistics.median(r['seconds'] for r in ok):.2f} s | - |",
               "", "Cases outside an interval or a target:", "",
               "| case | profile | truth: delay, bandwidth, scale | found: family, delay [90 %], bandwidth [90 %], scale [90 %] |",
               "|---|---|---|---|"]
@@ -142,8 +145,9 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=48)
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("-o", "--output", default=None)
+    ap.add_argument("--only", type=int, nargs="+", default=None, help="run only these case numbers (a quick look)")
     args = ap.parse_args()
-    text = table(run(args.cases, args.duration), args.duration)
+    text = table(run(args.cases, args.duration, args.only), args.duration)
     if args.output:
         from tiltlog.io.atomic import atomic_write
 

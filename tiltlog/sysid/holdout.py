@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tiltlog.sysid.model import SensorModel
-from tiltlog.sysid.output_error import refine_params, residuals
+from tiltlog.sysid.output_error import gain_offset, refine_params, residuals
 
 __all__ = ["HoldOut", "N_FOLDS", "MIN_GAIN", "PLAUSIBLE_MARGIN", "fold_masks", "choose_by_holdout", "held_out_sse"]
 
@@ -151,8 +151,7 @@ def held_out_sse(model: SensorModel, stretches, n_folds: int = N_FOLDS) -> tuple
         total = 0.0
         for st, fm, hm in zip(stretches, fit_m, held_m):
             yh = st.pred(model)
-            A = np.column_stack([yh[fm], np.ones(int(np.count_nonzero(fm)))])
-            c, *_ = np.linalg.lstsq(A, st.y[fm], rcond=None)
-            total += float(np.sum((st.y[hm] - (c[0] * yh[hm] + c[1])) ** 2))
+            g, c, _ = gain_offset(yh, st, fm)
+            total += float(np.sum((st.y[hm] - (g * yh[hm] + c)) ** 2))
         out.append(total)
     return tuple(out)

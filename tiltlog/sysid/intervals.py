@@ -114,7 +114,8 @@ def block_sandwich(jac: np.ndarray, resid: np.ndarray, block: np.ndarray) -> tup
         Integer block label of each residual, shape (n,).
     """
     jac = np.asarray(jac, dtype=float)
-    score = jac * np.asarray(resid, dtype=float)[:, None]
+    nd = np.asarray(block).size       # rows after the data's are prior rows: in the bread, not the meat
+    score = jac[:nd] * np.asarray(resid, dtype=float)[:nd, None]
     labels, inv = np.unique(block, return_inverse=True)
     s = np.zeros((labels.size, jac.shape[1]))
     np.add.at(s, inv, score)

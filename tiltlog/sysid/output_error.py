@@ -3,6 +3,15 @@
 ``tilt[k] ~ g (model * encoder)[k] + c`` on each log's stretch (:class:`Stretch`), with the model
 applied through its frequency response (:class:`_Predictor`), ``g, c`` per log by linear least
 squares and the model's parameters by bounded nonlinear least squares (:func:`refine_params`).
+
+The static gain ``g`` of a tilt sensor is 1 by construction (it reads the direction of gravity, in
+the encoder's degrees); left free, a motion at one frequency (a swing) cannot tell a lag's
+attenuation from a gain, and the pure delay / lag split drifts along that trade. So ``g`` has a
+Gaussian prior ``N(1, GAIN_PRIOR_SD^2)``: a penalty row ``w (g - 1)`` per log with ``w^2 = RSS /
+(n_eff GAIN_PRIOR_SD^2)`` (``n_eff``: the stretch's effective independent samples, ``2 band T``),
+appended after the residuals of every log (:func:`residuals` with ``prior=True``, what the fit
+minimises). Where the data pin ``g`` (a broadband motion) the prior moves it by a fraction of
+its own uncertainty; where they do not, it decides.
 Shared by the refinement (:mod:`tiltlog.sysid.refine`), the held-out family choice
 (:mod:`tiltlog.sysid.holdout`) and the intervals (:mod:`tiltlog.sysid.intervals`), which sit above it.
 """
@@ -17,7 +26,8 @@ from scipy import optimize
 
 from tiltlog.sysid.model import SensorModel
 
-__all__ = ["Stretch", "LAG_KEYS", "BOUNDS", "model_of", "residuals", "refine_params"]
+__all__ = ["Stretch", "LAG_KEYS", "BOUNDS", "GAIN_PRIOR_SD", "model_of", "residuals", "refine_params",
+           "gain_offset", "n_residuals"]
 
 #: History given to the model before the stretch, s (several lag time constants).
 _HISTORY_S = 20.0
@@ -27,6 +37,8 @@ BOUNDS = {"delay_s": (0.0, 5.0), "tau_s": (1e-3, 20.0), "window_s": (1e-3, 20.0)
            "zeta": (0.05, 3.0), "accel_s2": (0.0, 0.1)}
 #: Bound on the search's model evaluations per parameter (a wrong family's cost is rugged).
 _MAX_NFEV_PER_PARAM = 40
+#: Standard deviation of the prior on the tilt's static gain ``g`` (mean 1); 0 switches the prior off.
+GAIN_PRIOR_SD = 0.05
 
 class _Predictor:
     """``(model * x)`` on the stretch, by FFT of the stretch with its history.
@@ -72,6 +84,7 @@ class Stretch:
     y: np.ndarray
     use: np.ndarray
     fs: float
+    n_eff: float = math.inf  # effective independent samples of ``use`` (the gain prior's weight; inf: no prior)
 
 
 def _keys(kind: str) -> tuple[str, ...]:
@@ -83,17 +96,42 @@ def model_of(kind: str, p) -> SensorModel:
     return SensorModel(kind, **{k: float(v) for k, v in zip(_keys(kind), p)})
 
 
-def residuals(kind: str, p, stretches, fit_masks=None, eval_masks=None) -> np.ndarray:
-    """Residuals of ``tilt - (g * model(encoder) + c)`` on ``eval_masks``, ``g, c`` per log fitted on ``fit_masks``."""
+def gain_offset(yh: np.ndarray, st: Stretch, fm: np.ndarray) -> tuple[float, float, float]:
+    """``(g, c, w)``: the tilt's gain and offset on the samples ``fm`` under the gain prior, and the prior row's weight."""
+    n = int(np.count_nonzero(fm))
+    A = np.column_stack([yh[fm], np.ones(n)])
+    c, *_ = np.linalg.lstsq(A, st.y[fm], rcond=None)
+    n_eff = st.n_eff * n / max(int(np.count_nonzero(st.use)), 1)
+    if not (GAIN_PRIOR_SD > 0 and math.isfinite(n_eff) and n_eff > 0):
+        return float(c[0]), float(c[1]), 0.0
+    rss = float(np.sum((st.y[fm] - A @ c) ** 2))
+    w = math.sqrt(rss / n_eff) / GAIN_PRIOR_SD
+    c, *_ = np.linalg.lstsq(np.vstack([A, [w, 0.0]]), np.append(st.y[fm], w), rcond=None)
+    return float(c[0]), float(c[1]), w
+
+
+def n_residuals(stretches, masks=None) -> int:
+    """How many data residuals :func:`residuals` returns before the prior rows."""
+    return sum(int(np.count_nonzero(st.use if masks is None else m)) for st, m in
+               zip(stretches, masks if masks is not None else [None] * len(stretches)))
+
+
+def residuals(kind: str, p, stretches, fit_masks=None, eval_masks=None, prior: bool = False) -> np.ndarray:
+    """Residuals of ``tilt - (g * model(encoder) + c)`` on ``eval_masks``, ``g, c`` per log fitted on ``fit_masks``.
+
+    ``prior``: append the gain prior's rows ``w (g - 1)``, one per log (what the fit minimises).
+    """
     m = model_of(kind, p)
-    out = []
+    out, rows = [], []
     for i, st in enumerate(stretches):
         fm = st.use if fit_masks is None else fit_masks[i]
         em = fm if eval_masks is None else eval_masks[i]
         yh = st.pred(m)
-        A = np.column_stack([yh[fm], np.ones(int(np.count_nonzero(fm)))])
-        c, *_ = np.linalg.lstsq(A, st.y[fm], rcond=None)
-        out.append(st.y[em] - (c[0] * yh[em] + c[1]))
+        g, c, w = gain_offset(yh, st, fm)
+        out.append(st.y[em] - (g * yh[em] + c))
+        rows.append(w * (g - 1.0))
+    if prior:
+        out.append(np.array(rows))
     return np.concatenate(out)
 
 
@@ -105,5 +143,5 @@ def refine_params(kind: str, x0, stretches, fit_masks=None, max_nfev_per_param: 
     x0 = np.asarray(x0, dtype=float)
     x0 = np.where(np.isfinite(x0), x0, 0.5 * (lo + hi))
     x0 = np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
-    return optimize.least_squares(lambda p: residuals(kind, p, stretches, fit_masks), x0, bounds=(lo, hi),
+    return optimize.least_squares(lambda p: residuals(kind, p, stretches, fit_masks, prior=True), x0, bounds=(lo, hi),
                                   x_scale="jac", max_nfev=max_nfev_per_param * len(keys))

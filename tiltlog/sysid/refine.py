@@ -41,8 +41,8 @@ from scipy import signal
 from tiltlog.sysid.holdout import HoldOut, choose_by_holdout, fold_masks
 from tiltlog.sysid.intervals import Intervals, model_intervals, union
 from tiltlog.sysid.model import SensorModel
-from tiltlog.sysid.output_error import (BOUNDS, LAG_KEYS, Stretch, _keys, _Predictor, model_of, refine_params,
-                                        residuals)
+from tiltlog.sysid.output_error import (BOUNDS, GAIN_PRIOR_SD, LAG_KEYS, Stretch, _keys, _Predictor, gain_offset,
+                                        model_of, n_residuals, refine_params, residuals)
 from tiltlog.sysid.signals import Prepared
 
 __all__ = ["TimeDomainFit", "Stretch", "refine_in_time_domain", "MAX_SPAN_S", "LAG_KEYS", "BOUNDS"]
@@ -155,7 +155,7 @@ def _cross_start(fitted: dict, stretches) -> None:
                 continue
             x = np.array([getattr(m, k) for k in _keys(kind)], dtype=float)
             try:
-                if float(np.sum(residuals(kind, x, stretches) ** 2)) >= 2.0 * fitted[kind].cost:
+                if float(np.sum(residuals(kind, x, stretches, prior=True) ** 2)) >= 2.0 * fitted[kind].cost:
                     continue
                 res = refine_params(kind, x, stretches)
             except (ValueError, np.linalg.LinAlgError):
@@ -164,8 +164,69 @@ def _cross_start(fitted: dict, stretches) -> None:
                 fitted[kind] = res
 
 
+def _dominant_hz(stretches) -> float:
+    """The frequency where the first stretch's encoder has most rate (its motion's main frequency)."""
+    st = stretches[0]
+    p = np.abs(st.pred.X * st.pred.f) ** 2
+    return float(st.pred.f[int(np.argmax(p))])
+
+
+def _unit_gain_start(kind: str, m: SensorModel, g: float, f_hz: float) -> SensorModel | None:
+    """A model of family ``kind`` that, with gain 1, has ``g m``'s response at ``f_hz`` (magnitude and phase).
+
+    The start that the gain prior asks for: where a motion at one frequency let the fit trade the
+    lag's attenuation for a gain ``g != 1``, the same attenuation put into the lag (and the phase
+    kept by the pure delay).
+    """
+    w = 2 * math.pi * f_hz
+    a = abs(g) * float(np.abs(m.lag_response(np.array([f_hz]))[0]))
+    if not (0.05 < a < 0.999) or not (f_hz > 0):
+        return None
+    if kind == "first_order":
+        new = SensorModel(kind, delay_s=0.0, tau_s=math.sqrt(1.0 / a**2 - 1.0) / w, accel_s2=m.accel_s2)
+    elif kind == "second_order":
+        new = SensorModel(kind, delay_s=0.0, f0_hz=f_hz / (1.0 / a**2 - 1.0) ** 0.25, zeta=1 / math.sqrt(2.0),
+                          accel_s2=m.accel_s2)
+    elif kind == "moving_average":      # |sinc(f W)| = a on the main lobe (W < 1 / f)
+        from scipy.optimize import brentq
+
+        new = SensorModel(kind, delay_s=0.0, window_s=brentq(lambda x: np.sinc(x) - a, 1e-9, 1.0 - 1e-9) / f_hz,
+                          accel_s2=m.accel_s2)
+    else:
+        return None
+    ph_old = float(np.angle(m.lag_response(np.array([f_hz]))[0]))
+    ph_new = float(np.angle(new.lag_response(np.array([f_hz]))[0]))
+    delay = m.delay_s + (ph_new - ph_old) / w
+    if delay < 0:
+        return None
+    return SensorModel(kind, **{**{k: getattr(new, k) for k in _keys(kind)}, "delay_s": delay})
+
+
+def _unit_gain_restart(fitted: dict, stretches) -> None:
+    """Restart each family whose fit leans on a gain far from 1 from :func:`_unit_gain_start`; keep what
+    lowers the cost (the gain prior's included). In place."""
+    if not (GAIN_PRIOR_SD > 0):
+        return
+    f_d = _dominant_hz(stretches)
+    for kind in list(fitted):
+        m = model_of(kind, fitted[kind].x)
+        st = stretches[0]
+        g, _, _ = gain_offset(st.pred(m), st, st.use)
+        if abs(g - 1.0) <= 2 * GAIN_PRIOR_SD:
+            continue
+        start = _unit_gain_start(kind, m, g, f_d)
+        if start is None:
+            continue
+        try:
+            res = refine_params(kind, [getattr(start, k) for k in _keys(kind)], stretches)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        if res.cost < fitted[kind].cost:
+            fitted[kind] = res
+
+
 def _stretch(prep: Prepared, top_hz: float, hold_s: float,
-             settle_s: float = _SETTLE_S) -> tuple[Stretch, tuple[float, float]] | None:
+             settle_s: float = _SETTLE_S, band_hi_hz: float = math.inf) -> tuple[Stretch, tuple[float, float]] | None:
     q = max(1, int(prep.rate_hz // max(_MIN_RATE_HZ, _RATE_PER_BANDWIDTH * top_hz)))
     fs = prep.rate_hz / q
     x = np.asarray(prep.encoder_deg, dtype=float)
@@ -178,7 +239,9 @@ def _stretch(prep: Prepared, top_hz: float, hold_s: float,
     if np.count_nonzero(use) < _MIN_SAMPLES:
         return None
     offset = float(np.median(y[i0:i1] - x[i0:i1]))     # the encoder's zero against gravity (the tilt's)
-    return Stretch(_Predictor(x, i0, i1, fs, hold_s, offset), y[i0:i1], use, fs), (i0 / fs, i1 / fs)
+    n_used = int(np.count_nonzero(use))
+    n_eff = min(float(n_used), 2.0 * band_hi_hz * n_used / fs)   # the gain prior's weight (output_error)
+    return Stretch(_Predictor(x, i0, i1, fs, hold_s, offset), y[i0:i1], use, fs, n_eff), (i0 / fs, i1 / fs)
 
 
 def refine_in_time_domain(prep: Prepared | list, candidates: dict, chosen: str, band_hi_hz: float = math.inf,
@@ -217,7 +280,7 @@ def refine_in_time_domain(prep: Prepared | list, candidates: dict, chosen: str, 
     settle = max(_SETTLE_S, _SETTLE_LAGS * min(lag_gd, 2.0))
     for p, h in zip(preps, holds):
         top = min(bw if math.isfinite(bw) else band_hi_hz, band_hi_hz, p.rate_hz)
-        made = _stretch(p, top, h, settle)
+        made = _stretch(p, top, h, settle, band_hi_hz)
         if made is not None:
             stretches.append(made[0])
             span = made[1] if span is None else span
@@ -236,18 +299,19 @@ def refine_in_time_domain(prep: Prepared | list, candidates: dict, chosen: str, 
         fitted[kind] = res
     if not fitted:
         return None
+    _unit_gain_restart(fitted, stretches)
     _cross_start(fitted, stretches)
-    n = sum(int(np.count_nonzero(st.use)) for st in stretches)
+    n = n_residuals(stretches)
     best_kind = min(fitted, key=lambda k: float(np.sum(fitted[k].fun ** 2)))
     dur = sum(int(np.count_nonzero(st.use)) / st.fs for st in stretches)
-    n_eff = min(_effective_n(fitted[best_kind].fun), 2.0 * band_hi_hz * dur)
+    n_eff = min(_effective_n(fitted[best_kind].fun[:n]), 2.0 * band_hi_hz * dur)
     holdout = choose_by_holdout(fitted, stretches, fold_masks(stretches), chosen)
     kind = holdout.chosen
     res = fitted[kind]
     m = _clean(model_of(kind, res.x))
-    scored = {k: (_clean(model_of(k, r.x)), float(np.sum(r.fun ** 2)), holdout.sse.get(k, math.nan))
+    scored = {k: (_clean(model_of(k, r.x)), float(np.sum(r.fun[:n] ** 2)), holdout.sse.get(k, math.nan))
               for k, r in fitted.items()}
-    sse = float(np.sum(res.fun ** 2))
+    sse = float(np.sum(res.fun[:n] ** 2))      # the data's residuals (the gain prior's rows follow them)
     floor = 0.5 * max(max(holds), 1.0 / min(p.rate_hz for p in preps))
     intervals = model_intervals(kind, res, stretches, _keys(kind), BOUNDS, delay_floor_s=floor)
     for other in holdout.plausible:      # families that predict (nearly) as well: their split is as plausible

@@ -35,16 +35,16 @@ def refusals(*row_lists: list[dict]) -> str:
 
 
 def rig_table(rows: list[dict]) -> str:
-    out = ["| family | rig | tuned on | held out | rec | rec on tuning log | rec RMS | paper default | model0 | tilt | gyro "
-           "| rec/paper | rec/model0 | targets |",
-           "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    out = ["| family | rig | tuned on | held out | rec | sensor model | rec on tuning log | rec RMS | paper default | model0 "
+           "| tilt | gyro | rec/paper | rec/model0 | targets |",
+           "|---|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         a, b = r["rec_deg"] / r["paper_deg"], r["rec_deg"] / r["model0_deg"]
         ok = _target(a, 0.5, "paper") + " " + _target(b, 1.05, "model0")
         if r["error"]:
             ok = _short(r["error"])
         out.append(f"| {r['family']} | {r['rig']} | {r['tuned_on']} | {r['held_out']} | {r['recommended'] or '-'} | "
-                   f"{_f(r['tuned_rms_deg'])} | {_f(r['rec_deg'])} | {_f(r['paper_deg'])} | {_f(r['model0_deg'])} | {_f(r['tilt_deg'], 2)} | "
+                   f"{r.get('sensor_used') or '-'} | {_f(r['tuned_rms_deg'])} | {_f(r['rec_deg'])} | {_f(r['paper_deg'])} | {_f(r['model0_deg'])} | {_f(r['tilt_deg'], 2)} | "
                    f"{_f(r['gyro_deg'], 2)} | {_f(a, 2)} | {_f(b, 2)} | {ok} |")
     return "\n".join(out)
 
@@ -140,15 +140,15 @@ def broad_tables(rows: list[dict], per_log: list[dict]) -> str:
 
 def broad_multi_table(rows: list[dict]) -> str:
     """BROAD tuned on several logs together (``tiltlog tune A B C``), each held-out log replayed."""
-    out = ["| split | tuned on | held out | rec | rec RMS | tilt | gyro | paper default | model0 | rec/better of tilt, gyro "
-           "| target |", "|---|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    out = ["| split | tuned on | held out | rec | sensor model | rec RMS | tilt | gyro | paper default | model0 "
+           "| rec/better of tilt, gyro | target |", "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
     n_ok = 0
     for r in rows:
         a = r["rec_deg"] / min(r["tilt_deg"], r["gyro_deg"])
         tgt = _short(r["error"]) if r["error"] else ("ok" if a <= 0.5 else "**missed**")
         n_ok += bool(a <= 0.5)
         out.append(f"| {r['split']} | {r['tuned_on'].replace('broad_', '')} | {r['held_out']} | {r['recommended'] or '-'} | "
-                   f"{_f(r['rec_deg'])} | {_f(r['tilt_deg'], 2)} | {_f(r['gyro_deg'], 2)} | {_f(r['paper_deg'])} | "
+                   f"{r.get('sensor_used') or '-'} | {_f(r['rec_deg'])} | {_f(r['tilt_deg'], 2)} | {_f(r['gyro_deg'], 2)} | {_f(r['paper_deg'])} | "
                    f"{_f(r['model0_deg'])} | {_f(a, 2)} | {tgt} |")
     out.append(f"\nrec <= 0.5 x the better of tilt and gyro on {n_ok} of {len(rows)} held-out logs")
     return "\n".join(out)

@@ -48,10 +48,11 @@ def test_ident_counts_per_true_family():
 def test_broad_multi_table_targets_and_refusals():
     base = {"split": "leave-one-out", "tuned_on": "broad_01_y+broad_04_x", "held_out": "broad_05_x",
             "recommended": "model", "error": "", "tilt_deg": 4.0, "gyro_deg": 3.0, "paper_deg": 2.0, "model0_deg": 1.0}
-    rows = [dict(base, rec_deg=1.4), dict(base, rec_deg=1.6),
+    rows = [dict(base, rec_deg=1.4, sensor_used="log"), dict(base, rec_deg=1.6),
             dict(base, rec_deg=math.nan, recommended="", error="ParamsError: nothing to tune")]
     lines = ht.broad_multi_table(rows).splitlines()
-    assert lines[2].endswith("| 01_y+04_x | broad_05_x | model | 1.400 | 4.00 | 3.00 | 2.000 | 1.000 | 0.47 | ok |")
+    assert lines[2].endswith("| 01_y+04_x | broad_05_x | model | log | 1.400 | 4.00 | 3.00 | 2.000 | 1.000 | 0.47 | ok |")
+    assert "| model | - | 1.600 |" in lines[3]          # a row without the sensor choice (an older run)
     assert lines[3].endswith("| 0.53 | **missed** |")  # against the better of tilt (4) and gyro (3)
     assert lines[4].endswith("| refused: ParamsError: nothing to tune |")
     assert lines[-1] == "rec <= 0.5 x the better of tilt and gyro on 1 of 3 held-out logs"

@@ -52,7 +52,7 @@ from tiltlog.io import load_log  # noqa: E402
 from tiltlog.log import Log  # noqa: E402
 from tiltlog.metrics import DEFAULT_SKIP_S, error_metrics, evaluation_window  # noqa: E402
 from tiltlog.paramset import Identified, ParamSet, resolve_params  # noqa: E402
-from tiltlog.sensor_choice import choose_sensor  # noqa: E402
+from tiltlog.sensor_choice import _rebased, choose_sensor  # noqa: E402
 from tiltlog.sysid.identify import identify  # noqa: E402
 from tiltlog.tune import identify_for_tuning, method_start, starting_params, tune  # noqa: E402
 from heldout_tables import render  # noqa: E402
@@ -83,6 +83,7 @@ class Replay:
     tuned_rms_deg: float = math.nan
     error: str = ""
     sensor_used: tuple[str, ...] = ()  # per held-out log: file / log / combined (tiltlog.sensor_choice)
+    variants: tuple[dict, ...] = ()    # per held-out log: rec RMS under other rules (see tune_and_replay)
 
 
 def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float = DEFAULT_SKIP_S,
@@ -107,7 +108,7 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
         return Replay("", tuple(math.nan for _ in held), error=f"{type(exc).__name__}: {exc}")
     ps = ParamSet.from_tables(result.paramset().to_tables(), source="tuned")
     rec = ps.recommended
-    out, used = [], []
+    out, used, variants = [], [], []
     idents = list(held_identifications) if held_identifications is not None else [None] * len(held)
     for h, ident in zip(held, idents):
         err = None
@@ -118,10 +119,21 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
                 err = str(exc)
         choice = choose_sensor(h, ps, ident, err)
         window = evaluation_window(h.n_samples, h.sample_rate_hz, skip_s)
-        r = run_one(rec, h, choice.identified, choice.paramset, window=window, with_bandwidth=False)
-        out.append(float(r.errors.rms_deg))
+
+        def rms(identified, paramset):
+            return float(run_one(rec, h, identified, paramset, window=window, with_bandwidth=False).errors.rms_deg)
+
+        out.append(rms(choice.identified, choice.paramset))
         used.append(choice.used)
-    return Replay(rec, tuple(out), float(result.methods[rec].rms_tuned_deg), sensor_used=tuple(used))
+        # the same replay under other rules: the file as is; the chosen model with the file's tuned values;
+        # the chosen model with the log's own starting values (the rule for `log` and `combined`)
+        v = {"file_as_is": rms(ps.identified, ps), "chosen_file_noise": rms(choice.identified, ps),
+             "file_sse_deg2": choice.file_held_out_sse_deg2, "log_sse_deg2": choice.log_held_out_sse_deg2}
+        if ident is not None:
+            v["chosen_log_noise"] = rms(choice.identified, _rebased(ps, h, choice.identified))
+        variants.append(v)
+    return Replay(rec, tuple(out), float(result.methods[rec].rms_tuned_deg), sensor_used=tuple(used),
+                  variants=tuple(variants))
 
 
 @dataclass(frozen=True)
@@ -223,6 +235,7 @@ def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "",
                 rows.append({"family": family, "rig": name, "tuned_on": tm, "held_out": m,
                              "recommended": rep.recommended, "error": rep.error, "rec_deg": rec_rms,
                              "sensor_used": rep.sensor_used[j] if rep.sensor_used else "",
+                             "variants": rep.variants[j] if rep.variants else {},
                              "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
                              "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
             print(f"  {name} tuned on {tm}: {rep.recommended or rep.error}", file=sys.stderr)
@@ -233,6 +246,7 @@ def rig_study(duration_s: float, logs_dir: Path, quick: bool, only: str = "",
             rows.append({"family": family + " several", "rig": name, "tuned_on": "+".join(tms), "held_out": hm,
                          "recommended": rep.recommended, "error": rep.error, "rec_deg": rep.held_out_rms_deg[0],
                          "sensor_used": rep.sensor_used[0] if rep.sensor_used else "",
+                         "variants": rep.variants[0] if rep.variants else {},
                          "paper_deg": b.paper_deg, "model0_deg": b.model0_deg, "tilt_deg": b.tilt_deg,
                          "gyro_deg": b.gyro_deg, "tuned_rms_deg": rep.tuned_rms_deg})
             print(f"  {name} tuned on {'+'.join(tms)}: {rep.recommended or rep.error}", file=sys.stderr)
@@ -281,10 +295,11 @@ def _broad_rows(how: str, tuned: Sequence[str], held: Sequence[str], logs: dict,
                           held_identifications=[base[h].identification for h in held])
     print(f"  BROAD {how} tuned on {'+'.join(tuned)}: {rep.recommended or rep.error}", file=sys.stderr)
     used = rep.sensor_used or ("",) * len(held)
+    variants = rep.variants or ({},) * len(held)
     return [{"split": how, "tuned_on": "+".join(tuned), "held_out": h, "recommended": rep.recommended,
              "error": rep.error, "rec_deg": v, "tilt_deg": base[h].tilt_deg, "gyro_deg": base[h].gyro_deg,
-             "paper_deg": base[h].paper_deg, "model0_deg": base[h].model0_deg, "sensor_used": u}
-            for h, v, u in zip(held, rep.held_out_rms_deg, used)]
+             "paper_deg": base[h].paper_deg, "model0_deg": base[h].model0_deg, "sensor_used": u, "variants": x}
+            for h, v, u, x in zip(held, rep.held_out_rms_deg, used, variants)]
 
 
 def broad_study(quick: bool, checkpoint=None, several_only: bool = False) -> tuple[list[dict], list[dict], list[dict]]:

@@ -109,7 +109,7 @@ def test_a_file_and_a_log_that_agree_are_combined_within_both_intervals(rig_logs
     own = identify(fast)
     ps = ParamSet(identified=own.summary(), source="same")   # the same identification: they agree
     c = choose_sensor(fast, ps, own)
-    assert c.used == "combined" and c.noise_from == "file" and c.paramset is ps   # the tuned values stay
+    assert c.used == "combined" and c.noise_from == "log"          # fitted on this log's data: its noises
     iv = own.intervals
     for k in ("delay_s", *own.model.params()):
         lo, hi = iv[k]

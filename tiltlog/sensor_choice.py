@@ -25,14 +25,13 @@ The noise parameters go with the sensor model: a method table's ``A1_deg2`` is t
 residual against the model it was tuned with (on a swing it came out ten times a one-direction
 run's), ``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned
 jointly with them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification.
-So when the log's own model is used, those keys (:data:`MODEL_COUPLED_KEYS`) of every method
-table are taken from the log's own data-driven start (:func:`tiltlog.tune.starting_params`,
-:func:`tiltlog.tune.method_start`), what ``tune`` would start from on that log; with the file's
-model, and with the combined one (the two agree, so the file's values were tuned with an
-equivalent model), the file's tuned values stay. Measured on the held-out study's quick logs
-(``studies/RESULTS_heldout.md``): where the models were combined, ``model`` with the file's tuned
-noises beat the same model with the log's starting noises on 11 of 15 held-out logs (R2 fast ->
-mixed 0.117 vs 0.199 deg); where the log's own model won, neither was better (7 vs 6).
+So when a model fitted on this log's data is used (the log's own, or the combined one), those
+keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken from the log's own data-driven
+start (:func:`tiltlog.tune.starting_params`, :func:`tiltlog.tune.method_start`), what ``tune``
+would start from on that log; with the file's model the file's tuned values stay. The evidence is
+mixed and recorded in ``studies/RESULTS_heldout.md``: tuned on a broadband run, the file's noises
+beat the log's starting ones on most held-out logs; tuned on a one-direction run (the tilt trusted),
+they lose badly on a swing (S3: 0.416 deg against 0.198 for the log's own start).
 Without an encoder (or when the log cannot be identified) the file's model is used as it is.
 """
 
@@ -76,8 +75,8 @@ class SensorChoice:
         The two models' held-out squared prediction errors of this log's tilt, over the same blocks
         (None when not scored).
     noise_from : str
-        ``"file"`` or ``"log"``: where the model-coupled method parameters came from (``"log"`` only
-        with ``used == "log"``).
+        ``"file"`` or ``"log"``: where the model-coupled method parameters came from (``"log"`` with
+        ``used`` ``"log"`` or ``"combined"``).
     """
 
     used: str
@@ -204,9 +203,10 @@ def choose_sensor(log: Log, paramset: ParamSet, identification=None, identify_er
         bw = m.bandwidth_hz
         ident = Identified(m, {**{k: v for k, v in own.figures.items() if k != "model"}, "delay_s": m.delay_s,
                                "group_delay_s": m.group_delay_s, "bandwidth_hz": bw if math.isfinite(bw) else None})
-        return SensorChoice("combined", ident, paramset,
+        return SensorChoice("combined", ident, _rebased(paramset, log, ident),
                             f"{src}'s model and this log's agree within their 90 % intervals: their "
-                            f"inverse-variance mean, with {src}'s tuned parameters ({scores})", f_sse, l_sse)
+                            f"inverse-variance mean, with this log's own starting noise parameters ({scores})",
+                            f_sse, l_sse, "log")
     d = file_folds - log_folds
     se = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
     if d.mean() > max(se, MIN_GAIN * float(file_folds.mean())):

@@ -27,7 +27,7 @@ run's), ``delay_s`` that model's group delay, the noise densities and ``beta_rad
 jointly with them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification.
 So when a model fitted on this log's data is used (the log's own, or the combined one), those
 keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken from the log's own data-driven
-start (:func:`tiltlog.tune.starting_params`, :func:`tiltlog.tune.method_start`), what ``tune``
+start (:func:`tiltlog.tune_start.starting_params`, :func:`tiltlog.tune_start.method_start`), what ``tune``
 would start from on that log; with the file's model the file's tuned values stay. The evidence is
 mixed and recorded in ``studies/RESULTS_heldout.md``: tuned on a broadband run, the file's noises
 beat the log's starting ones on most held-out logs; tuned on a one-direction run (the tilt trusted),
@@ -144,7 +144,7 @@ def _rebased(paramset: ParamSet, log: Log, identified: Identified) -> ParamSet:
     """The file's method tables with their model-coupled keys from ``log``'s own data-driven start."""
     from dataclasses import replace
 
-    from tiltlog.tune import method_start, starting_params
+    from tiltlog.tune_start import method_start, starting_params
 
     start = starting_params(log, identified)
     methods = {}

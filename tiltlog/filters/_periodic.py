@@ -19,6 +19,7 @@ import scipy.linalg
 from scipy.signal import lfilter
 
 from tiltlog.filters._linear import discrete_noise_sum, riccati_step, skinny_matmul, steady_state
+from tiltlog.filters._modal import ModalRun
 from tiltlog.filters._startup import scan_until_switch
 from tiltlog.filters._transient import DROP_TOL, GainSwitch, free_response, transient, transient_length
 
@@ -113,7 +114,7 @@ def periodic_updates(d, F, Q, H, R, P_first, e_init, pat, C):
             stop = e_post.shape[0]
             out[:, :stop] = skinny_matmul(C, e_post.T)
             W = np.stack([C @ ref["IKH"][r] @ Psi[r] for r in range(p)])
-            out[:, stop:] += free_response(Phi_per, delta, W, B - stop // p)[:, :U - stop]
+            _add_free_response(out, stop, free_response(Phi_per, delta, W, B - stop // p))
             return out
     while Jb:
         Jc = min(Jb * p, U)
@@ -122,13 +123,19 @@ def periodic_updates(d, F, Q, H, R, P_first, e_init, pat, C):
         if delta is not None:       # gains converged at `stop`: the exact correction only propagates from there
             out[:, :stop] = corr_out
             W = np.stack([C @ ref["IKH"][r] @ Psi[r] for r in range(p)])
-            out[:, stop:] += free_response(Phi_per, delta, W, B - stop // p)[:, :U - stop]
+            _add_free_response(out, stop, free_response(Phi_per, delta, W, B - stop // p))
             break
         if Jc == U or bound < DROP_TOL:
             out[:, :Jc] = corr_out
             break
         Jb = min(2 * Jb, B)
     return out
+
+
+def _add_free_response(out, stop, resp):
+    """``out[:, stop:] +=`` the correction's free response (which ends where it is negligible)."""
+    n = min(resp.shape[1], out.shape[1] - stop)
+    out[:, stop:stop + n] += resp[:, :n]
 
 
 class _SteadyRun:
@@ -173,17 +180,22 @@ class _SteadyRun:
         y0 = Zh @ X_init
         self.y0 = y0
         cvec = np.stack([Zh @ Gam[p - 1][q] for q in range(p)])    # (p, dim): drive of each Schur coordinate
-        self.Y = _run_sections(T, blocks, cvec, self.D2, y0)
+        # one phase: decoupled modal sections when well conditioned (no state array, no coupling passes)
+        self.modal = ModalRun.build(T, blocks, cvec[0], self.D2[:, 0], y0) if p == 1 else None
+        self.Y = None if self.modal is not None else _run_sections(T, blocks, cvec, self.D2, y0)
 
     def block_state(self, n):
         """Posterior error state at the last update of block ``n - 1`` (update ``n p - 1``)."""
-        return (self.Z @ self.Y[:, n - 1]).real
+        y = self.modal.state(n - 1) if self.modal is not None else self.Y[:, n - 1]
+        return (self.Z @ y).real
 
     def outputs(self, C, nblocks):
         """``C x+`` at the updates of the first ``nblocks`` blocks, shape (k, min(nblocks p, U))."""
         C = np.atleast_2d(C)
         p = self.p
         nb = nblocks
+        if self.modal is not None:       # one phase, real Schur form
+            return self.modal.outputs(C @ self.Z, min(nb, self.U))
         Y = self.Y[:, :nb]
         cplx = np.iscomplexobj(Y)
         if p == 1:                       # one product: the outputs are C Z y_m

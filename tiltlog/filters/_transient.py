@@ -207,10 +207,11 @@ def _modal(A):
 
 
 def free_response(Phi_per, delta, W, nblocks):
-    """``W_r Phi_per^m delta`` for blocks ``m < nblocks`` and phases ``r``, shape (k, nblocks p).
+    """``W_r Phi_per^m delta`` for blocks ``m < M`` and phases ``r``, shape (k, M p).
 
     ``W`` (p, k, dim) maps the prior correction at phase 0 of a block to the outputs at each
-    phase.  Stops early (zeros after) once ``Phi_per^m`` is negligible (:func:`transient_length`).
+    phase.  ``M <= nblocks``: it stops once ``Phi_per^m`` is negligible (:func:`transient_length`);
+    the response after it (zero) is not formed.
     """
     p, k, dim = W.shape
     M = transient_length(Phi_per, nblocks)
@@ -222,10 +223,12 @@ def free_response(Phi_per, delta, W, nblocks):
         V[filled:filled + m] = _rows_at(V[:m], At)
         filled += m
         At = At @ At
-    out = np.zeros((k, nblocks, p))
+    if p == 1:
+        return skinny_matmul(W[0], V.T)
+    out = np.empty((k, M, p))
     for r in range(p):
-        out[:, :M, r] = skinny_matmul(W[r], V.T)
-    return out.reshape(k, nblocks * p)
+        out[:, :, r] = skinny_matmul(W[r], V.T)
+    return out.reshape(k, M * p)
 
 
 def _rows_at(V, A):

@@ -62,18 +62,17 @@ def horizon_core(theta_ol: np.ndarray, hx_ol: np.ndarray, y: np.ndarray, new: np
     if N >= n:
         return theta, bias
     m = n - N
-    gaps = None
-    if new.all():
-        s_idx = np.arange(m)
+    every = bool(new.all())
+    if every:                           # constant spacing, known without a pass over the mask
+        s_idx, gaps, first = None, 1, 0
         d = y[N:] - hx_ol[:m]
-        gaps = 1                        # constant spacing, known without a pass over the mask
     else:
         s_idx = np.flatnonzero(new[N:])
         if s_idx.size == 0:
             return theta, bias
         d = y[s_idx + N] - hx_ol[s_idx]
-        gaps = np.diff(s_idx)
-    P_first = prior_at(F, Q, P0, int(s_idx[0]))
+        gaps, first = np.diff(s_idx), int(s_idx[0])
+    P_first = prior_at(F, Q, P0, first)
     FN = np.linalg.matrix_power(F, N)
     dim = F.shape[0]
     f01 = angle_bias_block(F)
@@ -82,11 +81,14 @@ def horizon_core(theta_ol: np.ndarray, hx_ol: np.ndarray, y: np.ndarray, new: np
         C = np.zeros((2, dim))
         C[0], C[1, 1] = FN[0], 1.0
         alpha, beta = kalman_updates(d, F, Q, H, R, P_first, gaps, C)
-        a, b = fill_linear(alpha, beta, s_idx, m, f01)
-        theta[N:] += a
-        bias[N:] = b
+        if not every:
+            alpha, beta = fill_linear(alpha, beta, s_idx, m, f01)
+        theta[N:] += alpha
+        bias[N:] = beta
         return theta, bias
     C = np.eye(dim)[:2]
+    if every:
+        s_idx = np.arange(m)
     e_post = np.zeros((s_idx.size, dim))
     e_post[:, :2] = kalman_updates(d, F, Q, H, R, P_first, gaps, C).T
     e_th, e_b = fill_states(e_post, s_idx, m, F)

@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_fuse.py [--json] [--repeat 3] [--seconds 3600] [--rate 1000] [--tilt-rate HZ]
                                     [--A2 DEG2] [--sensor first_order|second_order|moving_average]
                                     [--irregular]
-    python benchmarks/bench_fuse.py --table [--repeat 5]
+    python benchmarks/bench_fuse.py --table [--repeat 5] [--malloc cli|default]
 
 ``--table`` times every method on two logs -- the tilt new at every sample (an accelerometer tilt
 logged at full rate) and held at 75 Hz -- and prints one table of M samples/s (medians) per wall
@@ -13,6 +13,8 @@ second and per process-CPU second (the figure a loaded, shared machine does not 
 the wall figure on an idle one for single-threaded BLAS) with the load average, for the issue notes.
 
 Each method runs once to warm up, then ``--repeat`` times; the median is reported.
+``--malloc cli`` (the default) sets glibc's allocator as ``tiltlog``'s command line does
+(:func:`tiltlog.malloc.keep_freed_memory`); ``--malloc default`` leaves glibc's defaults.
 The log is built in memory (a swinging angle, a sensor lag -- first order of 0.5 s by
 default, ``--sensor`` picks a second-order (0.5 Hz, zeta 0.7) or a 0.6 s moving-average
 one -- and 0.3 s of pure delay, a biased and drifting gyro, the tilt new every sample
@@ -109,7 +111,13 @@ def main(argv=None) -> None:
                     help="realistic, non-periodic tilt-update mask (jitter, repeated values, rests)")
     ap.add_argument("--table", action="store_true",
                     help="every method on an every-sample and a 75 Hz held-tilt log, one table")
+    ap.add_argument("--malloc", choices=("cli", "default"), default="cli",
+                    help="cli: keep freed memory as the tiltlog command does; default: glibc's defaults")
     args = ap.parse_args(argv)
+    if args.malloc == "cli":
+        from tiltlog.malloc import keep_freed_memory
+
+        keep_freed_memory()
     if args.table:
         table(args)
         return
@@ -167,11 +175,13 @@ def table(args) -> None:
     load1 = os.getloadavg()[0]
     if args.json:
         print(json.dumps({"M_samples_per_s": rows, "M_samples_per_cpu_s": rows_cpu, "loadavg_1min": [load0, load1],
-                          "repeat": args.repeat, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS")}))
+                          "repeat": args.repeat, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+                          "malloc": args.malloc}))
         return
     n = next(iter(logs.values()))[0].n_samples
     print(f"{n} samples ({args.seconds:g} s at {args.rate:g} Hz), sensor {args.sensor}, median of {args.repeat}; "
-          f"load average {load0:.1f} -> {load1:.1f}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
+          f"load average {load0:.1f} -> {load1:.1f}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; "
+          f"malloc {args.malloc}")
     print(f"{'method':8s} " + " ".join(f"{k + ' wall':>18s} {k + ' CPU':>18s}" for k in cases)
           + "   (M samples/s: per wall second, per process-CPU second)")
     for m, r in rows.items():

@@ -287,6 +287,9 @@ def simulate(profile, out_path, ros2, **options) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
+    from tiltlog.malloc import keep_freed_memory
+
+    keep_freed_memory()   # a process setting, so here and not on import (see tiltlog.malloc)
     cli.main(args=argv, prog_name="tiltlog")
 
 

@@ -27,12 +27,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from tiltlog.filters._fill import angle_bias_block, fill_linear, fill_states
+from tiltlog.filters._fill import add_linear, angle_bias_block, fill_linear, fill_states
 from tiltlog.filters._irregular import irregular_updates
 from tiltlog.filters._linear import discrete_noise_sum, riccati_step, skinny_matmul
 from tiltlog.filters._periodic import periodic_reference, periodic_updates
 
-__all__ = ["kalman_updates", "fill_states", "fill_linear", "angle_bias_block", "prior_at", "periodic_reference"]
+__all__ = ["kalman_updates", "fill_states", "fill_linear", "add_linear", "angle_bias_block", "prior_at",
+           "periodic_reference"]
 
 #: Longest irregular prefix handled by an exact loop before the periodic fast path.
 _PREFIX_MAX = 2048
@@ -88,11 +89,11 @@ def kalman_updates(d: np.ndarray, F: np.ndarray, Q: np.ndarray, H: np.ndarray, R
         pat, j0 = _repeating_tail(gaps) if gaps.size else (np.array([1]), 0)
     if pat is None or j0 > _PREFIX_MAX or U - j0 < 2 * pat.size:
         return skinny_matmul(C, irregular_updates(d, F, Q, H, R, P_first, gaps).T)
+    if not j0:
+        return periodic_updates(d, F, Q, H, R, P_first, np.zeros(dim), pat, C)
     out = np.empty((C.shape[0], U))
-    P, e_init = P_first, np.zeros(dim)
-    if j0:
-        e_pre, P, e_init = _exact_loop(d[:j0], F, Q, H, R, P_first, gaps[:j0])
-        out[:, :j0] = C @ e_pre.T
+    e_pre, P, e_init = _exact_loop(d[:j0], F, Q, H, R, P_first, gaps[:j0])
+    out[:, :j0] = C @ e_pre.T
     out[:, j0:] = periodic_updates(d[j0:], F, Q, H, R, P, e_init, pat, C)
     return out
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from tiltlog.filters._linear import matrix_powers
 
-__all__ = ["fill_linear", "angle_bias_block", "fill_states"]
+__all__ = ["fill_linear", "add_linear", "angle_bias_block", "fill_states"]
 
 
 def fill_linear(alpha: np.ndarray, beta: np.ndarray, idx: np.ndarray, n: int, f01: float
@@ -18,24 +18,33 @@ def fill_linear(alpha: np.ndarray, beta: np.ndarray, idx: np.ndarray, n: int, f0
     ``idx_j <= k``; zero before the first update.  Shapes (n,) each.
     """
     a_out, b_out = np.zeros(n), np.zeros(n)
+    add_linear(a_out, b_out, alpha, beta, idx, f01)
+    return a_out, b_out
+
+
+def add_linear(angle: np.ndarray, bias: np.ndarray, alpha: np.ndarray, beta: np.ndarray, idx: np.ndarray,
+               f01: float) -> None:
+    """:func:`fill_linear` in place: ``angle[k] += a_k`` and ``bias[k] = b_k`` from the first update on
+    (``angle``, ``bias`` of shape (n,); both untouched before it)."""
     U = idx.size
     if U == 0:
-        return a_out, b_out
+        return
+    n = angle.shape[0]
     start = int(idx[0])
     if U == n - start and idx[-1] == n - 1:
-        a_out[start:] = alpha
-        b_out[start:] = beta
-        return a_out, b_out
+        angle[start:] += alpha
+        bias[start:] = beta
+        return
     counts = np.diff(np.append(idx, n))
-    b_rep = np.repeat(beta, counts)
     r = np.arange(start, n)
-    r -= np.repeat(idx, counts)
+    r -= np.repeat(idx, counts)                 # k - idx_j, exact
     a = np.multiply(r, f01)
-    a *= b_rep
+    del r
+    b = bias[start:]
+    b[:] = np.repeat(beta, counts)
+    a *= b
     a += np.repeat(alpha, counts)
-    a_out[start:] = a
-    b_out[start:] = b_rep
-    return a_out, b_out
+    angle[start:] += a
 
 
 def angle_bias_block(F: np.ndarray) -> float | None:

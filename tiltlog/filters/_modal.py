@@ -96,14 +96,22 @@ class ModalRun:
     def outputs(self, W: np.ndarray, count: int) -> np.ndarray:
         """``W y_m`` for ``m < count``, shape (k, count), for real rows ``W`` (k, dim)."""
         V = np.atleast_2d(W) @ self._S
-        out = np.zeros((V.shape[0], count))
+        out = np.empty((V.shape[0], count))
+        started = [False] * V.shape[0]
         tmp = np.empty(count)
         for (i, sz), w, k in zip(self._blocks, self._modes, self._ks):
             parts = [(w[:count].real, V[:, i])] if sz == 1 else \
                 [(w[:count].real, V[:, i]), (w[:count].imag, V[:, i + 1] / k)]
             for src, coef in parts:
-                for row, a in zip(out, coef):
-                    if a != 0.0:
+                for r, a in enumerate(coef):
+                    if a == 0.0:
+                        continue
+                    if started[r]:
                         np.multiply(src, a, out=tmp)
-                        row += tmp
+                        out[r] += tmp
+                    else:
+                        np.multiply(src, a, out=out[r])
+                        started[r] = True
+        for r in np.flatnonzero(np.logical_not(started)):
+            out[r] = 0.0
         return out

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters._engine import angle_bias_block, fill_linear, fill_states, kalman_updates, prior_at
+from tiltlog.filters._engine import add_linear, angle_bias_block, fill_states, kalman_updates, prior_at
 from tiltlog.filters.base import as_signal_pair
 from tiltlog.filters.angle_bias import angle_bias_model, check_kalman_params, check_mask
 from tiltlog.filters.simple import gyro_angle_increments
@@ -81,10 +81,11 @@ def horizon_core(theta_ol: np.ndarray, hx_ol: np.ndarray, y: np.ndarray, new: np
         C = np.zeros((2, dim))
         C[0], C[1, 1] = FN[0], 1.0
         alpha, beta = kalman_updates(d, F, Q, H, R, P_first, gaps, C)
-        if not every:
-            alpha, beta = fill_linear(alpha, beta, s_idx, m, f01)
-        theta[N:] += alpha
-        bias[N:] = beta
+        if every:
+            theta[N:] += alpha
+            bias[N:] = beta
+        else:
+            add_linear(theta[N:], bias[N:], alpha, beta, s_idx, f01)
         return theta, bias
     C = np.eye(dim)[:2]
     if every:

@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters._engine import fill_linear, kalman_updates
+from tiltlog.filters._engine import add_linear, kalman_updates
 from tiltlog.filters._transient import solve_small
 from tiltlog.filters._linear import affine_run, lti_run, matrix_powers, riccati_step, steady_state
 from tiltlog.filters.base import as_signal_pair
@@ -98,9 +98,8 @@ def modified_kalman(y_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, A1_deg
     FN = np.linalg.matrix_power(F, N)
     alpha, beta = kalman_updates(d, F, Q, H, float(A1_deg2), P0, N, FN)
     # e at k_{j+1} is the one-step prediction F^N e+_j (rows: angle, bias); zero at k_0 = 0
-    a, b = fill_linear(np.concatenate([[0.0], alpha]), np.concatenate([[0.0], beta]), k, n, float(F[0, 1]))
-    theta += a
-    return theta, bias + b
+    add_linear(theta, bias, np.concatenate([[0.0], alpha]), np.concatenate([[0.0], beta]), k, float(F[0, 1]))
+    return theta, bias
 
 
 def _finite_a2(y, theta_ol, F, Q, H, A1, A2, P0, N):

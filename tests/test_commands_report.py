@@ -128,3 +128,61 @@ def test_a_bad_log_is_a_one_line_error(tmp_path):
     assert "tiltlog: error:" in res.stderr and "line 3" in res.stderr
     assert not (tmp_path / "out" / "report.md").exists()
     assert_no_children_left()
+
+
+@needs_pool
+def test_logs_are_read_by_a_loader_worker_with_the_same_files(logs, serial, tmp_path, monkeypatch):
+    import tiltlog.api as api
+
+    pids = tmp_path / "read_by"
+    load = api.load
+
+    def recording(path, **kw):                     # inherited by the forked loader
+        with open(pids, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        return load(path, **kw)
+
+    monkeypatch.setattr(api, "load", recording)
+    res = report(tmp_path / "two", *logs)
+    assert files(tmp_path / "two") == serial[1]
+    read_by = [int(x) for x in pids.read_text().split()]
+    assert len(read_by) == 2 and PARENT not in read_by
+    assert "read in this process" not in res.stderr
+    assert_no_children_left()
+
+
+@needs_pool
+def test_a_loader_worker_that_dies_is_replaced_by_reading_here(logs, serial, tmp_path, monkeypatch):
+    import tiltlog.api as api
+
+    load = api.load
+
+    def dies_in_children(path, **kw):
+        if os.getpid() != PARENT:
+            os._exit(9)
+        return load(path, **kw)
+
+    monkeypatch.setattr(api, "load", dies_in_children)
+    res = report(tmp_path, logs[0])
+    assert files(tmp_path) == serial[0]
+    assert "tiltlog: warning: logs read in this process (a loader worker died)" in res.stderr
+    assert_no_children_left()
+
+
+@needs_pool
+def test_any_other_failure_in_the_loader_is_met_here(logs, serial, tmp_path, monkeypatch):
+    """Not a TiltlogError in the worker: this process reads the log itself (and would raise what it raises)."""
+    import tiltlog.api as api
+
+    load = api.load
+
+    def fails_in_children(path, **kw):
+        if os.getpid() != PARENT:
+            raise RuntimeError("only in the worker")
+        return load(path, **kw)
+
+    monkeypatch.setattr(api, "load", fails_in_children)
+    res = report(tmp_path, logs[0])
+    assert files(tmp_path) == serial[0]
+    assert "only in the worker" not in res.stderr
+    assert_no_children_left()

@@ -1,0 +1,32 @@
+"""tiltlog.malloc: the command line keeps freed memory for reuse (glibc), and only the command line does."""
+
+import platform
+import subprocess
+import sys
+
+import pytest
+
+import tiltlog.malloc as malloc
+
+glibc = pytest.mark.skipif(not (sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"),
+                           reason="glibc's mallopt only")
+
+
+@glibc
+def test_keep_freed_memory_takes_on_glibc():
+    # in a child: the setting is the process's (the test process keeps glibc's defaults)
+    out = subprocess.run([sys.executable, "-c", "from tiltlog.malloc import keep_freed_memory as k; print(k())"],
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "True"
+
+
+def test_only_the_entry_point_sets_it(monkeypatch):
+    calls = []
+    monkeypatch.setattr(malloc, "keep_freed_memory", lambda: calls.append(1) or True)
+    import tiltlog.cli as cli
+
+    assert calls == []                      # importing the package or the CLI module does not
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    assert calls == [1]

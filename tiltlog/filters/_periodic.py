@@ -152,9 +152,12 @@ class _SteadyRun:
         p, dim = K.shape
         self.p, self.U = p, U
         B = -(-U // p)
-        dd = np.zeros(B * p)
-        dd[:U] = d
-        self.D2 = dd.reshape(B, p)
+        if B * p == U:                   # whole periods (always for one phase): a view, read only
+            self.D2 = np.asarray(d, dtype=float).reshape(B, p)
+        else:
+            dd = np.zeros(B * p)
+            dd[:U] = d
+            self.D2 = dd.reshape(B, p)
         IKH = ref["IKH"]
         Ap = [IKH[r] @ Fg[(r - 1) % p] for r in range(p)]
         Phi = [Ap[0]]

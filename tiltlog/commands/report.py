@@ -9,16 +9,9 @@ analysis instead of unpickling it; BLAS limited to one thread in each worker) an
 the next log is read and analysed here. Only the figures' bytes come back; this process writes
 every file (atomically, :func:`tiltlog.render.write.write_report`).
 
-The logs are read ahead by one more forked worker (:class:`_Loader`): the first while this process
-imports what the analysis and the figures need (scipy, matplotlib: the figure workers then inherit
-them), each next one while the previous one is analysed here. The worker returns the ``Log``
-(pickled: ~0.1 s for 1 h at 1 kHz) or its ``TiltlogError``; on any other failure this process reads
-the log itself, so the error is raised and reported here as without the worker.
-
 Without a pool (one CPU, no ``fork``: said on stderr; ``TILTLOG_SERIAL=1``: silently) or when a
-worker dies (said on stderr), the logs are read and the figures drawn here instead. The files are
-the same either way. A log that cannot be read or analysed does not stop the batch (see
-:func:`run_report`).
+worker dies (said on stderr), the figures are drawn here instead. The files are the same either way.
+A log that cannot be read or analysed does not stop the batch (see :func:`run_report`).
 """
 
 from __future__ import annotations
@@ -40,80 +33,6 @@ __all__ = ["run_report", "report_command"]
 
 #: The analyses the figure workers draw from: set before a pool forks, read in the workers.
 _ANALYSES: dict[int, object] = {}
-#: The ``load`` the loader worker calls (a closure need not pickle): set before its pool forks.
-_LOAD: list[Callable[[str], object]] = []
-
-
-def _read(path: str) -> tuple[str, object]:
-    """In the loader worker: ``("log", Log)``, ``("error", TiltlogError)``, or ``("here", None)`` on any other
-    failure (this process then reads the log itself and raises what it raises)."""
-    from tiltlog.errors import TiltlogError
-
-    try:
-        return "log", _LOAD[0](path)
-    except TiltlogError as exc:
-        return "error", exc
-    except Exception:  # noqa: BLE001 -- re-run here, where the command reports it as usual
-        return "here", None
-
-
-def _import_the_rest() -> None:
-    """Import what the analysis and the figures need (while the loader reads the first log)."""
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import tiltlog.analysis  # noqa: F401
-    import tiltlog.render.bode_plot  # noqa: F401
-    import tiltlog.render.write  # noqa: F401
-    import tiltlog.sysid.identify  # noqa: F401
-
-
-class _Loader:
-    """Reads the logs one ahead in a forked worker; ``get(i)`` returns the ``i``-th (read here without a pool)."""
-
-    def __init__(self, paths: Sequence[str], load: Callable[[str], Log], warn: Callable[[str], None]) -> None:
-        self._paths, self._load, self._warn = list(paths), load, warn
-        self._futures: dict[int, Future] = {}
-        self._pool = None
-        if self._paths:
-            pool, _ = worker_pool(1)     # no reason told here: the figures' pool says it
-            if pool is not None:
-                _LOAD[:] = [load]
-                self._pool = pool
-                self._submit(0)
-
-    @property
-    def active(self) -> bool:
-        return self._pool is not None
-
-    def _submit(self, i: int) -> None:
-        if self._pool is not None and i < len(self._paths):
-            self._futures[i] = self._pool.submit(_read, self._paths[i])
-
-    def get(self, i: int) -> Log:
-        fut = self._futures.pop(i, None)
-        self._submit(i + 1)              # read while this one is analysed
-        if i + 1 >= len(self._paths):
-            self.close()                 # the last one is queued: no loader thread while the figure pools fork
-        if fut is None:
-            return self._load(self._paths[i])
-        try:
-            kind, value = fut.result()
-        except BrokenProcessPool:
-            self._warn("logs read in this process (a loader worker died)")
-            self._futures.clear()
-            self.close()
-            return self._load(self._paths[i])
-        if kind == "log":
-            return value
-        if kind == "error":
-            raise value
-        return self._load(self._paths[i])
-
-    def close(self) -> None:
-        """Join the worker (after the queued reads finished; their futures keep their results)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-        _LOAD.clear()
 
 
 def _draw(index: int, key: str, fmt: str) -> dict[str, bytes]:
@@ -234,16 +153,13 @@ def run_report(
 
     methods = tuple(METHODS if methods is None else methods)
     figures = _Figures(warn)
-    loader = _Loader(paths, load, warn)
     try:
-        if loader.active:
-            _import_the_rest()
         analyses, labels, failed = [], [], {}
         n = len(paths)
         for i, path in enumerate(paths):
             progress(f"[{i + 1}/{n}] loading {path}")
             try:
-                log = loader.get(i)
+                log = load(path)
                 for w in log.warnings:
                     warn(_name_once(path, w))
                 progress(f"[{i + 1}/{n}] identifying and running {len(methods)} methods on {log.n_samples} samples")
@@ -271,7 +187,6 @@ def run_report(
         return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
                             failed=failed, order=list(paths), fmt=fmt)
     finally:
-        loader.close()
         figures.close()
 
 

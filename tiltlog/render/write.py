@@ -10,9 +10,8 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from tiltlog.io.atomic import atomic_write
-
-# figures (matplotlib) and markdown (the filters, scipy) are imported where used: `report` checks its
-# outputs with report_members before it reads any log (see tiltlog.commands.report)
+from tiltlog.render.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_bias, plot_gyro_drift
+from tiltlog.render.markdown import metrics_dict, render_markdown
 
 __all__ = [
     "write_report", "report_members", "FIGURE_KEYS", "write_json", "write_figure", "render_png", "render_figure",
@@ -82,7 +81,6 @@ def figure_makers(analysis) -> dict[str, Callable[[], object]]:
     encoder). Of a partial analysis only the :data:`EARLY_FIGURES` can be drawn.
     """
     from tiltlog.render.bode_plot import plot_bode
-    from tiltlog.render.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_bias, plot_gyro_drift
 
     makers = {"delay": lambda: plot_delay(analysis), "gyro_drift": lambda: plot_gyro_drift(analysis)}
     if analysis.identification is not None and getattr(analysis.identification, "fit", None) is not None:
@@ -207,8 +205,6 @@ def write_report(
         if progress:
             progress(f"drawing figures for {lab}")
         figures.append(_figures_for(a, out, prefix, pngs, fmt))
-    from tiltlog.render.markdown import metrics_dict, render_markdown
-
     metrics = metrics_dict(analyses, labels)
     if failed:
         metrics["failed"] = [{"log": lab, "error": msg} for lab, msg in failed.items()]

@@ -248,3 +248,14 @@ def test_fuse_model_rebuilds_clipped_peaks_and_the_flag_overrides_it():
     paper = json.loads(run("fuse", fast, "--method", "paper", "--json").stdout)
     assert paper["params"]["gyro_range_dps"] is None    # inf: the paper's filters do not rebuild
     assert run("fuse", fast, "--gyro-range", "-1", ok=False).exit_code == 2
+
+
+def test_version_is_the_package_version():
+    """``tiltlog --version`` (from a source tree too) says what ``pyproject.toml`` says."""
+    import re
+    from pathlib import Path
+
+    import tiltlog
+
+    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    assert re.search(r'^version = "([^"]+)"', text, re.M).group(1) == tiltlog.__version__

@@ -30,3 +30,4 @@ def test_only_the_entry_point_sets_it(monkeypatch):
         cli.main(["--version"])
     assert exc.value.code == 0
     assert calls == [1]
+

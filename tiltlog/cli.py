@@ -19,6 +19,7 @@ from tiltlog.cli_options import (NONNEGATIVE, POSITIVE, POSITIVE_OR_INF, channel
 from tiltlog.commands.session import SESSION, error_text
 from tiltlog.defaults import (A1_DEG2, BETA_RAD_S, DEFAULT_SKIP_S, GYRO_NOISE_DENSITY_DPS_RTHZ,
                               GYRO_RATE_RANDOM_WALK_DPS_RTS)
+from tiltlog import __version__
 from tiltlog.errors import TiltlogError
 from tiltlog.messages import clean_message
 from tiltlog.methods import METHODS, REGISTRY
@@ -67,7 +68,7 @@ class _Group(click.Group):
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="tiltlog")
+@click.version_option(version=__version__, prog_name="tiltlog")  # works from a source tree too
 def cli() -> None:
     """tiltlog: delay, bandwidth and delay-compensating fusion for MEMS tilt-sensor logs.
 

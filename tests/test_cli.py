@@ -108,6 +108,7 @@ def swing_report(swing_csv, tmp_path_factory):
     return out, res.stdout
 
 
+@pytest.mark.slow
 def test_fuse_json_agrees_with_report_metrics(swing_csv, swing_report):
     before = swing_csv.read_bytes()
     out, _ = swing_report

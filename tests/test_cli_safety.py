@@ -199,6 +199,7 @@ def _check(exp, *args, ok=True):
     return run("check", *args, "--expected", exp, ok=ok)
 
 
+@pytest.mark.slow
 def test_check_records_channel_options_and_the_identification(logs, tmp_path):
     d = tmp_path
     shutil.copy(logs / "rad.csv", d / "rad.csv")

@@ -90,6 +90,7 @@ def test_parallel_report_writes_the_serial_files(logs, serial, tmp_path, monkeyp
     assert_no_children_left()
 
 
+@pytest.mark.slow
 def test_report_without_a_pool_writes_the_serial_files_and_says_so(logs, serial, tmp_path, monkeypatch):
     monkeypatch.setattr(parallel, "usable_cpus", lambda: 1)
     res = report(tmp_path, logs[0])
@@ -97,6 +98,7 @@ def test_report_without_a_pool_writes_the_serial_files_and_says_so(logs, serial,
     assert "tiltlog: warning: figures drawn in this process (1 usable CPU)" in res.stderr
 
 
+@pytest.mark.slow
 def test_serial_when_asked_says_nothing(logs, serial, tmp_path, monkeypatch):
     monkeypatch.setenv("TILTLOG_SERIAL", "1")
     res = report(tmp_path, logs[0])
@@ -104,6 +106,7 @@ def test_serial_when_asked_says_nothing(logs, serial, tmp_path, monkeypatch):
     assert "drawn in this process" not in res.stderr
 
 
+@pytest.mark.slow
 @needs_pool
 def test_figure_workers_that_die_are_drawn_here(logs, serial, tmp_path, monkeypatch):
     render = write.render_figure

@@ -54,7 +54,7 @@ def test_kf(log, switches):
     assert len(switches) == 1
 
 
-@pytest.mark.parametrize("N", [0, 5, 37])
+@pytest.mark.parametrize("N", [0, 5, pytest.param(37, marks=pytest.mark.slow)])
 def test_horizon(log, switches, N):
     got = delayed_horizon(log.tilt_deg, log.gyro_dps, log.dt_s, A1, QA, QB, N)
     check(got, ref_horizon(log.tilt_deg, log.gyro_dps, log.dt_s, A1, QA, QB, N))
@@ -68,7 +68,7 @@ SENSORS = [
     (SensorModel("first_order", delay_s=0.05, tau_s=0.2), True),
     (SensorModel("second_order", delay_s=0.03, f0_hz=1.0, zeta=0.7), True),
     (SensorModel("second_order", delay_s=0.0, f0_hz=2.0, zeta=0.3), True),
-    (SensorModel("moving_average", delay_s=0.04, window_s=0.1), True),
+    pytest.param(SensorModel("moving_average", delay_s=0.04, window_s=0.1), True, marks=pytest.mark.slow),
     (SensorModel("none", delay_s=0.05), True),
 ]
 
@@ -80,7 +80,7 @@ def test_model(log, switches, sensor, switched):
     assert len(switches) == int(switched)
 
 
-@pytest.mark.parametrize("A2", [math.inf, 2.0])
+@pytest.mark.parametrize("A2", [math.inf, pytest.param(2.0, marks=pytest.mark.slow)])
 def test_mkf_and_paper(log, switches, A2):
     N = 4
     got = modified_kalman(log.tilt_deg, log.gyro_dps, log.dt_s, A1, QA, QB, N, A2_deg2=A2)

@@ -138,7 +138,7 @@ def test_ros2_header_stamps_are_independent_of_the_origin(tmp_path, raw_ns):
     assert_same_log(a, b)
 
 
-@pytest.mark.parametrize("fmt", ["csv", "mcap"])
+@pytest.mark.parametrize("fmt", ["csv", pytest.param("mcap", marks=pytest.mark.slow)])
 def test_identification_is_independent_of_the_origin(tmp_path, raw, fmt):
     if fmt == "csv":
         logs = [load_log(write_csv(tmp_path / f"{o}.csv", raw, o, "s", 3)) for o in (0, EPOCH_NS - EPOCH_NS % 10**6)]

@@ -66,7 +66,7 @@ def test_tilt_lags_truth_by_the_configured_delay(delay_s):
     assert rec.sensor_model().group_delay_s == pytest.approx(delay_s + 0.5 / 75)
 
 
-@pytest.mark.parametrize("kind", ["moving_average", "first_order", "second_order", "none"])
+@pytest.mark.parametrize("kind", ["moving_average", "first_order", pytest.param("second_order", marks=pytest.mark.slow), "none"])
 def test_sensor_model_is_what_the_simulated_sensor_does(kind):
     """Tilt minus model(truth) is only the hold's sawtooth; a model 10 ms off is clearly worse."""
     cfg = RigConfig(profile="one-direction", duration_s=30.0, tilt_filter=kind, tilt_bandwidth_hz=0.3, **CLEAN_TILT)

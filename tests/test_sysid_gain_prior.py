@@ -33,7 +33,7 @@ def test_the_unit_gain_start_has_the_same_response_at_the_motions_frequency(kind
     assert _unit_gain_start(kind, m, 1.5, f) is None   # no lag attenuates by more than 1
 
 
-@pytest.mark.parametrize("case", [0, 24, 51])
+@pytest.mark.parametrize("case", [0, pytest.param(24, marks=pytest.mark.slow), pytest.param(51, marks=pytest.mark.slow)])
 def test_a_swing_of_a_slow_first_order_sensor_is_split_right(case):
     """Coverage cases that were 5-19 samples off with the gain free (a swing, 20 s): with the prior and the
     restart the pure delay is within 2 samples, the bandwidth within 15 %, and the fitted gain is ~1."""

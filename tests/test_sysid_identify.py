@@ -23,6 +23,8 @@ SO_CRIT = SensorModel("second_order", delay_s=0.08, f0_hz=2.0, zeta=1.0)
 MA = SensorModel("moving_average", delay_s=0.02, window_s=0.6)  # CMPS10-like: 45 samples at 75 Hz
 MA_SHORT = SensorModel("moving_average", delay_s=0.1, window_s=0.3)
 
+# The slowest cases (1 kHz, a 600 s log, clipping) are `slow`: the default run keeps one of each family.
+SLOW_CASES = {"fo-1kHz", "fo-slow-held25", "fo-slow-200Hz", "so-held50", "so-1kHz-sat", "ma-held75-jitter"}
 CASES = [
     # id, model, seed, simulate_log options
     ("fo-100Hz", FO, 1, dict(rate_hz=100)),
@@ -50,7 +52,8 @@ def _check(ident, truth, delay_tol_samples, bw=True, kind=True):
         assert ident.bandwidth_hz == pytest.approx(truth.model.bandwidth_hz, rel=0.10)
 
 
-@pytest.mark.parametrize("name, model, seed, kw", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("name, model, seed, kw", [pytest.param(*c, id=c[0], marks=[pytest.mark.slow] * (c[0] in SLOW_CASES))
+                                                     for c in CASES])
 def test_identify_with_encoder_meets_targets(name, model, seed, kw):
     log, truth = simulate_log(seed, model, **kw)
     ident = identify(log)
@@ -170,7 +173,8 @@ def test_on_the_rig_simulator():
     assert abs(ident.group_delay_s - truth.group_delay_s) * fs <= 2.0
 
 
-@pytest.mark.parametrize("lever_arm_m, seed", [(0.05, 1), (0.12, 2), (0.0, 3)])
+@pytest.mark.parametrize("lever_arm_m, seed", [(0.05, 1), pytest.param(0.12, 2, marks=pytest.mark.slow),
+                                               pytest.param(0.0, 3, marks=pytest.mark.slow)])
 def test_lever_arm_identified_on_the_fast_rig(lever_arm_m, seed):
     from tiltlog.simulate import RigConfig, simulate
 

@@ -57,7 +57,7 @@ def test_block_sandwich_matches_ols_for_white_residuals_and_widens_for_correlate
     assert cov2[0, 0] > 5 * white
 
 
-@pytest.mark.parametrize("case", [1, 2, 4, 7])
+@pytest.mark.parametrize("case", [1, pytest.param(2, marks=pytest.mark.slow), 4, 7])
 def test_intervals_cover_the_truth_on_20_s_first_order_rigs(case):
     # the fast version of studies/sysid_coverage.py (tiltlog.simulate physics, gyro scale error on odd cases)
     _, log, truth = make_case(case, 20.0)
@@ -74,7 +74,7 @@ def test_intervals_cover_the_truth_on_20_s_first_order_rigs(case):
     json.dumps(d, allow_nan=False)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)])
 def test_20_s_oracle_logs_meet_the_targets_and_a_10_s_log_identifies_with_wider_intervals(seed):
     rng = np.random.default_rng(seed)
     bw, delay, fs = rng.uniform(0.15, 1.0), rng.uniform(0.05, 0.4), float(rng.choice([100.0, 200.0]))

@@ -84,6 +84,7 @@ def test_tune_refuses_a_log_without_encoder():
         tune_method("paper", replace(log, encoder_deg=None), ident, starting_params(log, ident).table)
 
 
+@pytest.mark.slow
 def test_model_is_tuned_with_the_gyro_lag_it_runs_with():
     # A simulated MLX90609-like gyro lags ~10 ms. fuse/report run `model` with the identified lag
     # compensated, so its search must start from (and keep) that lag; the paper's methods run without.

@@ -71,6 +71,7 @@ def test_held_out_rule_keeps_the_start_when_the_search_overfits():
     assert "kept the starting values" in t.reason and "held out" in t.reason
 
 
+@pytest.mark.slow
 def test_kept_start_is_written_and_reported(tmp_path):
     log = _two_faced_log()
     res = tune(log, IDENT, methods=("cf", "kf"))

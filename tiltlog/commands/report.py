@@ -17,6 +17,7 @@ A log that cannot be read or analysed does not stop the batch (see :func:`run_re
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Callable, Sequence
@@ -42,6 +43,14 @@ def _draw(index: int, key: str, fmt: str) -> dict[str, bytes]:
     return render_figures(_ANALYSES[index], (key,), fmt)
 
 
+def _import_figure_modules() -> None:
+    """matplotlib and the figure modules, imported here so that the forked workers inherit them."""
+    import importlib
+
+    for name in ("tiltlog.render.write", "tiltlog.render.bode_plot"):  # figures, markdown, matplotlib
+        importlib.import_module(name)
+
+
 class _Figures:
     """Figures of each log's analysis, drawn by a fork pool started once that analysis exists."""
 
@@ -50,11 +59,27 @@ class _Figures:
         self._pools: dict[int, object] = {}
         self._futures: dict[int, list[Future]] = {}
         self._serial = False
+        self._importing: threading.Thread | None = None
+
+    def preimport(self) -> None:
+        """Import the figure modules in a thread while this process analyses the first log.
+
+        The analysis leaves the second CPU mostly idle; without this every forked worker imports
+        matplotlib itself (about a second) before it draws. Joined before any fork.
+        """
+        if self._importing is None and os.environ.get("TILTLOG_SERIAL") != "1":
+            self._importing = threading.Thread(target=_import_figure_modules, name="tiltlog-import", daemon=True)
+            self._importing.start()
+
+    def _joined(self) -> None:
+        if self._importing is not None:
+            self._importing.join()
 
     def start(self, index: int, analysis, fmt: str) -> None:
         """Hand the figures of ``analysis`` (the ``index``-th log's) to a new pool, unless there is none."""
         from tiltlog.render.write import figure_makers
 
+        self._joined()  # never fork while a thread imports
         if self._serial:
             return
         keys = list(figure_makers(analysis))
@@ -93,6 +118,7 @@ class _Figures:
         self._serial = True
 
     def close(self) -> None:
+        self._joined()
         for index in list(self._pools):
             self._close_pool(index)
         self._futures.clear()
@@ -160,6 +186,7 @@ def run_report(
             progress(f"[{i + 1}/{n}] loading {path}")
             try:
                 log = load(path)
+                figures.preimport()
                 for w in log.warnings:
                     warn(_name_once(path, w))
                 progress(f"[{i + 1}/{n}] identifying and running {len(methods)} methods on {log.n_samples} samples")

@@ -109,6 +109,15 @@ def _new_fig(nrows: int = 1, height: float = 4.0, sharex: bool = True) -> tuple[
     return fig, list(axes)
 
 
+def _angle_over_time(fig: Figure, ax, own: bool) -> Figure:
+    """Finish an angle-over-time axes: labels, grid, the legend under it; ``fig``."""
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("angle [deg]")
+    ax.grid(True, alpha=0.3)
+    _legend_below(fig, ax, own)
+    return fig
+
+
 def _legend_below(fig, ax, own: bool, ncol: int = 3) -> None:
     """The legend under the axes, over no data: on our own one-axes layout the figure grows to hold it."""
     if not own:
@@ -159,11 +168,7 @@ def plot_delay(analysis, ax=None) -> Figure:
         )
     else:
         _title(ax, "Tilt sensor vs reference (delay not identified)", own)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("angle [deg]")
-    ax.grid(True, alpha=0.3)
-    _legend_below(fig, ax, own)
-    return fig
+    return _angle_over_time(fig, ax, own)
 
 
 def plot_gyro_drift(analysis, ax=None) -> Figure:
@@ -179,11 +184,7 @@ def plot_gyro_drift(analysis, ax=None) -> Figure:
     _line(ax, log.t_s, gyro, "gyro", lw=1.0)
     ax.lines[-1].set_label("integrated gyro")
     _title(ax, "Integrated gyro (started from the tilt sensor): bias makes it drift", own)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("angle [deg]")
-    ax.grid(True, alpha=0.3)
-    _legend_below(fig, ax, own)
-    return fig
+    return _angle_over_time(fig, ax, own)
 
 
 def fused_methods(analysis) -> list[str]:

@@ -82,7 +82,7 @@ class Replay:
     held_out_rms_deg: tuple[float, ...]
     tuned_rms_deg: float = math.nan
     error: str = ""
-    sensor_used: tuple[str, ...] = ()  # per held-out log: file / log / combined (tiltlog.sensor_choice)
+    sensor_used: tuple[str, ...] = ()  # per held-out log: file / log (tiltlog.sensor_choice)
     variants: tuple[dict, ...] = ()    # per held-out log: rec RMS under other rules (see tune_and_replay)
 
 
@@ -98,8 +98,8 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
     file carries), and per held-out log :func:`run_one` with the file's ``[identified]`` and
     tables, :func:`resolve_params` taking what that log shows afresh (rate, clipping, bias) -- and,
     as ``report --params`` does on a log with an encoder, the sensor model chosen by
-    :func:`tiltlog.sensor_choice.choose_sensor` (the file's, the held-out log's own identification,
-    or both; ``held_identifications``: the held-out logs identified already, None where refused).
+    :func:`tiltlog.sensor_choice.choose_sensor` (the file's or the held-out log's own identification;
+    ``held_identifications``: the held-out logs identified already, None where refused).
     """
     try:
         identified = identify_for_tuning(list(tune_logs))
@@ -126,11 +126,14 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
         out.append(rms(choice.identified, choice.paramset))
         used.append(choice.used)
         # the same replay under other rules: the file as is; the chosen model with the file's tuned values;
-        # the chosen model with the log's own starting values (the rule for `log` and `combined`)
+        # the chosen model with the log's own starting values (the rule for `log`); the log's own model and
+        # starting values whatever the choice
         v = {"file_as_is": rms(ps.identified, ps), "chosen_file_noise": rms(choice.identified, ps),
              "file_sse_deg2": choice.file_held_out_sse_deg2, "log_sse_deg2": choice.log_held_out_sse_deg2}
         if ident is not None:
             v["chosen_log_noise"] = rms(choice.identified, _rebased(ps, h, choice.identified))
+            own = ident.summary()
+            v["log_own"] = rms(own, _rebased(ps, h, own))
         variants.append(v)
     return Replay(rec, tuple(out), float(result.methods[rec].rms_tuned_deg), sensor_used=tuple(used),
                   variants=tuple(variants))

@@ -111,13 +111,13 @@ def test_a_report_from_a_params_file_shows_the_same_intervals(swing, tmp_path):
     res = CliRunner().invoke(cli, ["identify", str(ROOT / "sample_logs" / "swing.csv"), "-o", str(p)])
     assert res.exit_code == 0, res.output
     again = tiltlog.analyse(tiltlog.load(ROOT / "sample_logs" / "swing.csv"), p, methods=["kf"])
-    # the file's model and the log's own (the same log) agree within their intervals: combined
-    assert again.sensor_choice is not None and again.sensor_choice.used == "combined"
+    # the file's model and the log's own (the same log) agree within their intervals: the log's own runs
+    assert again.sensor_choice is not None and again.sensor_choice.used == "log"
     md, ref = render_markdown([again], ["swing"], [{}]), render_markdown([swing], ["swing"], [{}])
     for name in ("pure delay", "group delay at low frequency", "gyro lag", "gyro scale"):
         assert _row(md, name)[1] == _row(ref, name)[1], name
         assert _row(md, name)[2] == _row(ref, name)[2], name
-    assert "keeps no intervals" not in md and "**Sensor model used: combined**" in md
+    assert "keeps no intervals" not in md and "**Sensor model used: log**" in md
     # the file itself keeps the intervals and the excited band (ParamSet.to_tables)
     ps = ParamSet.from_tables(read_params(p))
     assert ps.identified.figures["intervals"]["delay_s"] == pytest.approx(swing.identify_dict()["intervals"]["delay_s"])

@@ -104,21 +104,22 @@ def test_without_an_encoder_the_files_model_is_used(rig_logs, swing_file):
     assert c.used == "file" and "too little band" in c.reason
 
 
-def test_a_file_and_a_log_that_agree_are_combined_within_both_intervals(rig_logs):
+def test_a_file_and_a_log_that_agree_run_the_logs_own_model(rig_logs):
     _, fast = rig_logs["fast"]
     own = identify(fast)
-    ps = ParamSet(identified=own.summary(), source="same")   # the same identification: they agree
-    c = choose_sensor(fast, ps, own)
-    assert c.used == "combined" and c.noise_from == "log"          # fitted on this log's data: its noises
+    # a file whose model is the log's own, nudged inside its intervals: they agree, and the log's own runs
+    s = own.summary()
     iv = own.intervals
-    for k in ("delay_s", *own.model.params()):
-        lo, hi = iv[k]
-        assert lo <= getattr(c.identified.sensor, k) <= hi
-    assert c.identified.sensor.accel_s2 == pytest.approx(own.model.accel_s2)
-    # an old file (no intervals) cannot be shown to agree: never combined
-    old = ParamSet(identified=replace(own.summary(), figures={k: v for k, v in own.summary().figures.items()
-                                                               if k != "intervals"}), source="old")
-    assert choose_sensor(fast, old, own).used in ("file", "log")
+    nudged = replace(s.sensor, delay_s=0.5 * (s.sensor.delay_s + iv["delay_s"][1]))
+    ps = ParamSet(identified=replace(s, sensor=nudged), source="near")
+    c = choose_sensor(fast, ps, own)
+    assert c.used == "log" and c.noise_from == "log" and "agree within their 90 % intervals" in c.reason
+    assert c.identified.sensor == own.model          # the log's own, not a mean of the two
+    # an old file (no intervals) cannot be shown to agree: chosen by the held-out scores alone
+    old = ParamSet(identified=replace(s, figures={k: v for k, v in s.figures.items() if k != "intervals"}),
+                   source="old")
+    c = choose_sensor(fast, old, own)
+    assert "agree" not in c.reason and c.used in ("file", "log")
 
 
 def test_held_out_score_prefers_the_true_split(rig_logs):

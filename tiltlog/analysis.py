@@ -76,7 +76,7 @@ class LogAnalysis:
 
     @property
     def from_params(self) -> bool:
-        """True when the sensor model that ran is not this log's own identification (the file's, or combined)."""
+        """True when the sensor model that ran is not this log's own identification (the file's)."""
         if self.sensor_choice is not None:
             return self.sensor_choice.used != "log"
         return self.identification is None and self.identified is not None

@@ -1,4 +1,4 @@
-"""Which sensor model a params file's methods run with on a new log: the file's, the log's own, or both.
+"""Which sensor model a params file's methods run with on a new log: the file's or the log's own.
 
 A params file carries the sensor model of the log(s) it was identified on, with that
 identification's excited band and 90 % intervals. That model is only known inside the band that
@@ -16,16 +16,22 @@ by how well each **predicts the new log's tilt on stretches it was not fitted on
 
 The log's own model is used when it predicts better by more than one standard error of the
 per-block differences and by more than :data:`tiltlog.sysid.holdout.MIN_GAIN` (5 %) -- the rule
-that chooses a lag family; otherwise the file's (a tie means the new log cannot tell them
-apart, and the file's parameters were tuned with its model). When both are of one family and
-each one's pure delay and lag lie inside the other's 90 % interval, they are **combined**: each
-parameter the inverse-variance mean (variances from the interval half-widths).
+that chooses a lag family -- and also when the two **agree**: same family, and each one's pure
+delay and lag inside the other's 90 % interval. Then the file adds nothing this log does not show,
+and the log's own model was fitted in the band this log excites. (An earlier rule ran their
+inverse-variance mean there; the marginal intervals ignore how strongly pure delay and lag trade
+against each other, so the mean of two models on one valley's floor can lie off it: tuned on
+``one_direction.mcap`` and replayed on ``swing.csv`` it gave ``model`` 0.31 deg RMS against 0.215
+for the file as is and 0.19 for the log's own, and it held 12 of the 13 misses of the study's
+"within 5 % of ``model``" target, ``studies/RESULTS_heldout.md``.) Otherwise the file's model runs
+(a tie means the new log cannot tell them apart, and the file's parameters were tuned with its
+model).
 
 The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's
 residual against the model it was tuned with (on a swing it came out ten times a one-direction
 run's), ``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned
 jointly with them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification.
-So when a model fitted on this log's data is used (the log's own, or the combined one), those
+So when the log's own model is used, those
 keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken from the log's own data-driven
 start (:func:`tiltlog.tune_start.starting_params`, :func:`tiltlog.tune_start.method_start`), what ``tune``
 would start from on that log; with the file's model the file's tuned values stay. The evidence is
@@ -45,7 +51,6 @@ import numpy as np
 from tiltlog.log import Log
 from tiltlog.paramset import Identified, ParamSet
 from tiltlog.sysid.holdout import MIN_GAIN, held_out_sse
-from tiltlog.sysid.model import SensorModel
 
 __all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED"]
 
@@ -53,8 +58,7 @@ __all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED"]
 MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s", "gyro_lag_s",
                       "gyro_scale")
 #: The possible values of :attr:`SensorChoice.used`.
-USED = ("file", "log", "combined")
-_Z90 = 1.6448536269514722  # half-width of a two-sided 90 % normal interval, in standard deviations
+USED = ("file", "log")
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,7 @@ class SensorChoice:
     Attributes
     ----------
     used : str
-        ``"file"``, ``"log"`` (the log's own identification) or ``"combined"``.
+        ``"file"`` or ``"log"`` (the log's own identification).
     identified : Identified
         What the methods run with.
     paramset : ParamSet
@@ -75,8 +79,8 @@ class SensorChoice:
         The two models' held-out squared prediction errors of this log's tilt, over the same blocks
         (None when not scored).
     noise_from : str
-        ``"file"`` or ``"log"``: where the model-coupled method parameters came from (``"log"`` with
-        ``used`` ``"log"`` or ``"combined"``).
+        ``"file"`` or ``"log"``: where the model-coupled method parameters came from (the same as
+        ``used``).
     """
 
     used: str
@@ -122,22 +126,6 @@ def _agree(file_id: Identified, log_id: Identified) -> bool:
         if ia is None or ib is None or not (ia[0] <= vb <= ia[1] and ib[0] <= va <= ib[1]):
             return False
     return True
-
-
-def _combined(file_id: Identified, log_id: Identified) -> SensorModel:
-    """Each parameter the inverse-variance mean of the two (a parameter without both intervals: the log's)."""
-    a, b = file_id.sensor, log_id.sensor
-    out = {}
-    for k, vb in {"delay_s": b.delay_s, **b.params(), "accel_s2": b.accel_s2}.items():
-        key = "lever_arm_m" if k == "accel_s2" else k
-        ia, ib = _interval(file_id.figures, key), _interval(log_id.figures, key)
-        va = getattr(a, k)
-        if ia is None or ib is None:
-            out[k] = float(vb)
-            continue
-        wa, wb = (1.0 / max(((i[1] - i[0]) / (2 * _Z90)) ** 2, 1e-18) for i in (ia, ib))
-        out[k] = float((wa * va + wb * vb) / (wa + wb))
-    return SensorModel(b.kind, **out)
 
 
 def _rebased(paramset: ParamSet, log: Log, identified: Identified) -> ParamSet:
@@ -199,13 +187,9 @@ def choose_sensor(log: Log, paramset: ParamSet, identification=None, identify_er
     scores = (f"held-out error of this log's tilt: {src}'s model {f_sse:.4g} deg^2, "
               f"this log's own ({own.sensor.kind.replace('_', ' ')}) {l_sse:.4g} deg^2")
     if _agree(file_id, own):
-        m = _combined(file_id, own)
-        bw = m.bandwidth_hz
-        ident = Identified(m, {**{k: v for k, v in own.figures.items() if k != "model"}, "delay_s": m.delay_s,
-                               "group_delay_s": m.group_delay_s, "bandwidth_hz": bw if math.isfinite(bw) else None})
-        return SensorChoice("combined", ident, _rebased(paramset, log, ident),
-                            f"{src}'s model and this log's agree within their 90 % intervals: their "
-                            f"inverse-variance mean, with this log's own starting noise parameters ({scores})",
+        return SensorChoice("log", own, _rebased(paramset, log, own),
+                            f"{src}'s model and this log's own agree within their 90 % intervals: this log's own, "
+                            f"fitted in the band it excites, with its own starting noise parameters ({scores})",
                             f_sse, l_sse, "log")
     d = file_folds - log_folds
     se = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0

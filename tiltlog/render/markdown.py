@@ -183,8 +183,7 @@ def _identification(analysis) -> list[str]:
     choice = getattr(analysis, "sensor_choice", None)
     src = ""
     if getattr(analysis, "from_params", analysis.identification is None) and analysis.paramset:
-        src = f" (from {analysis.paramset.source})" if choice is None or choice.used == "file" else \
-            f" ({analysis.paramset.source} combined with this log)"
+        src = f" (from {analysis.paramset.source})"
     band = d.get("excited_band_hz")
     lines = [
         "| quantity | value | 90 % interval |",

@@ -14,40 +14,31 @@ by how well each **predicts the new log's tilt on stretches it was not fitted on
   refitted without each block, :attr:`tiltlog.sysid.holdout.HoldOut.fold_sse`), on the same
   five blocks.
 
-The log's own model is used when it predicts better by more than one standard error of the per-block
-differences and by more than :data:`tiltlog.sysid.holdout.MIN_GAIN` (5 %) -- the rule that chooses a
-lag family -- and also when the two **agree**: same family, and each one's pure delay and lag inside
-the other's 90 % interval. Then the file adds nothing this log does not show, and the log's own
-model was fitted in the band this log excites. (An earlier rule ran their inverse-variance mean
-there; the marginal intervals ignore how strongly pure delay and lag trade against each other, so
-the mean of two models on one valley's floor can lie off it: tuned on ``one_direction.mcap`` and
-replayed on ``swing.csv`` it gave ``model`` 0.31 deg RMS against 0.215 for the file as is and 0.19
-for the log's own, and it held 12 of the 13 misses of the study's "within 5 % of ``model``" target,
-``studies/RESULTS_heldout.md``.)
+The log's own model is used when it predicts better by more than one standard error of the
+per-block differences and by more than :data:`tiltlog.sysid.holdout.MIN_GAIN` (5 %) -- the rule
+that chooses a lag family -- and also when the two **agree**: same family, and each one's pure
+delay and lag inside the other's 90 % interval. Then the file adds nothing this log does not show,
+and the log's own model was fitted in the band this log excites. (An earlier rule ran their
+inverse-variance mean there; the marginal intervals ignore how strongly pure delay and lag trade
+against each other, so the mean of two models on one valley's floor can lie off it: tuned on
+``one_direction.mcap`` and replayed on ``swing.csv`` it gave ``model`` 0.31 deg RMS against 0.215
+for the file as is and 0.19 for the log's own, and it held 12 of the 13 misses of the study's
+"within 5 % of ``model``" target, ``studies/RESULTS_heldout.md``.) Otherwise the file's model runs
+(a tie means the new log cannot tell them apart, and the file's parameters were tuned with its
+model).
 
-A tie (neither clearly better) means this log cannot tell the two apart in the band it excites; then
-the model identified over the **higher band** runs: the pure delay / lag split shows in the phase at
-the upper frequencies, so a model fitted up to 3 Hz knows the split that one fitted up to 0.9 Hz can
-only guess (the file's ``excited_band_hz`` against this log's). The log's own runs when this log's
-band reaches :data:`BAND_MARGIN` (1.25) times higher than the file's; otherwise (or when either band
-is unknown, as in an old file) the file's -- its parameters were tuned with its model. Measured in
-``studies/RESULTS_heldout.md``: a file tuned on slow BROAD runs, held out on a fast one, ties (3.6 %
-apart) and ran 4.13 deg where the fast run's own model gives 2.65; a file tuned on a one-direction
-run held out on a swing ties too, and there the file's model is the right one (0.77 deg against
-1.17).
-
-The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's residual
-against the model it was tuned with (on a swing it came out ten times a one-direction run's),
-``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned jointly with
-them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification. So when the
-log's own model is used, those keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken
-from the log's own data-driven start (:func:`tiltlog.tune_start.starting_params`,
-:func:`tiltlog.tune_start.method_start`), what ``tune`` would start from on that log; with the
-file's model the file's tuned values stay. The evidence is mixed and recorded in
-``studies/RESULTS_heldout.md``: tuned on a broadband run, the file's noises beat the log's starting
-ones on most held-out logs; tuned on a one-direction run (the tilt trusted), they lose badly on a
-swing (S3: 0.416 deg against 0.198 for the log's own start). Without an encoder (or when the log
-cannot be identified) the file's model is used as it is.
+The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's
+residual against the model it was tuned with (on a swing it came out ten times a one-direction
+run's), ``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned
+jointly with them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification.
+So when the log's own model is used, those
+keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken from the log's own data-driven
+start (:func:`tiltlog.tune_start.starting_params`, :func:`tiltlog.tune_start.method_start`), what ``tune``
+would start from on that log; with the file's model the file's tuned values stay. The evidence is
+mixed and recorded in ``studies/RESULTS_heldout.md``: tuned on a broadband run, the file's noises
+beat the log's starting ones on most held-out logs; tuned on a one-direction run (the tilt trusted),
+they lose badly on a swing (S3: 0.416 deg against 0.198 for the log's own start).
+Without an encoder (or when the log cannot be identified) the file's model is used as it is.
 """
 
 from __future__ import annotations
@@ -61,15 +52,13 @@ from tiltlog.log import Log
 from tiltlog.paramset import Identified, ParamSet
 from tiltlog.sysid.holdout import MIN_GAIN, held_out_sse
 
-__all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED", "BAND_MARGIN"]
+__all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED"]
 
 #: Method-table keys that belong to the identification they were tuned (or copied) with: re-based with it.
 MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s", "gyro_lag_s",
                       "gyro_scale")
 #: The possible values of :attr:`SensorChoice.used`.
 USED = ("file", "log")
-#: A tie goes to the log's own model when its excited band reaches this many times higher than the file's.
-BAND_MARGIN = 1.25
 
 
 @dataclass(frozen=True)
@@ -121,15 +110,6 @@ def _interval(figures, key: str):
     if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (lo, hi)) or hi < lo:
         return None
     return float(lo), float(hi)
-
-
-def _band_top(figures) -> float | None:
-    """The upper edge of an identification's excited band, Hz (None when unknown)."""
-    band = figures.get("excited_band_hz")
-    if not isinstance(band, (list, tuple)) or len(band) != 2:
-        return None
-    top = band[1]
-    return float(top) if isinstance(top, (int, float)) and math.isfinite(top) and top > 0 else None
 
 
 def _agree(file_id: Identified, log_id: Identified) -> bool:
@@ -218,13 +198,6 @@ def choose_sensor(log: Log, paramset: ParamSet, identification=None, identify_er
                             f"this log's own identification predicts its tilt clearly better than {src}'s model "
                             f"({scores}); the noise parameters are this log's own starting values too -- "
                             "tune on both logs together (tiltlog tune A B) for one file that holds on both",
-                            f_sse, l_sse, "log")
-    file_top, log_top = _band_top(file_id.figures), _band_top(own.figures)
-    if file_top is not None and log_top is not None and log_top >= BAND_MARGIN * file_top:
-        return SensorChoice("log", own, _rebased(paramset, log, own),
-                            f"{src}'s model and this log's own predict it about as well ({scores}), and this log "
-                            f"excites up to {log_top:.3g} Hz where {src}'s data reached {file_top:.3g} Hz: this "
-                            "log's own, identified over the higher band, with its own starting noise parameters",
                             f_sse, l_sse, "log")
     return SensorChoice("file", file_id, paramset,
                         f"the sensor model of {src}: it predicts this log's tilt as well as its own identification "

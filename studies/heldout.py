@@ -136,6 +136,8 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
             v["log_own"] = rms(own, _rebased(ps, h, own))
             # upper edges of the excited bands, the file's and this log's: a tie rule by band was tried on them
             v["band_top_hz"] = [(i.figures.get("excited_band_hz") or [None, None])[1] for i in (ps.identified, own)]
+            v["intervals"] = [i.figures.get("intervals") for i in (ps.identified, own)]
+            v["models"] = [i.sensor.to_dict() for i in (ps.identified, own)]
         variants.append(v)
     return Replay(rec, tuple(out), float(result.methods[rec].rms_tuned_deg), sensor_used=tuple(used),
                   variants=tuple(variants))

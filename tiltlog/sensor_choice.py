@@ -23,22 +23,31 @@ inverse-variance mean there; the marginal intervals ignore how strongly pure del
 against each other, so the mean of two models on one valley's floor can lie off it: tuned on
 ``one_direction.mcap`` and replayed on ``swing.csv`` it gave ``model`` 0.31 deg RMS against 0.215
 for the file as is and 0.19 for the log's own, and it held 12 of the 13 misses of the study's
-"within 5 % of ``model``" target, ``studies/RESULTS_heldout.md``.) Otherwise the file's model runs
-(a tie means the new log cannot tell them apart, and the file's parameters were tuned with its
-model).
+"within 5 % of ``model``" target, ``studies/RESULTS_heldout.md``.)
 
-The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's
-residual against the model it was tuned with (on a swing it came out ten times a one-direction
-run's), ``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned
-jointly with them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification.
-So when the log's own model is used, those
-keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken from the log's own data-driven
-start (:func:`tiltlog.tune_start.starting_params`, :func:`tiltlog.tune_start.method_start`), what ``tune``
-would start from on that log; with the file's model the file's tuned values stay. The evidence is
-mixed and recorded in ``studies/RESULTS_heldout.md``: tuned on a broadband run, the file's noises
-beat the log's starting ones on most held-out logs; tuned on a one-direction run (the tilt trusted),
-they lose badly on a swing (S3: 0.416 deg against 0.198 for the log's own start).
-Without an encoder (or when the log cannot be identified) the file's model is used as it is.
+A tie (neither clearly better) means this log cannot tell the two apart by prediction. Then the
+model whose pure delay is **better determined** runs: the log's own when its 90 % interval for
+the pure delay is at most :data:`TIE_INTERVAL_RATIO` (half) as wide as the file's, otherwise the
+file's (its parameters were tuned with its model; an old file without intervals keeps it too).
+Prediction error cannot separate two models that trade pure delay against lag along one valley,
+but the interval says which identification pinned the split down. Measured on the study's ties:
+a file tuned on three slow BROAD runs, held out on a fast one (held-out error 3.6 % apart;
+intervals 28 against 13 ms), ran 4.13 deg where the fast run's own model gives 2.65; where the
+file's interval was the narrower one (tuned on a one-direction run, held out on a swing: 50 against
+356 ms) the file's model was the right one (0.77 deg against 1.17).
+
+The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's residual
+against the model it was tuned with (on a swing it came out ten times a one-direction run's),
+``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned jointly with
+them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification. So when the
+log's own model is used, those keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken
+from the log's own data-driven start (:func:`tiltlog.tune_start.starting_params`,
+:func:`tiltlog.tune_start.method_start`), what ``tune`` would start from on that log; with the
+file's model the file's tuned values stay. The evidence is mixed and recorded in
+``studies/RESULTS_heldout.md``: tuned on a broadband run, the file's noises beat the log's starting
+ones on most held-out logs; tuned on a one-direction run (the tilt trusted), they lose badly on a
+swing (S3: 0.416 deg against 0.198 for the log's own start). Without an encoder (or when the log
+cannot be identified) the file's model is used as it is.
 """
 
 from __future__ import annotations
@@ -52,13 +61,15 @@ from tiltlog.log import Log
 from tiltlog.paramset import Identified, ParamSet
 from tiltlog.sysid.holdout import MIN_GAIN, held_out_sse
 
-__all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED"]
+__all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED", "TIE_INTERVAL_RATIO"]
 
 #: Method-table keys that belong to the identification they were tuned (or copied) with: re-based with it.
 MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s", "gyro_lag_s",
                       "gyro_scale")
 #: The possible values of :attr:`SensorChoice.used`.
 USED = ("file", "log")
+#: On a tie, the log's own model runs when its pure-delay interval is at most this fraction of the file's width.
+TIE_INTERVAL_RATIO = 0.5
 
 
 @dataclass(frozen=True)
@@ -110,6 +121,10 @@ def _interval(figures, key: str):
     if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (lo, hi)) or hi < lo:
         return None
     return float(lo), float(hi)
+
+
+def _width(interval) -> float | None:
+    return None if interval is None else interval[1] - interval[0]
 
 
 def _agree(file_id: Identified, log_id: Identified) -> bool:
@@ -198,6 +213,14 @@ def choose_sensor(log: Log, paramset: ParamSet, identification=None, identify_er
                             f"this log's own identification predicts its tilt clearly better than {src}'s model "
                             f"({scores}); the noise parameters are this log's own starting values too -- "
                             "tune on both logs together (tiltlog tune A B) for one file that holds on both",
+                            f_sse, l_sse, "log")
+    file_better = -d.mean() > max(se, MIN_GAIN * float(log_folds.mean()))
+    wf, wl = (_width(_interval(i.figures, "delay_s")) for i in (file_id, own))
+    if not file_better and wf is not None and wl is not None and wl <= TIE_INTERVAL_RATIO * wf:
+        return SensorChoice("log", own, _rebased(paramset, log, own),
+                            f"{src}'s model and this log's own predict it about as well ({scores}), and this log "
+                            f"pins the pure delay down better (90 % interval {1e3 * wl:.3g} ms wide against "
+                            f"{1e3 * wf:.3g} ms): this log's own, with its own starting noise parameters",
                             f_sse, l_sse, "log")
     return SensorChoice("file", file_id, paramset,
                         f"the sensor model of {src}: it predicts this log's tilt as well as its own identification "

@@ -5,14 +5,14 @@ Targets (issues 5, 15): the whole report (all methods, all figures) within 10x t
 sample, within 8x when it is held at 75 Hz -- in the default environment (no ``OMP_NUM_THREADS``)
 and with ``OMP_NUM_THREADS=1``.
 
-    python benchmarks/bench_report.py [--runs 5] [--json] [--short] [--threadpoolctl]
+    python benchmarks/bench_report.py [--runs 5] [--json] [--short] [--blas2]
 
 The two 1 h logs are written once into the temp directory (from ``bench_fuse.synthetic_log``) and
 reused; ``--short`` adds a 10 min, 100 Hz ``swing`` rig log. Each figure is the median of ``--runs``
 whole-process runs, every case interleaved; the load average before and after is printed (the
-machine may be shared).  ``--threadpoolctl`` adds the every-sample report in the default environment
-with :mod:`threadpoolctl` made unimportable (when it is installed): whether the workers' BLAS limit
-by it is worth a dependency.
+machine may be shared).  ``--blas2`` adds both reports with ``OPENBLAS_NUM_THREADS=2``: the command's
+own process keeps two BLAS threads, as it did before :func:`tiltlog.parallel.limit_command_blas`
+(the figure workers still use one).
 """
 
 from __future__ import annotations
@@ -80,8 +80,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--short", action="store_true", help="also time the 10 min, 100 Hz rig log")
-    ap.add_argument("--threadpoolctl", action="store_true",
-                    help="also the every-sample report (default environment) with threadpoolctl hidden")
+    ap.add_argument("--blas2", action="store_true",
+                    help="also both reports with OPENBLAS_NUM_THREADS=2 (the command process keeps two BLAS threads)")
     args = ap.parse_args()
     make_logs()
     tiltlog = [sys.executable, "-m", "tiltlog.cli"]
@@ -94,11 +94,11 @@ def main() -> None:
         for env_name, env in envs.items():
             cases[f"report_{log_name}_{env_name}"] = (
                 [*tiltlog, "report", str(path), "-o", os.path.join(out, f"{log_name}_{env_name}")], env)
-    if args.threadpoolctl:
-        hide = ("import sys; sys.modules['threadpoolctl'] = None; sys.argv = ['tiltlog'] + sys.argv[1:]; "
-                "from tiltlog.cli import main; main()")
-        cases["report_every_default_no_threadpoolctl"] = (
-            [sys.executable, "-c", hide, "report", str(EVERY), "-o", os.path.join(out, "every_no_tpc")], envs["default"])
+    if args.blas2:
+        for log_name, path in (("every", EVERY), ("held75", HELD)):
+            cases[f"report_{log_name}_blas2"] = (
+                [*tiltlog, "report", str(path), "-o", os.path.join(out, f"{log_name}_blas2")],
+                {**envs["default"], "OPENBLAS_NUM_THREADS": "2"})
     if args.short:
         cases["report_10min_default"] = ([*tiltlog, "report", str(SHORT), "-o", os.path.join(out, "short")],
                                          envs["default"])
@@ -125,9 +125,11 @@ def main() -> None:
         rc = med[f"read_csv_{log_name}"]
         d, o = med[f"report_{log_name}_default"], med[f"report_{log_name}_omp1"]
         print(f"{log_name:18s} {rc:10.2f} {d:19.2f} {d / rc:6.1f} {o:17.2f} {o / rc:6.1f}   (target <= {target}x)")
-    if args.threadpoolctl:
-        s = med["report_every_default_no_threadpoolctl"]
-        print(f"every, default environment, threadpoolctl hidden: {s:.2f} s ({s / med['read_csv_every']:.1f}x)")
+    if args.blas2:
+        for log_name in ("every", "held75"):
+            s = med[f"report_{log_name}_blas2"]
+            print(f"{log_name}, OPENBLAS_NUM_THREADS=2 (two BLAS threads in the command process): {s:.2f} s "
+                  f"({s / med[f'read_csv_{log_name}']:.1f}x)")
     if args.short:
         print(f"10 min @ 100 Hz rig log, default environment: {med['report_10min_default']:.2f} s")
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import tiltlog.parallel as parallel
-from tiltlog.parallel import limit_blas_threads, parallel_unavailable, worker_pool
+from tiltlog.parallel import limit_blas_threads, limit_command_blas, parallel_unavailable, worker_pool
 
 PARENT = os.getpid()
 BIG = np.random.default_rng(3).normal(size=500_000)   # set before the fork: the workers inherit it
@@ -19,11 +19,9 @@ needs_pool = pytest.mark.skipif(parallel_unavailable() is not None, reason="no w
 
 def in_worker(i):
     """Where this ran, what it saw of the parent's memory, and its BLAS / niceness settings."""
-    try:
-        from threadpoolctl import threadpool_info
-        blas = sorted({p["num_threads"] for p in threadpool_info()})
-    except ImportError:
-        blas = None
+    from threadpoolctl import threadpool_info
+
+    blas = sorted({p["num_threads"] for p in threadpool_info()})
     return os.getpid(), float(BIG[i]), os.environ.get("OMP_NUM_THREADS"), blas, os.nice(0)
 
 
@@ -40,7 +38,7 @@ def test_work_runs_in_children_that_see_the_parent_memory_with_blas_limited(monk
     assert [g[1] for g in got] == [float(BIG[i]) for i in range(4)]
     assert all(g[2] == "1" for g in got)
     for g in got:
-        assert g[3] is None or g[3] == [1]       # threadpoolctl, when installed, reports one thread
+        assert g[3] == [1]                       # threadpoolctl reports one thread in every pool
         assert g[4] >= os.nice(0) + 3 or g[4] == 19
 
 
@@ -76,7 +74,6 @@ def test_no_fork_on_macos(monkeypatch):
 def test_limit_blas_threads_here(monkeypatch):
     for var in parallel._BLAS_ENV:
         monkeypatch.setenv(var, "7")
-    pytest.importorskip("threadpoolctl")
     from threadpoolctl import threadpool_info, threadpool_limits
 
     with threadpool_limits(limits=None):      # restore this process's pools afterwards
@@ -84,3 +81,20 @@ def test_limit_blas_threads_here(monkeypatch):
         assert how == "threadpoolctl"
         assert all(p["num_threads"] == 1 for p in threadpool_info())
     assert all(os.environ[v] == "1" for v in parallel._BLAS_ENV)
+
+
+def test_the_command_process_takes_one_blas_thread_unless_told_otherwise(monkeypatch):
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    with threadpool_limits(limits=None):      # restore this process's pools afterwards
+        threadpool_limits(limits=2)
+        monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")   # the user's choice is obeyed
+        for var in set(parallel._BLAS_ENV) - {"OPENBLAS_NUM_THREADS"}:
+            monkeypatch.delenv(var, raising=False)
+        assert limit_command_blas() is False
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "2" and "OMP_NUM_THREADS" not in os.environ
+        assert {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"} == {2}
+        monkeypatch.delenv("OPENBLAS_NUM_THREADS")
+        assert limit_command_blas() is True
+        assert all(p["num_threads"] == 1 for p in threadpool_info())
+        assert all(os.environ[v] == "1" for v in parallel._BLAS_ENV)

@@ -22,7 +22,7 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-__all__ = ["worker_pool", "parallel_unavailable", "limit_blas_threads", "usable_cpus"]
+__all__ = ["worker_pool", "parallel_unavailable", "limit_blas_threads", "limit_command_blas", "usable_cpus"]
 
 _BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
 
@@ -75,17 +75,32 @@ def parallel_unavailable() -> str | None:
 def limit_blas_threads(n: int = 1) -> str:
     """Limit the BLAS / OpenMP thread pools of this process to ``n`` threads; says how.
 
-    With :mod:`threadpoolctl` (when installed) the libraries already loaded are limited at run
-    time; without it only the environment variables are set, which reach libraries loaded later.
+    The libraries already loaded are limited at run time (:mod:`threadpoolctl`); the environment
+    variables are set too, for libraries loaded later and for child processes.
     """
     for var in _BLAS_ENV:
         os.environ[var] = str(n)
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return "environment"
+    from threadpoolctl import threadpool_limits
+
     threadpool_limits(limits=n)
     return "threadpoolctl"
+
+
+def limit_command_blas() -> bool:
+    """One BLAS / OpenMP thread in a command's own process, unless the user set a thread variable.
+
+    tiltlog's array work is element-wise or skinny (a few states by the log's samples,
+    :func:`tiltlog.filters._linear.skinny_matmul`); its BLAS calls are small least-squares problems
+    that a second thread does not speed up. But an idle OpenBLAS thread spins after every call, and
+    on two cores it spins against the figure workers: ``tiltlog report`` on the 1 h, 1 kHz held-tilt
+    log used 1.8 CPU-seconds less with ``OPENBLAS_NUM_THREADS=1`` (``benchmarks/bench_report.py``).
+    A process setting, like :func:`tiltlog.malloc.keep_freed_memory`: only :func:`tiltlog.cli.main`
+    calls it. Returns True when it limited, False when a variable was set (then that is obeyed).
+    """
+    if any(os.environ.get(var) for var in _BLAS_ENV):
+        return False
+    limit_blas_threads(1)
+    return True
 
 
 def _init_worker(nice: int) -> None:

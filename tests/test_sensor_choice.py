@@ -14,6 +14,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
@@ -120,6 +121,36 @@ def test_a_file_and_a_log_that_agree_run_the_logs_own_model(rig_logs):
                    source="old")
     c = choose_sensor(fast, old, own)
     assert "agree" not in c.reason and c.used in ("file", "log")
+
+
+def test_a_tie_goes_to_the_model_whose_pure_delay_is_better_determined(rig_logs, monkeypatch):
+    """Neither predicts clearly better: the log's own runs only when its delay interval is at most half the file's."""
+    import tiltlog.sensor_choice as sc
+
+    _, fast = rig_logs["fast"]
+    own = identify(fast)
+    s = own.summary()
+    log_folds = np.asarray(own.refined.holdout.fold_sse[own.model.kind])
+    monkeypatch.setattr(sc, "held_out_sse", lambda *a, **k: list(1.01 * log_folds))   # a tie: 1 % apart
+    lo, hi = own.intervals["delay_s"]
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+    def file_with_delay_interval(factor):
+        # another family (so the two never "agree"), with a delay interval `factor` times the log's width
+        figures = {**s.figures, "intervals": {**s.figures["intervals"],
+                                              "delay_s": [mid - factor * half, mid + factor * half]}}
+        return ParamSet(identified=replace(s, sensor=SensorModel("none", delay_s=s.sensor.group_delay_s),
+                                           figures=figures), source="tie.toml")
+
+    wide = choose_sensor(fast, file_with_delay_interval(2.5), own)
+    assert wide.used == "log" and "pins the pure delay down better" in wide.reason
+    assert wide.identified.sensor == own.model
+    for factor in (1.5, 0.5):                      # not twice as wide, or narrower: the file's
+        c = choose_sensor(fast, file_with_delay_interval(factor), own)
+        assert c.used == "file" and "as well as its own identification" in c.reason
+    # the file clearly better: its model, whatever the intervals say
+    monkeypatch.setattr(sc, "held_out_sse", lambda *a, **k: list(0.5 * log_folds))
+    assert choose_sensor(fast, file_with_delay_interval(2.5), own).used == "file"
 
 
 def test_held_out_score_prefers_the_true_split(rig_logs):

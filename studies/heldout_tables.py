@@ -8,7 +8,14 @@ import numpy as np
 
 from tiltlog.metrics import DEFAULT_SKIP_S
 
-__all__ = ["render", "summary", "rig_table", "ident_table", "ident_counts", "broad_tables", "broad_multi_table", "refusals"]
+__all__ = ["render", "summary", "rig_table", "ident_table", "ident_counts", "broad_tables", "broad_multi_table", "refusals",
+           "rules_table"]
+
+#: The replays each row records (``variants``), as (key, what it is): the same tuned file, the same held-out log.
+RULES = (("rule", "the rule (tiltlog.sensor_choice)"), ("file_as_is", "the file as is"),
+         ("chosen_file_noise", "chosen model, the file's tuned noises"),
+         ("chosen_log_noise", "chosen model, the log's starting noises"),
+         ("log_own", "the held-out log's own model and starting noises"))
 
 
 def _f(x: float, nd: int = 3) -> str:
@@ -154,11 +161,46 @@ def broad_multi_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def _variant(r: dict, key: str) -> float:
+    if key == "rule":
+        return r["rec_deg"]
+    v = (r.get("variants") or {}).get(key)
+    return math.nan if v is None else float(v)
+
+
+def rules_table(rows: list[dict]) -> str:
+    """The recorded replays of every rig row under each rule of :data:`RULES`, against both targets, and the
+    sensor models the rule used."""
+    out = ["| family | rule | rec <= 1.05 model0 | median rec/model0 | worst rec/model0 | rec <= 0.5 paper "
+           "| worst rec/paper | RMS sum [deg] |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    tail = []
+    for fam in dict.fromkeys(r["family"] for r in rows):
+        rs = [r for r in rows if r["family"] == fam and not r["error"]]
+        for key, what in RULES:
+            x = np.array([_variant(r, key) for r in rs])
+            if not np.isfinite(x).any():
+                continue
+            b = x / np.array([r["model0_deg"] for r in rs])
+            a = x / np.array([r["paper_deg"] for r in rs])
+            out.append(f"| {fam} | {what} | {int(np.sum(b <= 1.05))} / {len(rs)} | {_f(_nanstat(np.nanmedian, b), 2)} | "
+                       f"{_f(_nanstat(np.nanmax, b), 2)} | {int(np.sum(a <= 0.5))} / {len(rs)} | "
+                       f"{_f(_nanstat(np.nanmax, a), 2)} | {_f(float(np.nansum(x)), 2)} |")
+        used = {}
+        for r in rs:
+            u = used.setdefault(r.get("sensor_used") or "-", [0, 0])
+            u[0] += 1
+            u[1] += bool(r["rec_deg"] <= 1.05 * r["model0_deg"])
+        tail.append(f"{fam}: sensor model used " + ", ".join(f"{k} {n} (model0 target met on {m})"
+                                                             for k, (n, m) in used.items()))
+    return "\n".join(out + [""] + tail)
+
+
 def render(res: dict) -> str:
     """Every table of one study run (the dict ``heldout.py --json`` writes)."""
     d, short = res["duration_s"], res.get("short_s", 20.0)
     parts = [f"## Rigs: tuned on one motion, held out on the others ({d:g} s logs)\n",
-             summary(res["rigs"]), "", rig_table(res["rigs"]),
+             summary(res["rigs"]), "", "Each rule replayed on the same tuned files and held-out logs:\n",
+             rules_table(res["rigs"]), "", rig_table(res["rigs"]),
              f"\n## Identification on the independent rig ({d:g} s logs)\n", ident_table(res["identification"]),
              f"\n## Identification on the independent rig ({short:g} s logs)\n", ident_table(res["short_identification"])]
     if res["broad"]:

@@ -31,3 +31,28 @@ def test_only_the_entry_point_sets_it(monkeypatch):
     assert exc.value.code == 0
     assert calls == [1]
 
+
+
+def test_no_numpy_hugepages_takes_and_obeys_the_environment(monkeypatch):
+    switch = malloc._hugepage_switch()
+    assert switch is not None                        # the private switch exists in the numpy we support
+    before = switch(True)
+    try:
+        monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE", raising=False)
+        assert malloc.no_numpy_hugepages() is True
+        assert switch(True) is False                 # it was off: the setting took
+        monkeypatch.setenv("NUMPY_MADVISE_HUGEPAGE", "1")
+        assert malloc.no_numpy_hugepages() is False
+        assert switch(True) is True                  # an explicit choice is left alone
+    finally:
+        switch(before)
+
+
+def test_the_entry_point_turns_numpy_hugepages_off(monkeypatch):
+    calls = []
+    monkeypatch.setattr(malloc, "no_numpy_hugepages", lambda: calls.append(1) or True)
+    import tiltlog.cli as cli
+
+    with pytest.raises(SystemExit):
+        cli.main(["--version"])
+    assert calls == [1]

@@ -288,10 +288,11 @@ def simulate(profile, out_path, ros2, **options) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
-    from tiltlog.malloc import keep_freed_memory
+    from tiltlog.malloc import keep_freed_memory, no_numpy_hugepages
     from tiltlog.parallel import limit_command_blas
 
     keep_freed_memory()   # process settings, so here and not on import (see tiltlog.malloc, tiltlog.parallel)
+    no_numpy_hugepages()
     limit_command_blas()
     cli.main(args=argv, prog_name="tiltlog")
 

@@ -175,7 +175,6 @@ def run_report(
     from tiltlog.analysis import analyse
     from tiltlog.errors import TiltlogError
     from tiltlog.filters import METHODS
-    from tiltlog.render.write import write_report
 
     methods = tuple(METHODS if methods is None else methods)
     figures = _Figures(warn)
@@ -211,6 +210,8 @@ def run_report(
                                f"none of the {n} logs could be reported: "
                                + "; ".join(_name_once(p, m) for p, m in failed.items()))
         rendered = [figures.collect(i) for i, _ in labels]
+        from tiltlog.render.write import write_report  # matplotlib: imported by figures.preimport meanwhile
+
         return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
                             failed=failed, order=list(paths), fmt=fmt)
     finally:
@@ -246,7 +247,7 @@ def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path:
     from tiltlog.commands.session import check_outputs, output, progress, read_paramset, warn
     from tiltlog.errors import TiltlogError
     from tiltlog.render.report_text import format_report_summary
-    from tiltlog.render.write import report_members
+    from tiltlog.render.layout import report_members
 
     check_outputs([*log_paths, params_path], output(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
     paramset = read_paramset(params_path)

@@ -5,11 +5,12 @@ from __future__ import annotations
 import io
 import json
 import os
-import re
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from tiltlog.io.atomic import atomic_write
+from tiltlog.render.layout import FIGURE_FORMATS, FIGURE_KEYS, prefixes as _prefixes, report_members, slug
+from tiltlog.render.layout import written_before as _written_before
 from tiltlog.render.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_bias, plot_gyro_drift
 from tiltlog.render.markdown import metrics_dict, render_markdown
 
@@ -17,15 +18,6 @@ __all__ = [
     "write_report", "report_members", "FIGURE_KEYS", "write_json", "write_figure", "render_png", "render_figure",
     "render_figures", "figure_makers", "EARLY_FIGURES", "FIGURE_FORMATS", "slug",
 ]
-
-#: Figure file formats (``report --format``, ``identify --plot`` by extension).
-FIGURE_FORMATS = ("png", "svg", "pdf")
-
-
-def slug(label: str) -> str:
-    """A file-name-safe short name for a log label."""
-    stem = Path(label).name
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", stem).strip("_") or "log"
 
 
 def render_png(fig, dpi: int = 110) -> bytes:
@@ -66,9 +58,6 @@ def write_json(obj, path: str | os.PathLike) -> None:
         f.write(text + "\n")
 
 
-#: Every figure a report can hold, in the order ``report.md`` shows them.
-FIGURE_KEYS = ("delay", "gyro_drift", "bode", "comparison", "errors", "gyro_bias")
-
 #: Figures drawn from the identification and the "before" references alone (a partial analysis,
 #: see :func:`tiltlog.analysis.analyse`); the others need every method.
 EARLY_FIGURES = ("delay", "gyro_drift", "bode")
@@ -108,56 +97,6 @@ def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, by
             f.write(data if data is not None else render_figure(make(), fmt))
         out[key] = name
     return out
-
-
-def _prefixes(labels: Sequence[str]) -> list[str]:
-    """The figure-name prefix of each log: none for a single log, else its slug (made unique) and ``_``."""
-    if len(labels) == 1:
-        return [""]
-    out, used = [], set()
-    for lab in labels:
-        base = slug(lab)
-        prefix, k = base, 2
-        while prefix in used:
-            prefix, k = f"{base}_{k}", k + 1
-        used.add(prefix)
-        out.append(prefix + "_")
-    return out
-
-
-def _written_before(out: Path) -> set[str]:
-    """The files an earlier ``tiltlog report`` wrote into ``out`` (from its ``metrics.json``).
-
-    Reports since the ``files`` key list them; for older ones the names are rebuilt from the logs
-    they list (``<prefix><figure>.png``). Only plain names of tiltlog's own kinds come back.
-    """
-    try:
-        old = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return set()
-    if not isinstance(old, dict):
-        return set()
-    names: set[str] = set()
-    if isinstance(old.get("files"), list):
-        names = {f for f in old["files"] if isinstance(f, str)}
-    elif isinstance(old.get("logs"), list):
-        labels = [e.get("log") for e in old["logs"] if isinstance(e, dict) and isinstance(e.get("log"), str)]
-        if labels:
-            names = {f"{p}{k}.png" for p in _prefixes(labels) for k in FIGURE_KEYS}
-    exts = tuple(f".{f}" for f in FIGURE_FORMATS)
-    return {n for n in names if n == os.path.basename(n) and (n.endswith(exts) or n in ("report.md", "metrics.json"))}
-
-
-def report_members(out_dir: str | os.PathLike, labels: Sequence[str]) -> tuple[str, ...]:
-    """Every file name a report of ``labels`` into ``out_dir`` may write, replace or remove (as stale).
-
-    For the check that no input is among them (:func:`tiltlog.io.outputs.check_outputs`) before any work.
-    """
-    mine = {"report.md", "metrics.json", *(f"{k}.{e}" for k in FIGURE_KEYS for e in FIGURE_FORMATS)}  # one log: no prefix
-    for lab in labels:  # several: slug_figure.png, or slug_2_figure.png for a repeated slug
-        for j in ["", *(f"_{j}" for j in range(2, len(labels) + 1))]:
-            mine |= {f"{slug(lab)}{j}_{k}.{e}" for k in FIGURE_KEYS for e in FIGURE_FORMATS}
-    return tuple(sorted(mine | _written_before(Path(out_dir))))
 
 
 def _remove_stale(out: Path, before: set[str], now: set[str]) -> None:

@@ -8,9 +8,10 @@ and with ``OMP_NUM_THREADS=1``.
     python benchmarks/bench_report.py [--runs 5] [--json] [--short] [--blas2]
 
 The two 1 h logs are written once into the temp directory (from ``bench_fuse.synthetic_log``) and
-reused; ``--short`` adds a 10 min, 100 Hz ``swing`` rig log. Each figure is the median of ``--runs``
+reused, and the tiltlog being timed is byte-compiled first (:func:`byte_compile_tiltlog`);
+``--short`` adds a 10 min, 100 Hz ``swing`` rig log. Each figure is the median of ``--runs``
 whole-process runs, every case interleaved; the load average before and after is printed (the
-machine may be shared).  ``--blas2`` adds both reports with ``OPENBLAS_NUM_THREADS=2``: the command's
+machine may be shared). ``--blas2`` adds both reports with ``OPENBLAS_NUM_THREADS=2``: the command's
 own process keeps two BLAS threads, as it did before :func:`tiltlog.parallel.limit_command_blas`
 (the figure workers still use one).
 """
@@ -75,6 +76,20 @@ def environments() -> dict[str, dict[str, str]]:
     return {"default": base, "omp1": {**base, "OMP_NUM_THREADS": "1"}}
 
 
+def byte_compile_tiltlog() -> None:
+    """Byte-compile the tiltlog package being timed, as ``pip install`` does (``compileall``).
+
+    Run from a source tree with ``PYTHONDONTWRITEBYTECODE=1`` (this machine's setting) every report
+    would compile tiltlog's ~110 modules again, about 0.2 s a run that no installed copy pays;
+    the bare ``read_csv`` process imports an installed, compiled pandas.
+    """
+    import compileall
+
+    import tiltlog
+
+    compileall.compile_dir(str(Path(tiltlog.__file__).parent), quiet=1)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
@@ -84,6 +99,7 @@ def main() -> None:
                     help="also both reports with OPENBLAS_NUM_THREADS=2 (the command process keeps two BLAS threads)")
     args = ap.parse_args()
     make_logs()
+    byte_compile_tiltlog()
     tiltlog = [sys.executable, "-m", "tiltlog.cli"]
     out = tempfile.mkdtemp(prefix="tiltlog_bench_report_")
     envs = environments()

@@ -13,8 +13,9 @@ second and per process-CPU second (the figure a loaded, shared machine does not 
 the wall figure on an idle one for single-threaded BLAS) with the load average, for the issue notes.
 
 Each method runs once to warm up, then ``--repeat`` times; the median is reported.
-``--malloc cli`` (the default) sets glibc's allocator as ``tiltlog``'s command line does
-(:func:`tiltlog.malloc.keep_freed_memory`); ``--malloc default`` leaves glibc's defaults.
+``--malloc cli`` (the default) sets the process's memory as ``tiltlog``'s command line does
+(:func:`tiltlog.malloc.keep_freed_memory`, :func:`tiltlog.malloc.no_numpy_hugepages`); ``--malloc
+default`` leaves glibc's and numpy's defaults.
 The log is built in memory (a swinging angle, a sensor lag -- first order of 0.5 s by
 default, ``--sensor`` picks a second-order (0.5 Hz, zeta 0.7) or a 0.6 s moving-average
 one -- and 0.3 s of pure delay, a biased and drifting gyro, the tilt new every sample
@@ -112,12 +113,13 @@ def main(argv=None) -> None:
     ap.add_argument("--table", action="store_true",
                     help="every method on an every-sample and a 75 Hz held-tilt log, one table")
     ap.add_argument("--malloc", choices=("cli", "default"), default="cli",
-                    help="cli: keep freed memory as the tiltlog command does; default: glibc's defaults")
+                    help="cli: memory settings as the tiltlog command has them; default: glibc's and numpy's")
     args = ap.parse_args(argv)
     if args.malloc == "cli":
-        from tiltlog.malloc import keep_freed_memory
+        from tiltlog.malloc import keep_freed_memory, no_numpy_hugepages
 
         keep_freed_memory()
+        no_numpy_hugepages()
     if args.table:
         table(args)
         return

@@ -180,7 +180,7 @@ def analyse(
 
     With a ``paramset`` that has ``[identified]``, a log with an encoder is identified too and the
     sensor model the methods run with is chosen by :func:`tiltlog.sensor_choice.choose_sensor`
-    (the file's, the log's own or both, by held-out prediction of this log's tilt); without an
+    (the file's or the log's own, by held-out prediction of this log's tilt); without an
     encoder the file's model is used.
 
     Without an encoder the error metrics are None and the recommendation is by design (``model``

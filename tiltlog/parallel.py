@@ -92,8 +92,11 @@ def limit_command_blas() -> bool:
     tiltlog's array work is element-wise or skinny (a few states by the log's samples,
     :func:`tiltlog.filters._linear.skinny_matmul`); its BLAS calls are small least-squares problems
     that a second thread does not speed up. But an idle OpenBLAS thread spins after every call, and
-    on two cores it spins against the figure workers: ``tiltlog report`` on the 1 h, 1 kHz held-tilt
-    log used 1.8 CPU-seconds less with ``OPENBLAS_NUM_THREADS=1`` (``benchmarks/bench_report.py``).
+    on two cores it spins against the figure workers. Measured on the 1 h, 1 kHz logs
+    (``benchmarks/bench_fuse.py --table``): the same wall time with one thread as with two, and per
+    CPU-second ``kf`` 13.2 -> 21.7, ``model`` 8.3 -> 12.2 M samples; ``tiltlog report`` on the
+    held-tilt log ~0.8 CPU-seconds less, the same wall time on an idle machine and 6.5 -> 6.1 s with
+    two other jobs running.
     A process setting, like :func:`tiltlog.malloc.keep_freed_memory`: only :func:`tiltlog.cli.main`
     calls it. Returns True when it limited, False when a variable was set (then that is obeyed).
     """

@@ -58,8 +58,8 @@ def write_json(obj, path: str | os.PathLike) -> None:
         f.write(text + "\n")
 
 
-#: Figures drawn from the identification and the "before" references alone (a partial analysis,
-#: see :func:`tiltlog.analysis.analyse`); the others need every method.
+#: Figures drawn from the log, its identification and the "before" references alone; the others need
+#: every method.
 EARLY_FIGURES = ("delay", "gyro_drift", "bode")
 
 

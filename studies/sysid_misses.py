@@ -8,8 +8,9 @@ delay **pinned at the truth** (its lag and lever-arm term free), by the same blo
 cross-validation that chose the family (:func:`tiltlog.sysid.holdout.choose_by_holdout`: refitted
 without each of the five blocks, scored on the block left out). Its held-out error is compared with
 the chosen model's. When the pinned truth predicts the left-out blocks no better than the model
-found (ratio >= 1), no estimator that judges by prediction can get nearer the truth from this log:
-the split is not in the data. A ratio well below 1 would be a fit failure.
+found (ratio >= 1) -- and so does the best of the first- and second-order families with that pure
+delay (the last column) -- no estimator that judges by prediction can get nearer the truth from
+this log: the split is not in the data. A ratio well below 1 would be a fit failure.
 """
 
 from __future__ import annotations
@@ -54,8 +55,9 @@ def main() -> None:
                     help="also these cases although they hit the truth (what the ratio is where the fit is right)")
     args = ap.parse_args()
     print("| case | profile | truth: family, pure delay | found: family, pure delay | error [samples] "
-          "| held-out SSE, found [deg^2] | held-out SSE, true family with the true pure delay [deg^2] | ratio |")
-    print("|---:|---|---|---|---:|---:|---:|---:|")
+          "| held-out SSE, found [deg^2] | held-out SSE, true family with the true pure delay [deg^2] | ratio "
+          "| best family with the true pure delay, ratio |")
+    print("|---:|---|---|---|---:|---:|---:|---:|---|")
     for i in range(args.cases):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -69,10 +71,14 @@ def main() -> None:
             if abs(err) <= 2 and i not in args.controls:
                 continue
             found = float(fit.holdout.sse[fit.model.kind])
-            pinned = pinned_held_out_sse(true.kind, true, fit, list(fit.stretches))
+            # the best any family does with the true pure delay (the true family first)
+            pinned = {k: pinned_held_out_sse(k, true, fit, list(fit.stretches))
+                      for k in dict.fromkeys((true.kind, fit.model.kind, "second_order"))}
+            best = min(pinned, key=pinned.get)
         print(f"| {i} | {cfg.profile} | {true.kind.replace('_', ' ')}, {true.delay_s:.3f} s | "
               f"{fit.model.kind.replace('_', ' ')}, {fit.model.delay_s:.3f} s | {err:+.1f} | {found:.4g} | "
-              f"{pinned:.4g} | {pinned / found:.3f} |", flush=True)
+              f"{pinned[true.kind]:.4g} | {pinned[true.kind] / found:.3f} | {best.replace('_', ' ')}, "
+              f"{pinned[best] / found:.3f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ import numpy as np
 from tiltlog.log import Log
 from tiltlog.sysid.model import SensorModel
 
-__all__ = ["SimTruth", "simulate_log"]
+__all__ = ["SimTruth", "simulate_log", "slow_pure_delay_log"]
 
 
 @dataclass(frozen=True)
@@ -200,3 +200,16 @@ def simulate_log(
         saturation_fraction=sat,
     )
     return log, truth
+
+
+def slow_pure_delay_log() -> Log:
+    """30 s at 100 Hz of a 0.4 s pure-delay tilt on two slow sinusoids (0.1, 0.17 Hz), quantised to 0.1 deg,
+    with a noisy gyro and a 0.02 deg encoder: the group delay is known, its split into pure delay and lag is not."""
+    fs, n = 100.0, 3000
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(5)
+    theta = 15 * np.sin(2 * np.pi * 0.1 * t) + 5 * np.sin(2 * np.pi * 0.17 * t)
+    tilt = np.round((15 * np.sin(2 * np.pi * 0.1 * (t - 0.4)) + 5 * np.sin(2 * np.pi * 0.17 * (t - 0.4))
+                     + rng.normal(0, 0.1, n)) / 0.1) * 0.1
+    gyro = np.gradient(theta) * fs + rng.normal(0, 0.2, n)
+    return Log.from_arrays(tilt, gyro, fs, encoder_deg=np.round(theta / 0.02) * 0.02)

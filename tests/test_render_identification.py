@@ -11,12 +11,11 @@ import math
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 
 import tiltlog
+from sysid_sim import slow_pure_delay_log
 from tiltlog.io.params_file import read_params
-from tiltlog.log import Log
 from tiltlog.paramset import ParamSet
 from tiltlog.render.markdown import metrics_dict, render_markdown
 from tiltlog.render.schema import validate
@@ -39,14 +38,7 @@ def swing():
 @pytest.fixture(scope="module")
 def slow():
     """A pure-delay tilt on two slow sinusoids (0.1, 0.17 Hz): the group delay is known, its split is not."""
-    fs, n = 100.0, 3000
-    t = np.arange(n) / fs
-    rng = np.random.default_rng(5)
-    theta = 15 * np.sin(2 * np.pi * 0.1 * t) + 5 * np.sin(2 * np.pi * 0.17 * t)
-    tilt = np.round((15 * np.sin(2 * np.pi * 0.1 * (t - 0.4)) + 5 * np.sin(2 * np.pi * 0.17 * (t - 0.4))
-                     + rng.normal(0, 0.1, n)) / 0.1) * 0.1
-    gyro = np.gradient(theta) * fs + rng.normal(0, 0.2, n)
-    return tiltlog.analyse(Log.from_arrays(tilt, gyro, fs, encoder_deg=np.round(theta / 0.02) * 0.02))
+    return tiltlog.analyse(slow_pure_delay_log())
 
 
 def test_the_table_shows_every_interval_the_identification_has(swing):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sysid_sim import simulate_log
+from sysid_sim import simulate_log, slow_pure_delay_log
 from tiltlog.errors import NotIdentifiable
 from tiltlog.filters import FilterParams, run_method
 from tiltlog.io.align import align_channels
@@ -111,17 +111,8 @@ def test_held_out_choice_keeps_the_other_families(opts, kind):
 
 
 def test_the_split_warning_names_a_faster_run():
-    # a pure-delay tilt on one slow sinusoid: the group delay is known, its split is not
-    fs, n = 100.0, 3000
-    t = np.arange(n) / fs
-    rng = np.random.default_rng(5)
-    theta = 15 * np.sin(2 * np.pi * 0.1 * t) + 5 * np.sin(2 * np.pi * 0.17 * t)
-    tilt = np.round((15 * np.sin(2 * np.pi * 0.1 * (t - 0.4)) + 5 * np.sin(2 * np.pi * 0.17 * (t - 0.4))
-                     + rng.normal(0, 0.1, n)) / 0.1) * 0.1
-    gyro = np.gradient(theta) * fs + rng.normal(0, 0.2, n)
-    from tiltlog.log import Log
-
-    ident = identify(Log.from_arrays(tilt, gyro, fs, encoder_deg=np.round(theta / 0.02) * 0.02))
+    # a pure-delay tilt on slow sinusoids: the group delay is known, its split is not
+    ident = identify(slow_pure_delay_log())
     assert ident.group_delay_s == pytest.approx(0.4, abs=0.02)
     w = [w for w in ident.warnings if "cannot be told apart" in w]
     assert w and "record a faster run, motion up to" in w[0]

@@ -123,17 +123,20 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
         def rms(identified, paramset):
             return float(run_one(rec, h, identified, paramset, window=window, with_bandwidth=False).errors.rms_deg)
 
-        out.append(rms(choice.identified, choice.paramset))
+        rule = rms(choice.identified, choice.paramset)
+        out.append(rule)
         used.append(choice.used)
-        # the same replay under other rules: the file as is; the chosen model with the file's tuned values;
-        # the chosen model with the log's own starting values (the rule for `log`); the log's own model and
-        # starting values whatever the choice
-        v = {"file_as_is": rms(ps.identified, ps), "chosen_file_noise": rms(choice.identified, ps),
+        # the same replay under other rules (each equal to the rule's own where the rule made it): the file as
+        # is; the chosen model with the file's tuned values; the chosen model with the log's own starting
+        # values (the rule for `log`); the log's own model and starting values whatever the choice
+        by_file = choice.used == "file"
+        v = {"file_as_is": rule if by_file else rms(ps.identified, ps),
+             "chosen_file_noise": rule if by_file else rms(choice.identified, ps),
              "file_sse_deg2": choice.file_held_out_sse_deg2, "log_sse_deg2": choice.log_held_out_sse_deg2}
         if ident is not None:
-            v["chosen_log_noise"] = rms(choice.identified, _rebased(ps, h, choice.identified))
             own = ident.summary()
-            v["log_own"] = rms(own, _rebased(ps, h, own))
+            v["chosen_log_noise"] = rule if not by_file else rms(choice.identified, _rebased(ps, h, choice.identified))
+            v["log_own"] = rule if not by_file else rms(own, _rebased(ps, h, own))
             # upper edges of the excited bands, the file's and this log's: a tie rule by band was tried on them
             v["band_top_hz"] = [(i.figures.get("excited_band_hz") or [None, None])[1] for i in (ps.identified, own)]
             v["intervals"] = [i.figures.get("intervals") for i in (ps.identified, own)]

@@ -100,12 +100,15 @@ def error_metrics(theta_deg: np.ndarray, reference_deg: np.ndarray, window: Wind
     """
     sl = window.slice if window is not None else slice(None)
     err = np.asarray(theta_deg, dtype=float)[sl] - np.asarray(reference_deg, dtype=float)[sl]
-    err = err[np.isfinite(err)]
+    finite = np.isfinite(err)
+    if not finite.all():
+        err = err[finite]
     if err.size == 0:
         return ErrorMetrics(math.nan, math.nan, math.nan, 0)
+    # reductions without temporaries of the error's length (at 1 h and 1 kHz each is 29 MB of new memory)
     return ErrorMetrics(
-        rms_deg=float(np.sqrt(np.mean(err * err))),
-        max_deg=float(np.max(np.abs(err))),
+        rms_deg=math.sqrt(float(np.dot(err, err)) / err.size),
+        max_deg=max(float(err.max()), -float(err.min())),
         mean_deg=float(np.mean(err)),
         n_samples=int(err.size),
     )

@@ -14,7 +14,8 @@ from click.testing import CliRunner
 
 import tiltlog
 from tiltlog.cli import cli
-from tiltlog.render.figures import plot_comparison, plot_errors, plot_gyro_bias, zoom_window
+from tiltlog.render.figure_data import zoom_window
+from tiltlog.render.figures import plot_comparison, plot_errors, plot_gyro_bias
 from tiltlog.render.schema import load_schema, schema_text, validate
 from tiltlog.render.write import figure_makers, render_figure
 
@@ -151,7 +152,8 @@ def test_delay_figure_zooms_where_the_sensor_follows_and_its_legend_covers_no_da
     tilt barely moves and no shift lines it up. The delay figure zooms where the sensor moves most instead."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from tiltlog.render.figures import delay_window, plot_delay
+    from tiltlog.render.figure_data import delay_window
+    from tiltlog.render.figures import plot_delay
 
     a = tiltlog.analyse(tiltlog.load(FAST), methods=["kf"])
     n = a.identified.group_delay_samples(a.log.sample_rate_hz)

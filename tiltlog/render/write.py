@@ -1,4 +1,8 @@
-"""Write a report directory: ``report.md``, ``metrics.json`` and the PNG figures, each atomically."""
+"""Write a report directory: ``report.md``, ``metrics.json`` and the PNG figures, each atomically.
+
+matplotlib is imported only to draw a figure that was not drawn elsewhere (the report's figure
+workers hand their bytes in): writing a report of figures already drawn does not need it.
+"""
 
 from __future__ import annotations
 
@@ -11,12 +15,12 @@ from typing import Callable, Mapping, Sequence
 from tiltlog.io.atomic import atomic_write
 from tiltlog.render.layout import FIGURE_FORMATS, FIGURE_KEYS, prefixes as _prefixes, report_members, slug
 from tiltlog.render.layout import written_before as _written_before
-from tiltlog.render.figures import plot_comparison, plot_delay, plot_errors, plot_gyro_bias, plot_gyro_drift
+from tiltlog.render.figure_data import figure_keys
 from tiltlog.render.markdown import metrics_dict, render_markdown
 
 __all__ = [
     "write_report", "report_members", "FIGURE_KEYS", "write_json", "write_figure", "render_png", "render_figure",
-    "render_figures", "figure_makers", "EARLY_FIGURES", "FIGURE_FORMATS", "slug",
+    "render_figures", "render_spec", "figure_makers", "FIGURE_FORMATS", "slug",
 ]
 
 
@@ -58,28 +62,28 @@ def write_json(obj, path: str | os.PathLike) -> None:
         f.write(text + "\n")
 
 
-#: Figures drawn from the log, its identification and the "before" references alone; the others need
-#: every method.
-EARLY_FIGURES = ("delay", "gyro_drift", "bode")
-
-
 def figure_makers(analysis) -> dict[str, Callable[[], object]]:
     """The report's figures of one analysis, by key, in the order ``report.md`` shows them.
 
     Each value draws its figure when called (``bode`` only with a Bode fit, ``errors`` only with an
-    encoder). Of a partial analysis only the :data:`EARLY_FIGURES` can be drawn.
+    encoder; see :func:`tiltlog.render.figure_data.figure_keys`).
     """
-    from tiltlog.render.bode_plot import plot_bode
+    def maker(key):
+        def make():
+            from tiltlog.render.figure_data import figure_specs
+            from tiltlog.render.figures import draw_figure
 
-    makers = {"delay": lambda: plot_delay(analysis), "gyro_drift": lambda: plot_gyro_drift(analysis)}
-    if analysis.identification is not None and getattr(analysis.identification, "fit", None) is not None:
-        makers["bode"] = lambda: plot_bode(analysis.identification)
-    makers["comparison"] = lambda: plot_comparison(analysis)
-    if analysis.log.has_encoder:
-        makers["errors"] = lambda: plot_errors(analysis)
-    if any(r.estimate.bias_dps is not None for m, r in analysis.results.items() if m not in ("tilt", "gyro")):
-        makers["gyro_bias"] = lambda: plot_gyro_bias(analysis)
-    return makers
+            return draw_figure(key, figure_specs(analysis, (key,))[key])
+        return make
+
+    return {k: maker(k) for k in figure_keys(analysis)}
+
+
+def render_spec(key: str, data, fmt: str = "png") -> bytes:
+    """Figure ``key`` drawn from its spec (:func:`tiltlog.render.figure_data.figure_specs`) as ``fmt`` bytes."""
+    from tiltlog.render.figures import draw_figure
+
+    return render_figure(draw_figure(key, data), fmt)
 
 
 def render_figures(analysis, keys: Sequence[str] | None = None, fmt: str = "png") -> dict[str, bytes]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 from tiltlog.errors import ParamsError
 from tiltlog.filters import DELAY_METHODS, FUSED_METHODS, METHODS, REGISTRY, Estimate, FilterParams, run_method
@@ -175,8 +175,14 @@ def analyse(
     paramset: ParamSet | None = None,
     methods: Sequence[str] = METHODS,
     skip_s: float = DEFAULT_SKIP_S,
+    on_references: Callable[[LogAnalysis], None] | None = None,
 ) -> LogAnalysis:
     """Identify ``log``, run ``methods`` and measure them.
+
+    ``on_references`` is called once, as soon as the log is identified and the "before" references
+    ``tilt`` and ``gyro`` have run (when both are among ``methods``), with the analysis so far: its
+    ``results`` hold what has run, it recommends nothing (``recommended == ""``). What a caller can
+    show early -- ``report`` hands the figures that need no more to its workers then.
 
     With a ``paramset`` that has ``[identified]``, a log with an encoder is identified too and the
     sensor model the methods run with is chosen by :func:`tiltlog.sensor_choice.choose_sensor`
@@ -224,10 +230,17 @@ def analyse(
     defaults: dict[str, FilterParams] = {}
     meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window) if log.has_encoder else None
     runnable = [m for m in methods if not (REGISTRY[m].needs_sensor and identified is None)]  # else reported unavailable
+    early = on_references
     for m in runnable:
         results[m] = run_one(m, log, identified, run_params, window=window, meter=meter)
         if paramset is not None and m in paramset.methods:
             defaults[m] = resolve_params(m, log, identified, None)
+        if early is not None and "tilt" in results and "gyro" in results:
+            callback, early = early, None
+            callback(LogAnalysis(
+                log=log, identification=ident, identified=identified, window=window, results=dict(results),
+                recommended="", reason="the references only: the fused methods are still running",
+                identify_error=ident_error, paramset=paramset, sensor_choice=choice))
 
     gyro = gyro_check(log, ident)
     recommended, reason = _recommend(log, results, paramset, gyro)

@@ -21,6 +21,7 @@ import multiprocessing
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from typing import Callable
 
 __all__ = ["worker_pool", "parallel_unavailable", "limit_blas_threads", "limit_command_blas", "usable_cpus"]
 
@@ -106,15 +107,19 @@ def limit_command_blas() -> bool:
     return True
 
 
-def _init_worker(nice: int) -> None:
-    limit_blas_threads(1)
-    if nice:
+def _init_worker(nice: int, prepare: Callable[[], None] | None) -> None:
+    if nice:            # first: the rest (imports) already yields to the parent
         os.nice(nice)
+    limit_blas_threads(1)
+    if prepare is not None:
+        prepare()
 
 
-def worker_pool(max_workers: int, nice: int = 0) -> tuple[ProcessPoolExecutor | None, str | None]:
+def worker_pool(max_workers: int, nice: int = 0,
+                prepare: Callable[[], None] | None = None) -> tuple[ProcessPoolExecutor | None, str | None]:
     """``(pool, None)``: a fork-context pool of at most ``max_workers`` (capped at the usable CPUs)
-    whose workers limit BLAS to one thread and add ``nice`` to their niceness; or ``(None, why)``.
+    whose workers limit BLAS to one thread, add ``nice`` to their niceness and call ``prepare()``
+    (imports, say) as they start; or ``(None, why)``.
 
     ``why`` is None when ``TILTLOG_SERIAL=1`` asked for no pool, else the reason to tell the user.
     The workers are forked when work is first submitted: they see the parent's memory as it is then.
@@ -125,7 +130,7 @@ def worker_pool(max_workers: int, nice: int = 0) -> tuple[ProcessPoolExecutor | 
     workers = max(1, min(int(max_workers), usable_cpus()))
     try:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
-                                   initializer=_init_worker, initargs=(nice,))
+                                   initializer=_init_worker, initargs=(nice, prepare))
     except (OSError, ValueError) as exc:
         return None, f"no worker pool ({exc})"
     return pool, None

@@ -2,12 +2,17 @@
 
 Command-level orchestration (like :mod:`tiltlog.commands.check`, it touches files and filters at
 once). The domain runs sequentially: each log is read and analysed here
-(:func:`tiltlog.analysis.analyse`). Concurrency stays at this edge: once a log's analysis exists, its
-figures -- independent pure calls, :func:`tiltlog.render.write.render_figures` -- are handed to a
-standard pool (:func:`tiltlog.parallel.worker_pool`: fork start method, so the workers inherit the
-analysis instead of unpickling it; BLAS limited to one thread in each worker) and are drawn while
-the next log is read and analysed here. Only the figures' bytes come back; this process writes
-every file (atomically, :func:`tiltlog.render.write.write_report`).
+(:func:`tiltlog.analysis.analyse`). Concurrency stays at this edge, in a standard pool
+(:func:`tiltlog.parallel.worker_pool`: fork start method, BLAS limited to one thread in each
+worker, niced) forked before the first log is read, while this process is small; the workers
+import matplotlib and the figure modules while this process imports the analysis and reads the
+log, and this process never imports matplotlib. Each figure goes to them as its spec
+(:func:`tiltlog.render.figure_data.figure_specs`: decimated lines and labels, pickled in a
+millisecond, where the log's arrays would be hundreds of MB): the figures that need only the
+identification and the "before" references (:data:`~tiltlog.render.figure_data.EARLY_FIGURES`) as soon as
+those exist, drawn while the fused methods run here; the others once the log's analysis exists,
+drawn while the next log is read and analysed. Only the figures' bytes come back; this process
+writes every file (atomically, :func:`tiltlog.render.write.write_report`).
 
 Without a pool (one CPU, no ``fork``: said on stderr; ``TILTLOG_SERIAL=1``: silently) or when a
 worker dies (said on stderr), the figures are drawn here instead. The files are the same either way.
@@ -17,14 +22,14 @@ A log that cannot be read or analysed does not stop the batch (see :func:`run_re
 from __future__ import annotations
 
 import os
-import threading
-from concurrent.futures import Future
+from concurrent.futures import CancelledError, Future
 from concurrent.futures.process import BrokenProcessPool
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from tiltlog.defaults import DEFAULT_SKIP_S
 from tiltlog.messages import name_once as _name_once, without_name as _without_name
 from tiltlog.parallel import worker_pool
+from tiltlog.render.layout import FIGURE_KEYS
 
 if TYPE_CHECKING:
     from tiltlog.log import Log
@@ -32,97 +37,92 @@ if TYPE_CHECKING:
 
 __all__ = ["run_report", "report_command"]
 
-#: The analyses the figure workers draw from: set before a pool forks, read in the workers.
-_ANALYSES: dict[int, object] = {}
-
-
-def _draw(index: int, key: str, fmt: str) -> dict[str, bytes]:
-    """In a worker: one figure of the ``index``-th log's analysis, as ``fmt`` bytes."""
-    from tiltlog.render.write import render_figures
-
-    return render_figures(_ANALYSES[index], (key,), fmt)
-
 
 def _import_figure_modules() -> None:
-    """matplotlib and the figure modules, imported here so that the forked workers inherit them."""
+    """In a worker as it starts: matplotlib and the figure modules, before its first figure."""
     import importlib
 
-    for name in ("tiltlog.render.write", "tiltlog.render.bode_plot"):  # figures, markdown, matplotlib
+    for name in ("tiltlog.render.write", "tiltlog.render.figures", "tiltlog.render.bode_plot"):
         importlib.import_module(name)
 
 
+def _draw(key: str, data, fmt: str) -> dict[str, bytes]:
+    """In a worker: figure ``key`` drawn from its spec, as ``fmt`` bytes."""
+    from tiltlog.render import write
+
+    return {key: write.render_spec(key, data, fmt)}
+
+
 class _Figures:
-    """Figures of each log's analysis, drawn by a fork pool started once that analysis exists."""
+    """The figures of each log's analysis, drawn by a fork pool started before the first log is read."""
 
-    def __init__(self, warn: Callable[[str], None]) -> None:
+    def __init__(self, warn: Callable[[str], None], fmt: str) -> None:
         self._warn = warn
-        self._pools: dict[int, object] = {}
+        self._fmt = fmt
+        self._pool = None
         self._futures: dict[int, list[Future]] = {}
-        self._serial = False
-        self._importing: threading.Thread | None = None
+        self._sent: dict[int, set[str]] = {}
 
-    def preimport(self) -> None:
-        """Import the figure modules in a thread while this process analyses the first log.
+    @property
+    def drawing(self) -> bool:
+        """True while a pool draws the figures (False: they are drawn in this process, when written)."""
+        return self._pool is not None
 
-        The analysis leaves the second CPU mostly idle; without this every forked worker imports
-        matplotlib itself (about a second) before it draws. Joined before any fork.
-        """
-        if self._importing is None and os.environ.get("TILTLOG_SERIAL") != "1":
-            self._importing = threading.Thread(target=_import_figure_modules, name="tiltlog-import", daemon=True)
-            self._importing.start()
-
-    def _joined(self) -> None:
-        if self._importing is not None:
-            self._importing.join()
-
-    def start(self, index: int, analysis, fmt: str) -> None:
-        """Hand the figures of ``analysis`` (the ``index``-th log's) to a new pool, unless there is none."""
-        from tiltlog.render.write import figure_makers
-
-        self._joined()  # never fork while a thread imports
-        if self._serial:
-            return
-        keys = list(figure_makers(analysis))
-        _ANALYSES[index] = analysis
-        # niced: nothing waits for the figures before the last log is analysed here
-        pool, why = worker_pool(len(keys), nice=10)
+    def start(self) -> None:
+        """Fork the workers now (a fork pool forks them all at its first task), or say why there are none."""
+        pool, why = worker_pool(len(FIGURE_KEYS), nice=10, prepare=_import_figure_modules)
         if pool is None:
             self._fall_back(why)
             return
-        self._pools[index] = pool
-        self._futures[index] = [pool.submit(_draw, index, k, fmt) for k in keys]
-        # no shutdown(wait=False) here: it would drop the pool's manager thread, and close()'s
-        # shutdown(wait=True) could then return before the workers are reaped
+        self._pool = pool
+        self._submit(-1, "", None)          # the first task: no figure, it only starts the workers
+
+    def _submit(self, index: int, key: str, data) -> None:
+        try:
+            fut = self._pool.submit(_draw, key, data, self._fmt) if key else self._pool.submit(int)
+        except (BrokenProcessPool, RuntimeError):
+            self._fall_back("a figure worker died")
+            return
+        if key:
+            self._futures.setdefault(index, []).append(fut)
+            self._sent.setdefault(index, set()).add(key)
+
+    def send(self, index: int, specs: Mapping[str, object]) -> None:
+        """Hand the ``index``-th log's figure specs (key -> spec) to the pool, those not sent before."""
+        for key, data in specs.items():
+            if self._pool is None:
+                return
+            if key not in self._sent.get(index, ()):
+                self._submit(index, key, data)
+
+    def sent(self, index: int) -> set[str]:
+        """The figure keys of the ``index``-th log handed to the pool so far."""
+        return set(self._sent.get(index, ()))
 
     def collect(self, index: int) -> dict[str, bytes]:
-        """The bytes of the ``index``-th log's figures (``{}``: draw them here)."""
+        """The bytes of the ``index``-th log's figures drawn by the pool (those missing: draw them here)."""
         out: dict[str, bytes] = {}
         try:
             for fut in self._futures.pop(index, []):
                 out.update(fut.result())
-        except BrokenProcessPool:
+        except (BrokenProcessPool, CancelledError):
             self._fall_back("a figure worker died")
             return {}
-        finally:
-            self._close_pool(index)
         return out
 
-    def _close_pool(self, index: int) -> None:
-        pool = self._pools.pop(index, None)
-        if pool is not None:        # joins the workers (they are idle once their figures are drawn)
+    def _fall_back(self, why: str | None) -> None:
+        if why is not None:
+            self._warn(f"figures drawn in this process ({why})")
+        self._close_pool()
+
+    def _close_pool(self) -> None:
+        pool, self._pool = self._pool, None
+        if pool is not None:        # joins the workers (idle once their figures are drawn)
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _fall_back(self, why: str | None) -> None:
-        if why is not None and not self._serial:
-            self._warn(f"figures drawn in this process ({why})")
-        self._serial = True
-
     def close(self) -> None:
-        self._joined()
-        for index in list(self._pools):
-            self._close_pool(index)
+        self._close_pool()
         self._futures.clear()
-        _ANALYSES.clear()
 
 
 def run_report(
@@ -172,24 +172,31 @@ def run_report(
     TiltlogError
         When no log at all could be reported (then nothing is written).
     """
-    from tiltlog.analysis import analyse
     from tiltlog.errors import TiltlogError
-    from tiltlog.filters import METHODS
+    from tiltlog.methods import METHODS
 
     methods = tuple(METHODS if methods is None else methods)
-    figures = _Figures(warn)
+    figures = _Figures(warn, fmt)
     try:
+        figures.start()                      # before the analysis is imported and any log read
+        from tiltlog.analysis import analyse
+        from tiltlog.render.figure_data import EARLY_FIGURES, figure_keys, figure_specs
+
         analyses, labels, failed = [], [], {}
         n = len(paths)
         for i, path in enumerate(paths):
             progress(f"[{i + 1}/{n}] loading {path}")
+
+            def early(part, i=i):
+                if figures.drawing:
+                    figures.send(i, figure_specs(part, EARLY_FIGURES))
+
             try:
                 log = load(path)
-                figures.preimport()
                 for w in log.warnings:
                     warn(_name_once(path, w))
                 progress(f"[{i + 1}/{n}] identifying and running {len(methods)} methods on {log.n_samples} samples")
-                analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s)
+                analysis = analyse(log, paramset=paramset, methods=methods, skip_s=skip_s, on_references=early)
             except TiltlogError as exc:
                 failed[path] = _without_name(path, str(exc))
                 if n > 1:  # a single log's error is the command's error
@@ -204,13 +211,15 @@ def run_report(
                      "with N = 0 -- pass --params from a longer log of the same rig")
             analyses.append(analysis)
             labels.append((i, path))
-            figures.start(i, analysis, fmt)
+            for key in [k for k in figure_keys(analysis) if k not in figures.sent(i)]:
+                if figures.drawing:              # each as soon as its spec is built: the pool starts on it
+                    figures.send(i, figure_specs(analysis, (key,)))
         if not analyses:
             raise TiltlogError(_name_once(*next(iter(failed.items()))) if len(failed) == 1 else
                                f"none of the {n} logs could be reported: "
                                + "; ".join(_name_once(p, m) for p, m in failed.items()))
         rendered = [figures.collect(i) for i, _ in labels]
-        from tiltlog.render.write import write_report  # matplotlib: imported by figures.preimport meanwhile
+        from tiltlog.render.write import write_report  # matplotlib only for a figure not drawn by the pool
 
         return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
                             failed=failed, order=list(paths), fmt=fmt)

@@ -89,10 +89,20 @@ def new_samples(t_s: np.ndarray, values: np.ndarray, own_step_s: float | None = 
     period, longest = _update_period(t_s, changed, own_step_s)
     if period <= 1.1 * own_step_s:  # the channel updates at its own rate: every sample is a reading
         return np.ones(n, dtype=bool), own_step_s
-    change_t = t_s[changed]
-    run = np.cumsum(changed) - 1
-    since = t_s - change_t[run]
-    k = np.where(since >= longest - 1e-9 * longest, np.floor((since - longest) / period + 1e-9) + 1, 0)
+    # k = where(since >= longest, floor((since - longest) / period + 1e-9) + 1, 0): the updates since the
+    # last change; computed in place (each temporary of the log's length is fresh memory to fault in)
+    run = np.cumsum(changed)
+    run -= 1
+    k = np.take(t_s[changed], run)
+    del run
+    np.subtract(t_s, k, out=k)                             # since the last change, s
+    early = k < longest - 1e-9 * longest
+    k -= longest
+    k /= period
+    k += 1e-9
+    np.floor(k, out=k)
+    k += 1
+    k[early] = 0
     new = changed.copy()
     new[1:] |= k[1:] != k[:-1]
     return new, period

@@ -15,12 +15,12 @@ from typing import Callable, Mapping, Sequence
 from tiltlog.io.atomic import atomic_write
 from tiltlog.render.layout import FIGURE_FORMATS, FIGURE_KEYS, prefixes as _prefixes, report_members, slug
 from tiltlog.render.layout import written_before as _written_before
-from tiltlog.render.figure_data import figure_keys
+from tiltlog.render.figure_data import figure_keys, figure_specs
 from tiltlog.render.markdown import metrics_dict, render_markdown
 
 __all__ = [
     "write_report", "report_members", "FIGURE_KEYS", "write_json", "write_figure", "render_png", "render_figure",
-    "render_figures", "render_spec", "figure_makers", "FIGURE_FORMATS", "slug",
+    "render_spec", "figure_makers", "FIGURE_FORMATS", "slug",
 ]
 
 
@@ -69,27 +69,20 @@ def figure_makers(analysis) -> dict[str, Callable[[], object]]:
     encoder; see :func:`tiltlog.render.figure_data.figure_keys`).
     """
     def maker(key):
-        def make():
-            from tiltlog.render.figure_data import figure_specs
-            from tiltlog.render.figures import draw_figure
-
-            return draw_figure(key, figure_specs(analysis, (key,))[key])
-        return make
+        return lambda: _draw(key, figure_specs(analysis, (key,))[key])
 
     return {k: maker(k) for k in figure_keys(analysis)}
 
 
+def _draw(key: str, data):
+    from tiltlog.render.figures import draw_figure  # matplotlib: imported when a figure is drawn
+
+    return draw_figure(key, data)
+
+
 def render_spec(key: str, data, fmt: str = "png") -> bytes:
     """Figure ``key`` drawn from its spec (:func:`tiltlog.render.figure_data.figure_specs`) as ``fmt`` bytes."""
-    from tiltlog.render.figures import draw_figure
-
-    return render_figure(draw_figure(key, data), fmt)
-
-
-def render_figures(analysis, keys: Sequence[str] | None = None, fmt: str = "png") -> dict[str, bytes]:
-    """Bytes (``fmt``) of the figures ``keys`` (default all) of ``analysis`` that it has (see :func:`figure_makers`)."""
-    makers = figure_makers(analysis)
-    return {k: render_figure(makers[k](), fmt) for k in (makers if keys is None else keys) if k in makers}
+    return render_figure(_draw(key, data), fmt)
 
 
 def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, bytes], fmt: str) -> dict[str, str]:
@@ -128,7 +121,7 @@ def write_report(
 
     Returns the ``metrics.json`` object. Figures are named ``<log>_<figure>.png`` (no prefix for a
     single log) and linked relatively from ``report.md``. ``rendered`` (one mapping per analysis,
-    figure key -> PNG bytes, see :func:`render_figures`) holds figures already drawn elsewhere;
+    figure key -> PNG bytes, see :func:`render_spec`) holds figures already drawn elsewhere;
     the others are drawn here. ``failed`` (label -> one-line error) are the logs that could not be
     reported: they get their error in ``report.md`` and in ``metrics.json``'s ``failed`` list
     (``order``: every label in command-line order, for the summary). Every file is written

@@ -97,17 +97,26 @@ def model_of(kind: str, p) -> SensorModel:
 
 
 def gain_offset(yh: np.ndarray, st: Stretch, fm: np.ndarray) -> tuple[float, float, float]:
-    """``(g, c, w)``: the tilt's gain and offset on the samples ``fm`` under the gain prior, and the prior row's weight."""
-    n = int(np.count_nonzero(fm))
-    A = np.column_stack([yh[fm], np.ones(n)])
-    c, *_ = np.linalg.lstsq(A, st.y[fm], rcond=None)
+    """``(g, c, w)``: the tilt's gain and offset on the samples ``fm`` under the gain prior, and the prior row's weight.
+
+    The least squares of ``y ~ g yh + c`` (plus the prior row ``w (g - 1)``) in closed form, on the
+    centred samples: ``g = (Sxy + w^2) / (Sxx + w^2)``, ``c = mean(y) - g mean(yh)`` -- what a
+    general solver gives, at a fifth of its cost (it runs at every evaluation of the fit).
+    """
+    x, y = yh[fm], st.y[fm]
+    n = x.size
+    xm, ym = float(x.mean()), float(y.mean())
+    x = x - xm
+    yc = y - ym
+    sxx, sxy = float(np.dot(x, x)), float(np.dot(x, yc))
+    g = sxy / sxx if sxx > 0 else 0.0
     n_eff = st.n_eff * n / max(int(np.count_nonzero(st.use)), 1)
     if not (GAIN_PRIOR_SD > 0 and math.isfinite(n_eff) and n_eff > 0):
-        return float(c[0]), float(c[1]), 0.0
-    rss = float(np.sum((st.y[fm] - A @ c) ** 2))
-    w = math.sqrt(rss / n_eff) / GAIN_PRIOR_SD
-    c, *_ = np.linalg.lstsq(np.vstack([A, [w, 0.0]]), np.append(st.y[fm], w), rcond=None)
-    return float(c[0]), float(c[1]), w
+        return g, ym - g * xm, 0.0
+    r = yc - g * x
+    w = math.sqrt(float(np.dot(r, r)) / n_eff) / GAIN_PRIOR_SD
+    g = (sxy + w * w) / (sxx + w * w)
+    return g, ym - g * xm, w
 
 
 def n_residuals(stretches, masks=None) -> int:

@@ -2,6 +2,7 @@
 and the closed-form transient over a long periodic pattern against the literal twin."""
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 from tiltlog.filters.reference import ref_horizon, ref_mkf
@@ -48,3 +49,30 @@ def test_transient_then_periodic_fast_path_matches_twin():
     rth, rb = ref_mkf(log.tilt_deg, log.gyro_dps, log.dt_s, 0.3, qa, qb, 7, A2=3.0)
     assert_allclose(th, rth, atol=1e-9, rtol=0)
     assert_allclose(b, rb, atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("block", [1, 7, 64, 1 << 15])
+def test_add_linear_in_blocks_is_the_whole_log_expression_exactly(block, monkeypatch):
+    """Blocks of whole updates (one update's run may be longer than a block) give the same bits."""
+    import tiltlog.filters._fill as fill
+
+    monkeypatch.setattr(fill, "_BLOCK", block)
+    rng = np.random.default_rng(block)
+    n = 5000
+    gaps = rng.choice([1, 2, 3, 13, 400], size=n)              # a few long holds
+    idx = np.cumsum(gaps)
+    idx = idx[idx < n] + 11                                     # the first update after the start
+    idx = idx[idx < n]
+    alpha, beta = rng.normal(size=idx.size), rng.normal(size=idx.size)
+    f01 = -0.001234
+    angle0, bias0 = rng.normal(size=n), rng.normal(size=n)
+    angle, bias = angle0.copy(), bias0.copy()
+    fill.add_linear(angle, bias, alpha, beta, idx, f01)
+    counts = np.diff(np.append(idx, n))
+    r = np.arange(idx[0], n) - np.repeat(idx, counts)
+    want_b = np.repeat(beta, counts)
+    want_a = angle0.copy()
+    want_a[idx[0]:] += r * f01 * want_b + np.repeat(alpha, counts)
+    np.testing.assert_array_equal(angle, want_a)
+    np.testing.assert_array_equal(bias[idx[0]:], want_b)
+    np.testing.assert_array_equal(bias[: idx[0]], bias0[: idx[0]])   # untouched before the first update

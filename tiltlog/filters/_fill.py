@@ -22,10 +22,18 @@ def fill_linear(alpha: np.ndarray, beta: np.ndarray, idx: np.ndarray, n: int, f0
     return a_out, b_out
 
 
+#: Samples per block of :func:`add_linear` (its temporaries stay in cache: 2-3x faster than whole-log ones).
+_BLOCK = 1 << 15
+
+
 def add_linear(angle: np.ndarray, bias: np.ndarray, alpha: np.ndarray, beta: np.ndarray, idx: np.ndarray,
                f01: float) -> None:
     """:func:`fill_linear` in place: ``angle[k] += a_k`` and ``bias[k] = b_k`` from the first update on
-    (``angle``, ``bias`` of shape (n,); both untouched before it)."""
+    (``angle``, ``bias`` of shape (n,); both untouched before it).
+
+    Runs of whole updates of about :data:`_BLOCK` samples at a time; each value is the same
+    expression, ``(k - idx_j) f01 beta_j + alpha_j``, as over the whole log at once.
+    """
     U = idx.size
     if U == 0:
         return
@@ -35,16 +43,23 @@ def add_linear(angle: np.ndarray, bias: np.ndarray, alpha: np.ndarray, beta: np.
         angle[start:] += alpha
         bias[start:] = beta
         return
-    counts = np.diff(np.append(idx, n))
-    r = np.arange(start, n)
-    r -= np.repeat(idx, counts)                 # k - idx_j, exact
-    a = np.multiply(r, f01)
-    del r
-    b = bias[start:]
-    b[:] = np.repeat(beta, counts)
-    a *= b
-    a += np.repeat(alpha, counts)
-    angle[start:] += a
+    ends = np.append(idx[1:], n)                # each update holds until the next one
+    bounds = np.searchsorted(ends, np.arange(start + _BLOCK, n, _BLOCK), side="left") + 1
+    j0 = 0
+    for j1 in (*bounds.tolist(), U):
+        if j1 <= j0:
+            continue
+        s0, s1 = int(idx[j0]), int(ends[j1 - 1])
+        counts = ends[j0:j1] - idx[j0:j1]
+        r = np.arange(s0, s1)
+        r -= np.repeat(idx[j0:j1], counts)      # k - idx_j, exact
+        a = np.multiply(r, f01)
+        b = bias[s0:s1]
+        b[:] = np.repeat(beta[j0:j1], counts)
+        a *= b
+        a += np.repeat(alpha[j0:j1], counts)
+        angle[s0:s1] += a
+        j0 = j1
 
 
 def angle_bias_block(F: np.ndarray) -> float | None:

@@ -88,6 +88,10 @@ def evaluation_window(n_samples: int, sample_rate_hz: float, skip_s: float = DEF
     return Window(start, n_samples, start / sample_rate_hz, n_samples / sample_rate_hz)
 
 
+#: Samples per block of :func:`error_metrics`' pass.
+_BLOCK = 1 << 15
+
+
 def error_metrics(theta_deg: np.ndarray, reference_deg: np.ndarray, window: Window | None = None) -> ErrorMetrics:
     """RMS / max / mean error of ``theta_deg`` against ``reference_deg`` over ``window``.
 
@@ -99,19 +103,27 @@ def error_metrics(theta_deg: np.ndarray, reference_deg: np.ndarray, window: Wind
         Samples to evaluate (default: all).
     """
     sl = window.slice if window is not None else slice(None)
-    err = np.asarray(theta_deg, dtype=float)[sl] - np.asarray(reference_deg, dtype=float)[sl]
-    finite = np.isfinite(err)
-    if not finite.all():
-        err = err[finite]
-    if err.size == 0:
+    th = np.asarray(theta_deg, dtype=float)[sl]
+    ref = np.asarray(reference_deg, dtype=float)[sl]
+    if th.shape != ref.shape:
+        raise ValueError(f"estimate and reference differ in shape: {th.shape} and {ref.shape}")
+    # one pass, a block at a time: the error's temporaries stay in cache (a whole-log one is 29 MB at 1 h, 1 kHz)
+    n, ss, total, hi, lo = 0, 0.0, 0.0, -math.inf, math.inf
+    buf = np.empty(min(th.size, _BLOCK))
+    for i0 in range(0, th.size, _BLOCK):
+        e = np.subtract(th[i0:i0 + _BLOCK], ref[i0:i0 + _BLOCK], out=buf[: min(_BLOCK, th.size - i0)])
+        finite = np.isfinite(e)
+        if not finite.all():
+            e = e[finite]
+            if e.size == 0:
+                continue
+        n += e.size
+        ss += float(np.dot(e, e))
+        total += float(e.sum())
+        hi, lo = max(hi, float(e.max())), min(lo, float(e.min()))
+    if n == 0:
         return ErrorMetrics(math.nan, math.nan, math.nan, 0)
-    # reductions without temporaries of the error's length (at 1 h and 1 kHz each is 29 MB of new memory)
-    return ErrorMetrics(
-        rms_deg=math.sqrt(float(np.dot(err, err)) / err.size),
-        max_deg=max(float(err.max()), -float(err.min())),
-        mean_deg=float(np.mean(err)),
-        n_samples=int(err.size),
-    )
+    return ErrorMetrics(rms_deg=math.sqrt(ss / n), max_deg=max(hi, -lo), mean_deg=total / n, n_samples=n)
 
 
 class BandwidthMeter:

@@ -20,7 +20,7 @@ def ident():
 
 
 def test_bode_figure_structure(ident, tmp_path):
-    from tiltlog.render.bode_plot import COHERENCE_HOLDS, coherent_band
+    from tiltlog.render.bode_data import COHERENCE_HOLDS, coherent_band
 
     fig = plot_bode(ident)
     ax_mag, ax_ph = fig.axes[:2]

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tiltlog.methods import REGISTRY
+from tiltlog.render.bode_data import bode_spec
 from tiltlog.render.envelope import envelope, largest_change_start, largest_range_start, spread_percentiles
 
 __all__ = ["Line", "Span", "HLine", "Panel", "FigureSpec", "delay_figure", "gyro_drift_figure",
@@ -317,7 +318,7 @@ def gyro_bias_figure(analysis, methods=None) -> FigureSpec:
 def _builders(analysis) -> dict:
     builders = {"delay": delay_figure, "gyro_drift": gyro_drift_figure}
     if analysis.identification is not None and getattr(analysis.identification, "fit", None) is not None:
-        builders["bode"] = lambda a: a.identification
+        builders["bode"] = lambda a: bode_spec(a.identification)
     builders["comparison"] = comparison_figure
     if analysis.log.has_encoder:
         builders["errors"] = errors_figure
@@ -338,8 +339,7 @@ def figure_keys(analysis) -> list[str]:
 def figure_specs(analysis, keys=None) -> dict[str, object]:
     """What each of the figures ``keys`` (default :func:`figure_keys`) of ``analysis`` draws, by key.
 
-    A :class:`FigureSpec` per time figure; for ``bode`` the identification itself (small: its spectra
-    and fit). Of an analysis whose references alone have run, ask for :data:`EARLY_FIGURES` only.
+    A :class:`FigureSpec` per time figure, a :class:`~tiltlog.render.bode_data.BodeSpec` for ``bode``. Of an analysis whose references alone have run, ask for :data:`EARLY_FIGURES` only.
     """
     builders = _builders(analysis)
     return {k: build(analysis) for k, build in builders.items() if keys is None or k in keys}

@@ -97,12 +97,11 @@ def draw(spec: FigureSpec, ax=None) -> Figure:
 
 
 def draw_figure(key: str, data) -> Figure:
-    """Figure ``key`` of :func:`tiltlog.render.figure_data.figure_specs`: its spec drawn (``bode``: the
-    identification's Bode figure)."""
+    """Figure ``key`` of :func:`tiltlog.render.figure_data.figure_specs`: its spec drawn."""
     if key == "bode":
-        from tiltlog.render.bode_plot import plot_bode
+        from tiltlog.render.bode_plot import draw_bode
 
-        return plot_bode(data)
+        return draw_bode(data)
     return draw(data)
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-from tiltlog.filters import METHODS, REGISTRY, params_used
+from tiltlog.methods import METHODS, REGISTRY, method
 
 __all__ = ["metrics_dict", "log_metrics", "render_markdown", "METHOD_TITLES"]
 
@@ -90,13 +90,13 @@ def _param_table(analysis) -> list[str]:
     lines = [head, "|---|" + "---:|" * len(_PARAM_COLUMNS)]
     for m, r in analysis.results.items():
         p = r.params.to_dict()
-        cells = [(_f(p[k], spec) if k in params_used(m) else "-") for k, _, spec in _PARAM_COLUMNS]
+        cells = [(_f(p[k], spec) if k in method(m).params else "-") for k, _, spec in _PARAM_COLUMNS]
         if m == "model" and analysis.identified is not None:
             cells[0] = f"model ({analysis.identified.delay_samples(analysis.log.sample_rate_hz)} pure)"
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
         if m in analysis.defaults:
             d = analysis.defaults[m].to_dict()
-            cells = [(_f(d[k], spec) if k in params_used(m) else "-") for k, _, spec in _PARAM_COLUMNS]
+            cells = [(_f(d[k], spec) if k in method(m).params else "-") for k, _, spec in _PARAM_COLUMNS]
             lines.append(f"| {m} (defaults, for comparison) | " + " | ".join(cells) + " |")
     notes = analysis.paramset.notes if analysis.paramset is not None else {}
     shown = [(m, notes[m]) for m in analysis.results if m in notes]

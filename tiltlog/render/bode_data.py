@@ -1,0 +1,133 @@
+"""What the Bode figure of an identification shows (like the paper's Fig. 8), as data: no matplotlib here.
+
+:func:`bode_spec` evaluates the identified model and the measured response on the figure's band and
+returns a :class:`BodeSpec` of plain arrays and words, which :func:`tiltlog.render.bode_plot.draw_bode`
+draws -- here or in a figure worker, which then needs neither scipy nor the sysid modules.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["BodeSpec", "bode_spec", "COHERENCE_HOLDS", "coherent_band", "model_words"]
+
+#: Coherence from which a measured bin is trusted (the fit is drawn solid where the measurement
+#: holds at this level, dashed beyond).
+COHERENCE_HOLDS = 0.5
+
+
+def model_words(ident) -> str:
+    """The identified model in words with units, e.g. "moving-average lag over 622 ms + pure delay 188 ms"."""
+    m = ident.model
+    lag = {
+        "first_order": lambda: f"first-order lag, time constant {1e3 * m.tau_s:.0f} ms",
+        "second_order": lambda: f"second-order lag, natural frequency {m.f0_hz:.3g} Hz, damping {m.zeta:.2g}",
+        "moving_average": lambda: f"moving-average lag over {1e3 * m.window_s:.0f} ms",
+        "none": lambda: "no lag",
+    }[m.kind]()
+    text = f"{lag} + pure delay {1e3 * ident.delay_s:.0f} ms ({ident.delay_samples} samples)"
+    if m.accel_s2 > 0:
+        text += f" + accelerometer {100 * m.lever_arm_m:.1f} cm from the pivot"
+    return text
+
+
+def coherent_band(f_hz: np.ndarray, coherence: np.ndarray, level: float = COHERENCE_HOLDS) -> tuple[float, float]:
+    """The band the log excites: the first run of bins whose coherence reaches ``level``.
+
+    Up to three bins below the level inside the run (a notch of the lag, where the tilt carries
+    little) do not end it; isolated coherent bins far above it (chance) do not extend it. Falls
+    back to the whole range when no bin reaches it.
+    """
+    ok = np.asarray(coherence) >= level
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return float(f_hz[0]), float(f_hz[-1])
+    end = idx[0]
+    for i in idx[1:]:
+        if i - end > 4:
+            break
+        end = i
+    return float(f_hz[idx[0]]), float(f_hz[end])
+
+
+@dataclass(frozen=True, eq=False)
+class BodeSpec:
+    """The Bode figure's content: measured bins (``f_hz``, magnitude, phase with the pure delay removed,
+    coherence), the model on a log grid (``fm_hz``; ``holds``: where the measurement holds, ``beyond``:
+    the dashed rest, overlapping it by a point), the band shown, the -3 dB marks, limits and words."""
+
+    f_hz: np.ndarray
+    mag_meas_db: np.ndarray
+    ph_meas_deg: np.ndarray
+    coherence: np.ndarray
+    fm_hz: np.ndarray
+    mag_model_db: np.ndarray
+    ph_model_deg: np.ndarray
+    holds: np.ndarray
+    beyond: np.ndarray
+    xlim_hz: tuple[float, float]
+    mag_ylim_db: tuple[float, float]
+    ph_ylim_deg: tuple[float, float]
+    level_db: float
+    bandwidth_hz: float
+    delay_s: float
+    group_delay_s: float
+    reference: str
+    words: str
+
+
+def bode_spec(ident) -> BodeSpec:
+    """The Bode figure of ``ident`` (an :class:`~tiltlog.sysid.identification.Identification` with a fit).
+
+    The phase is referred to the identified pure delay (``phase + 360 f delay``: the lag's own phase,
+    where a pure delay alone would be the 0 line), so no wrapping or unwrapping squeezes the
+    informative band. The band shown is the one the log excites (coherence >= :data:`COHERENCE_HOLDS`)
+    and a little beyond; the limits come from what is trusted (coherent bins and the fit in band).
+
+    Raises
+    ------
+    ValueError
+        When the identification has no frequency response (``ident.fit is None``).
+    """
+    fit = ident.fit
+    if fit is None:
+        raise ValueError("no frequency response to plot: the identification has no Bode fit")
+    resp = fit.response
+    f, H, coh = resp.f_hz, resp.H, resp.coherence
+    lo, hi = coherent_band(f, coh)
+    x_lo, x_hi = 0.8 * min(lo, fit.band_hz[0]), 2.0 * hi
+    shown = (f >= x_lo) & (f <= x_hi)
+    f, H, coh = f[shown], H[shown], coh[shown]
+    if f.size > 300:  # a long log has thousands of bins, crowded at the top of a log axis: thin them there
+        keep = np.unique(np.searchsorted(f, np.geomspace(f[0], f[-1], 300)).clip(0, f.size - 1))
+        f, H, coh = f[keep], H[keep], coh[keep]
+    fm = np.geomspace(x_lo, x_hi, 400)
+    model = ident.model
+    Hm = fit.predicted(fm, model)        # the identified model (refined in the time domain, if it was)
+    Hm_at = fit.predicted(f, model)
+    tau = ident.delay_s
+    ph_model = np.degrees(np.unwrap(np.angle(Hm * np.exp(2j * np.pi * fm * tau))))
+    ph_meas = np.interp(f, fm, ph_model) + np.degrees(np.angle(H / Hm_at))
+    mag_model = 20 * np.log10(np.maximum(np.abs(Hm), 1e-12))
+    mag_meas = 20 * np.log10(np.maximum(np.abs(H), 1e-12))
+    inside = fm <= hi
+    # solid where the measurement holds (coherence at this frequency >= the level), dashed elsewhere
+    holds = inside & (np.interp(fm, resp.f_hz, resp.coherence) >= COHERENCE_HOLDS)
+    beyond = ~holds
+    beyond[:-1] |= ~holds[1:]
+    beyond[1:] |= ~holds[:-1]            # the dashed pieces meet the solid ones
+    level = 20 * np.log10(abs(fit.gain)) - 3.0
+    trusted = coh >= COHERENCE_HOLDS
+    ys = np.concatenate([mag_model[inside], mag_meas[trusted]])
+    ps = np.concatenate([ph_model, ph_meas[trusted]])
+    pad = max(10.0, 0.1 * float(np.ptp(ps)))
+    return BodeSpec(
+        f_hz=f, mag_meas_db=mag_meas, ph_meas_deg=ph_meas, coherence=coh, fm_hz=fm, mag_model_db=mag_model,
+        ph_model_deg=ph_model, holds=holds, beyond=beyond, xlim_hz=(float(x_lo), float(x_hi)),
+        mag_ylim_db=(min(float(ys.min()), level) - 6.0, max(float(ys.max()), 0.0) + 3.0),
+        ph_ylim_deg=(min(float(ps.min()), 0.0) - pad, max(float(ps.max()), 0.0) + pad),
+        level_db=float(level), bandwidth_hz=float(ident.bandwidth_hz), delay_s=float(tau),
+        group_delay_s=float(ident.group_delay_s), reference=str(resp.reference), words=model_words(ident),
+    )

@@ -179,8 +179,7 @@ def run_report(
     figures = _Figures(warn, fmt)
     try:
         figures.start()                      # before the analysis is imported and any log read
-        from tiltlog.analysis import analyse
-        from tiltlog.render.figure_data import EARLY_FIGURES, figure_keys, figure_specs
+        from tiltlog.render.figure_data import EARLY_FIGURES, figure_keys, figure_specs  # numpy only
 
         analyses, labels, failed = [], [], {}
         n = len(paths)
@@ -193,6 +192,8 @@ def run_report(
 
             try:
                 log = load(path)
+                from tiltlog.analysis import analyse  # scipy: once a log is read (a bad file fails sooner)
+
                 for w in log.warnings:
                     warn(_name_once(path, w))
                 progress(f"[{i + 1}/{n}] identifying and running {len(methods)} methods on {log.n_samples} samples")

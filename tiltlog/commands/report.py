@@ -75,17 +75,19 @@ class _Figures:
             self._fall_back(why)
             return
         self._pool = pool
-        self._submit(-1, "", None)          # the first task: no figure, it only starts the workers
+        try:
+            pool.submit(int)                 # a task that draws nothing: it forks the workers now
+        except (BrokenProcessPool, RuntimeError, OSError) as exc:
+            self._fall_back(f"no worker pool ({exc})")
 
     def _submit(self, index: int, key: str, data) -> None:
         try:
-            fut = self._pool.submit(_draw, key, data, self._fmt) if key else self._pool.submit(int)
+            fut = self._pool.submit(_draw, key, data, self._fmt)
         except (BrokenProcessPool, RuntimeError):
             self._fall_back("a figure worker died")
             return
-        if key:
-            self._futures.setdefault(index, []).append(fut)
-            self._sent.setdefault(index, set()).add(key)
+        self._futures.setdefault(index, []).append(fut)
+        self._sent.setdefault(index, set()).add(key)
 
     def send(self, index: int, specs: Mapping[str, object]) -> None:
         """Hand the ``index``-th log's figure specs (key -> spec) to the pool, those not sent before."""

@@ -117,9 +117,13 @@ def test_figure_workers_that_die_are_drawn_here(logs, serial, tmp_path, monkeypa
         return render(fig, fmt, dpi)
 
     monkeypatch.setattr(write, "render_figure", dies_in_children)
-    res = report(tmp_path, logs[0])
-    assert files(tmp_path) == serial[0]
+    res = report(tmp_path / "one", logs[0])
+    assert files(tmp_path / "one") == serial[0]
     assert "figures drawn in this process (a figure worker died)" in res.stderr
+    assert_no_children_left()
+    res = report(tmp_path / "two", *logs)          # every log's figures drawn here, said once
+    assert files(tmp_path / "two") == serial[1]
+    assert res.stderr.count("figures drawn in this process") == 1
     assert_no_children_left()
 
 

@@ -62,6 +62,7 @@ class _Figures:
         self._pool = None
         self._futures: dict[int, list[Future]] = {}
         self._sent: dict[int, set[str]] = {}
+        self._said = False
 
     @property
     def drawing(self) -> bool:
@@ -113,8 +114,9 @@ class _Figures:
         return out
 
     def _fall_back(self, why: str | None) -> None:
-        if why is not None:
+        if why is not None and not self._said:   # once: every later log's figures are drawn here too
             self._warn(f"figures drawn in this process ({why})")
+            self._said = True
         self._close_pool()
 
     def _close_pool(self) -> None:

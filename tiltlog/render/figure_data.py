@@ -10,7 +10,7 @@ labels are computed from the full arrays, never from the envelopes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -228,18 +228,17 @@ def comparison_figure(analysis, methods=None) -> FigureSpec:
     for sl, title in ((slice(0, log.n_samples), "whole log (shaded: the zoom below)"),
                       (zoom, "zoom where the motion is fastest")):
         t = log.t_s[sl]
-        series = ([("encoder", log.encoder_deg[sl], 1.8)] if log.encoder_deg is not None else []) \
-            + [("tilt", log.tilt_deg[sl], 1.0)] \
-            + [(m, analysis.results[m].estimate.theta_deg[sl], 1.1) for m in methods]
-        drawn = {name: _line(t, y, name, lw=lw) for name, y, lw in series}
-        lo, hi = _limits([_extent(drawn[name].y, y) for name, y, _ in series])
+        refs = ([("encoder", log.encoder_deg[sl], 1.8)] if log.encoder_deg is not None else []) \
+            + [("tilt", log.tilt_deg[sl], 1.0)]
+        estimates = [(m, analysis.results[m].estimate.theta_deg[sl], 1.1) for m in methods]
+        drawn = {name: _line(t, y, name, lw=lw) for name, y, lw in refs + estimates}
+        lo, hi = _limits([_extent(drawn[name].y, y) for name, y, _ in refs + estimates])
         gyro = analysis.results["gyro"].estimate.theta_deg[sl]
         g = _line(t, gyro, "gyro", lw=0.8, alpha=0.7)
         g_lo, g_hi = _extent(g.y, gyro)
         if g_hi > hi or g_lo < lo:
-            g = Line(g.t_s, g.y, "integrated gyro\n(drifts; clipped)", g.color, g.lw, g.ls, g.alpha)
-        lines = [drawn[name] for name, _, _ in series[: len(series) - len(methods)]] + [g] \
-            + [drawn[m] for m in methods]
+            g = replace(g, label="integrated gyro\n(drifts; clipped)")
+        lines = [drawn[name] for name, _, _ in refs] + [g] + [drawn[m] for m in methods]
         spans = (Span(float(log.t_s[zoom.start]), float(log.t_s[zoom.stop - 1]), "0.88", zorder=0),) \
             if sl is not zoom else ()
         panels.append(Panel(tuple(lines), title, xlim=(float(t[0]), float(t[-1])), ylim=(lo, hi), spans=spans))

@@ -91,12 +91,11 @@ class _Figures:
         self._sent.setdefault(index, set()).add(key)
 
     def send(self, index: int, specs: Mapping[str, object]) -> None:
-        """Hand the ``index``-th log's figure specs (key -> spec) to the pool, those not sent before."""
+        """Hand the ``index``-th log's figure specs (key -> spec) to the pool (:meth:`sent` says which went)."""
         for key, data in specs.items():
             if self._pool is None:
                 return
-            if key not in self._sent.get(index, ()):
-                self._submit(index, key, data)
+            self._submit(index, key, data)
 
     def sent(self, index: int) -> set[str]:
         """The figure keys of the ``index``-th log handed to the pool so far."""

@@ -8,13 +8,13 @@ From Python: :func:`load` a log, :func:`identify` its tilt sensor, :func:`fuse` 
 import sys
 import types
 
-from tiltlog.api import IdentifyResult, TuneReport, analyse, fuse, identify, load, tune
+from tiltlog.api import IdentifyResult, TuneReport, analyse, fuse, identify, load, survey, tune
 from tiltlog.errors import TiltlogError
 from tiltlog.log import ChannelInfo, Gap, Log, RawChannel
 
 __all__ = [
     "ChannelInfo", "Gap", "Log", "RawChannel", "TiltlogError", "__version__",
-    "load", "identify", "fuse", "analyse", "tune", "IdentifyResult", "TuneReport",
+    "load", "identify", "fuse", "analyse", "tune", "survey", "IdentifyResult", "TuneReport",
 ]
 
 __version__ = "0.1.0"
@@ -33,5 +33,5 @@ class _Package(types.ModuleType):
         super().__setattr__(name, value)
 
 
-_API_NAMES = frozenset({"load", "identify", "fuse", "analyse", "tune"})
+_API_NAMES = frozenset({"load", "identify", "fuse", "analyse", "tune", "survey"})
 sys.modules[__name__].__class__ = _Package

@@ -24,7 +24,7 @@ from typing import Mapping, Sequence
 from tiltlog.errors import ParamsError
 from tiltlog.log import Log
 
-__all__ = ["load", "identify", "fuse", "analyse", "tune", "IdentifyResult", "TuneReport", "as_paramset"]
+__all__ = ["load", "identify", "fuse", "analyse", "tune", "survey", "IdentifyResult", "TuneReport", "as_paramset"]
 
 
 def _items(arg, what: str) -> list[str]:
@@ -304,3 +304,64 @@ def tune(logs: Log | Sequence[Log], params=None, *, methods: Sequence[str] | Non
                       skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s, progress=progress)
     return TuneReport(result, ", ".join(lg.source for lg in logs), tuple(x.source for x in validate))
 
+
+
+# --------------------------------------------------------------------------------------------- survey
+def survey(paths: str | os.PathLike | Sequence[str | os.PathLike], params: str | os.PathLike | None = None, *,
+           jobs: int | None = None, scheduler: str | None = None, store: str | os.PathLike | None = None,
+           map: Mapping[str, str] | Sequence[str] | None = None,  # noqa: A002 (CLI name)
+           unit: Mapping[str, str] | Sequence[str] | None = None, rate: float | None = None,
+           time_source: str | None = None, decimal: str | None = None, methods: Sequence[str] | None = None,
+           skip_s: float | None = None, on_row=None):
+    """Survey many logs of one kind of rig (``tiltlog survey``): one row per log, who is out of family.
+
+    Parameters
+    ----------
+    paths : path, glob pattern, or a sequence of them
+        The logs (``"bench/*.csv"`` patterns are expanded; a pattern that matches nothing is an error).
+    params : str or os.PathLike, optional
+        A ``params.toml`` every log is analysed with.
+    jobs : int, optional
+        Logs analysed at once on local worker processes (default: every usable CPU; 1: in this process).
+    scheduler : str, optional
+        The address of a ``dask.distributed`` scheduler to run on instead (``pip install 'tiltlog[dask]'``).
+    store : str or os.PathLike, optional
+        A directory whose ``survey.jsonl`` keeps each finished row (and that a later call with the same
+        logs and options reuses: a survey stopped halfway redoes only what it had not finished).
+    map, unit, rate, time_source, decimal
+        The channel options, as :func:`load` takes them, for every log.
+    methods : sequence of str, optional
+        The methods run on each log (default: all).
+    skip_s : float, optional
+        Warm-up left out of the errors (default 2 s).
+    on_row : callable, optional
+        ``on_row(task, row, progress)`` after each log.
+
+    Returns
+    -------
+    SurveyResult
+        ``rows`` (one :class:`~tiltlog.population.row.SurveyRow` per log, in the order given; a log that
+        could not be analysed has its ``error``), ``outliers``, ``summaries``; ``to_frame()``, ``to_dict()``.
+    """
+    from tiltlog.io.spec import parse_spec
+    from tiltlog.parallel import usable_cpus
+    from tiltlog.population.row import SurveyOptions
+    from tiltlog.population.run import Store, expand_paths, run_survey
+
+    items = [os.fspath(paths)] if isinstance(paths, (str, os.PathLike)) else [os.fspath(p) for p in paths]
+    maps, units = _items(map, "map"), _items(unit, "unit")
+    parse_spec(maps, units, decimal)  # a malformed item fails here, before any log is read
+    if params is not None:
+        as_paramset(params)  # an unreadable params file fails once, here
+    if jobs is not None and (not isinstance(jobs, int) or jobs < 1):
+        raise ParamsError(f"jobs must be a whole number >= 1, not {jobs!r}")
+    options = SurveyOptions.with_params(None if params is None else os.fspath(params), map_items=tuple(maps),
+                                        unit_items=tuple(units), rate_hz=rate, time_source=time_source,
+                                        decimal=decimal, methods=None if methods is None else tuple(methods),
+                                        skip_s=skip_s)
+    st = None
+    if store is not None:
+        os.makedirs(store, exist_ok=True)
+        st = Store(store)
+    return run_survey(expand_paths(items), options, jobs=usable_cpus() if jobs is None else jobs,
+                      scheduler=scheduler, store=st, on_row=on_row)

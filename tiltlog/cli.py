@@ -203,13 +203,49 @@ def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
 
 
 @cli.command()
+@click.argument("log_items", metavar="LOG_OR_GLOB...", nargs=-1, required=True)
+@log_options
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Directory for survey.md, survey.csv / .parquet / .json, survey.png and the resumable "
+              "survey.jsonl.")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
+              help="params.toml every log is analysed with (default: identify each log, default parameters).")
+@click.option("--methods", "methods", default=None, help="Comma-separated methods (default: all).")
+@click.option("--skip", "skip_s", type=NONNEGATIVE, default=DEFAULT_SKIP_S, show_default=True,
+              help="Seconds of filter warm-up left out of every error figure.")
+@click.option("--jobs", "jobs", type=click.IntRange(min=1), default=None,
+              help="Logs analysed at once on this machine (default: every usable CPU).")
+@click.option("--scheduler", "scheduler", default=None, metavar="ADDRESS",
+              help="Run on a dask.distributed cluster (e.g. tcp://10.0.0.5:8786) instead of local workers; "
+              "needs pip install 'tiltlog[dask]'.")
+def survey(log_items, out_dir, params_path, methods, skip_s, jobs, scheduler, load) -> None:
+    """Many logs of one kind of rig (a bench's units, a fleet's bags): one row per log, the population's
+    spread and the units out of family.
+
+    Each row: pure and group delay, bandwidth and model family with their 90 % intervals, gyro bias,
+    scale and rail, tilt noise, the recommended method's RMS / max, the findings. A log that cannot be
+    read is a row with its error. Every CPU by default; a survey stopped halfway and run again redoes only
+    the logs it had not finished (results keyed by each log's content and the options).
+    """
+    from tiltlog.commands.survey import survey_command
+
+    survey_command(log_items, load, out_dir, params_path=params_path, methods=parse_report_methods(methods),
+                   skip_s=skip_s, jobs=jobs, scheduler=scheduler)
+
+
+@cli.command()
 @click.argument("log_paths", metavar="[LOG...]", nargs=-1, type=click.Path())
 @click.option("--expected", "expected_path", required=True, type=click.Path(dir_okay=False),
               help="Golden metrics (e.g. sample_logs/expected.json).")
 @click.option("--update", is_flag=True, help="Rewrite the expected file with the fresh metrics (deliberately); "
               "refused when a log's channels fail the sanity checks.")
+@click.option("--jobs", "jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Logs analysed at once on local worker processes.")
+@click.option("--scheduler", "scheduler", default=None, metavar="ADDRESS",
+              help="Analyse the logs on a dask.distributed cluster (e.g. tcp://10.0.0.5:8786); "
+              "needs pip install 'tiltlog[dask]'.")
 @channel_options
-def check(log_paths, expected_path, update, channels) -> None:
+def check(log_paths, expected_path, update, jobs, scheduler, channels) -> None:
     """Re-run the analysis of the logs in --expected (or LOG...) and fail (exit 1) on any regression.
 
     Gates each log's error metrics (RMS / max) and its identification (pure and group delay,
@@ -218,7 +254,7 @@ def check(log_paths, expected_path, update, channels) -> None:
     """
     from tiltlog.commands.check import check_command
 
-    check_command(expected_path, log_paths, update=update, channels=channels)
+    check_command(expected_path, log_paths, update=update, channels=channels, jobs=jobs, scheduler=scheduler)
 
 
 @cli.command()

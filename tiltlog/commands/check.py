@@ -21,6 +21,7 @@ import numpy as np
 
 from tiltlog.analysis import FUSED_METHODS, LogAnalysis, analyse
 from tiltlog.defaults import DEFAULT_SKIP_S
+from tiltlog.distribute import run_calls
 from tiltlog.errors import ParamsError, TiltlogError
 from tiltlog.filters import METHODS
 from tiltlog.io import load_log, sanity
@@ -113,6 +114,15 @@ def fresh_metrics(log_path: Path, entry: dict, base: Path, methods: Sequence[str
     return FreshLog(metrics, identified, channel_problems(analysis))
 
 
+def _fresh_or_error(log_path: Path, entry: dict, base: Path, methods: Sequence[str]) -> FreshLog | TiltlogError:
+    """:func:`fresh_metrics`, its :class:`TiltlogError` returned rather than raised (so that a worker hands it back
+    with the log it belongs to)."""
+    try:
+        return fresh_metrics(log_path, entry, base, methods)
+    except TiltlogError as exc:
+        return exc
+
+
 def _key_for(path: str, base: Path) -> str:
     p = Path(path).resolve()
     try:
@@ -140,6 +150,8 @@ def run_check(
     update: bool = False,
     channels: Mapping | None = None,
     progress: Callable[[str], None] | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
 ) -> CheckOutcome:
     """Re-run the analysis of ``log_paths`` (default: every log in the file) and compare or update.
 
@@ -201,18 +213,24 @@ def run_check(
         params = [str(resolve(base, e["params"])) for e in entries.values() if e.get("params")]
         check_outputs([str(resolve(base, k)) for k in keys] + params, [Output(str(expected_path), "--expected")])
 
-    fresh: dict[str, FreshLog] = {}
-    for i, key in enumerate(keys, 1):
+    calls = []
+    for key in keys:
         entry = entries[key]
         methods = [m for m in METHODS if m in entry["methods"]] or list(METHODS)
+        calls.append((resolve(base, key), entry, base, methods if "tilt" in methods else ["tilt", "gyro", *methods]))
+    fresh: dict[str, FreshLog] = {}
+    for n, done in enumerate(run_calls(_fresh_or_error, calls, jobs=jobs, scheduler=scheduler,
+                                       say=progress or (lambda _m: None)), 1):
+        key = keys[done.index]
+        if done.died is not None:
+            raise TiltlogError(f"{key}: not checked: {done.died}")
+        if isinstance(done.value, TiltlogError):
+            msg = str(done.value)
+            raise type(done.value)(msg if key in msg or str(resolve(base, key)) in msg else f"{key}: {msg}") from None
+        fresh[key] = done.value
         if progress:
-            progress(f"[{i}/{len(keys)}] checking {key}")
-        run = methods if "tilt" in methods else ["tilt", "gyro", *methods]
-        try:
-            fresh[key] = fresh_metrics(resolve(base, key), entry, base, run)
-        except TiltlogError as exc:
-            msg = str(exc)
-            raise type(exc)(msg if key in msg or str(resolve(base, key)) in msg else f"{key}: {msg}") from None
+            progress(f"[{n}/{len(keys)}] checked {key}")
+    fresh = {k: fresh[k] for k in keys}  # the order of the file, however they finished
 
     if update:
         bad = {k: f.problems for k, f in fresh.items() if f.problems}
@@ -247,13 +265,14 @@ def run_check(
 
 
 def check_command(expected_path: str, log_paths: Sequence[str] = (), *, update: bool = False,
-                  channels: Mapping | None = None) -> None:
+                  channels: Mapping | None = None, jobs: int = 1, scheduler: str | None = None) -> None:
     """What the CLI calls: :func:`run_check`, its lines on stdout, exit status 1 on a regression."""
     import click
 
     from tiltlog.commands.session import progress
 
-    outcome = run_check(expected_path, log_paths, update=update, channels=channels, progress=progress)
+    outcome = run_check(expected_path, log_paths, update=update, channels=channels, progress=progress, jobs=jobs,
+                        scheduler=scheduler)
     for line in outcome.lines:
         click.echo(line)
     if not outcome.ok:

@@ -91,7 +91,18 @@ def test_small_populations_and_floors():
     # failed rows are not part of the population
     rows = _rows(gyro_bias_dps=[0.5] * 6) + [SurveyRow(log="bad", error="no such file").to_dict()]
     assert out_of_family(rows)[1][0].n == 6
-    assert FamilyRule().k == 3.5 and {f.column for f in FIGURES} <= set(ROW_FIELDS)
+    assert {f.column for f in FIGURES} <= set(ROW_FIELDS)
+
+
+def test_k_grows_with_the_population_so_chance_names_few():
+    rule = FamilyRule()
+    assert rule.k_for(10) == 3.5 and rule.k_for(100) == 3.5
+    assert 3.6 < rule.k_for(200) < 3.7 and 4.0 < rule.k_for(1000) < 4.1
+    # 400 normal in-family units x 50 populations: a unit named in at most ~5 % of them (+ sampling slack)
+    rng = np.random.default_rng(1)
+    named = sum(bool(out_of_family(_rows(gyro_bias_dps=list(0.5 + 0.3 * rng.standard_normal(400))))[0])
+                for _ in range(50))
+    assert named <= 6
 
 
 # ---------------------------------------------------------------------------------------- the store

@@ -7,8 +7,12 @@ recommended method's RMS error):
    (``1.4826 * median(|x - median|)``, the standard deviation of a normal population), floored at
    ``rel_floor * |median|`` and at the figure's own resolution (``abs_floor``) so that a population of
    near-identical units does not flag differences no one could act on.
-2. The family's **band** is ``median +- k * spread`` with ``k = 3.5`` (Iglewicz and Hoaglin's
-   modified z-score threshold).
+2. The family's **band** is ``median +- k * spread``, ``k`` at least 3.5 (Iglewicz and Hoaglin's
+   modified z-score threshold) and raised with the population's size so that a normal population of
+   ``n`` in-family units has a 5 % chance of naming any unit at all for the figure
+   (``k = Phi^-1(1 - 0.05 / (2 n))``: 3.5 up to ~100 logs, 3.66 at 200, 4.06 at 1000). A fixed ``k``
+   would name a few in-family units of every large fleet by chance alone (3.5: about one per 2,000
+   unit-figures).
 3. A unit is **out of family** for the figure when its value lies outside the band *and*, where the
    figure has a 90 % interval, the whole interval does: a unit whose own estimate is too uncertain
    to tell is not named.
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -58,13 +63,20 @@ class FamilyRule:
     """The rule's constants (see the module's text)."""
 
     k: float = 3.5
+    false_alarm: float = 0.05
     rel_floor: float = 0.02
     min_logs: int = 5
 
+    def k_for(self, n: int) -> float:
+        """The band's half-width in spreads for a population of ``n``: at least :attr:`k`, and wide enough that
+        ``n`` normal in-family units name one by chance with probability :attr:`false_alarm`."""
+        return max(self.k, NormalDist().inv_cdf(1 - self.false_alarm / (2 * max(n, 1))))
+
     def describe(self) -> str:
-        return (f"outside median +- {self.k:g} x spread (spread: 1.4826 x MAD, at least {self.rel_floor:.0%} of the "
-                f"median and the figure's resolution), with the whole 90 % interval outside too where the figure has "
-                f"one; judged with at least {self.min_logs} logs")
+        return (f"outside median +- k x spread (k = {self.k:g}, or more in a large population: a "
+                f"{self.false_alarm:.0%} chance of naming any in-family unit of a normal population; spread: "
+                f"1.4826 x MAD, at least {self.rel_floor:.0%} of the median and the figure's resolution), with the "
+                f"whole 90 % interval outside too where the figure has one; judged with at least {self.min_logs} logs")
 
 
 @dataclass(frozen=True)
@@ -79,6 +91,7 @@ class FigureSummary:
     minimum: float
     maximum: float
     judged: bool
+    k: float
 
 
 @dataclass(frozen=True)
@@ -118,9 +131,10 @@ def summarise(rows: Sequence[Mapping], figure: Figure, rule: FamilyRule = Family
         return None
     med = float(np.median(v))
     spread = max(1.4826 * float(np.median(np.abs(v - med))), rule.rel_floor * abs(med), figure.abs_floor)
-    band = (med - rule.k * spread, med + rule.k * spread)
+    k = rule.k_for(int(v.size))
+    band = (med - k * spread, med + k * spread)
     return FigureSummary(figure, int(v.size), med, spread, band, float(v.min()), float(v.max()),
-                         judged=v.size >= rule.min_logs)
+                         judged=v.size >= rule.min_logs, k=k)
 
 
 def out_of_family(rows: Sequence[Mapping], rule: FamilyRule = FamilyRule(),

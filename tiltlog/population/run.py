@@ -210,7 +210,7 @@ class SurveyResult:
             "rule": self.rule.describe(),
             "logs": len(self.rows), "failed": len(self.failed), "reused": self.reused,
             "figures": [{"figure": s.figure.column, "n": s.n, "median": s.median, "spread": s.spread,
-                         "band": list(s.band), "min": s.minimum, "max": s.maximum, "judged": s.judged}
+                         "band": list(s.band), "k": s.k, "min": s.minimum, "max": s.maximum, "judged": s.judged}
                         for s in self.summaries],
             "out_of_family": [{"log": o.log, "figure": o.figure.column, "value": o.value,
                                "interval": None if o.interval is None else list(o.interval),

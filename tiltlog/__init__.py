@@ -17,7 +17,7 @@ __all__ = [
     "load", "identify", "fuse", "analyse", "tune", "survey", "IdentifyResult", "TuneReport",
 ]
 
-__version__ = "0.1.0"
+from tiltlog._version import __version__
 
 
 class _Package(types.ModuleType):

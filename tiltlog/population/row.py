@@ -2,7 +2,7 @@
 
 :func:`survey_one` is the task every executor of :mod:`tiltlog.population.run` runs, in this
 process, in a forked worker or on a Dask worker: it takes a path and :class:`SurveyOptions` (both
-picklable), reads the log, analyses it (:func:`tiltlog.api.analyse`: identification with its 90 %
+picklable), reads the log, analyses it (:func:`tiltlog.analysis.analyse`: identification with its 90 %
 intervals, every method against the encoder, the recommendation) and returns a
 :class:`SurveyRow`. A log that cannot be read or analysed is a row with its ``error``: it never
 ends a survey.
@@ -82,7 +82,7 @@ class SurveyOptions:
     def key(self, log_digest_hex: str) -> str:
         """The key of one log's result: its content, these options (the params file by content, not by
         name) and tiltlog's version. Equal keys give equal rows, so a resumed survey reuses them."""
-        from tiltlog import __version__
+        from tiltlog._version import __version__
 
         opts = dataclasses.asdict(self)
         opts.pop("params_path")
@@ -242,12 +242,27 @@ def survey_one(path: str, options: SurveyOptions, label: str | None = None) -> S
 
 
 def _analyse(path: str, options: SurveyOptions):
+    """Read ``path`` and analyse it as every command does (the channel check of :func:`require_usable`, the
+    params file, :func:`tiltlog.analysis.analyse`)."""
     import warnings
 
-    from tiltlog.api import analyse, as_paramset, load
+    from tiltlog.analysis import analyse
+    from tiltlog.filters import METHODS
+    from tiltlog.io import load_log
+    from tiltlog.io.sanity import require_usable
+    from tiltlog.io.spec import parse_spec
+    from tiltlog.metrics import DEFAULT_SKIP_S
 
+    paramset = None
+    if options.params_path is not None:
+        from tiltlog.io.params_file import read_params
+        from tiltlog.paramset import ParamSet
+
+        paramset = ParamSet.from_tables(read_params(options.params_path), source=options.params_path)
+    spec = parse_spec(list(options.map_items), list(options.unit_items), options.decimal)
     with warnings.catch_warnings():  # the log's own warnings are its findings; numpy's are not a user's
         warnings.simplefilter("ignore", RuntimeWarning)
-        log = load(path, map=list(options.map_items), unit=list(options.unit_items), rate=options.rate_hz,
-                   time_source=options.time_source, decimal=options.decimal)
-        return analyse(log, as_paramset(options.params_path), methods=options.methods, skip_s=options.skip_s)
+        log = require_usable(load_log(path, spec, rate_hz=options.rate_hz, time_source=options.time_source),
+                             ("tilt", "gyro"), optional=("encoder",))
+        return analyse(log, paramset=paramset, methods=METHODS if options.methods is None else options.methods,
+                       skip_s=DEFAULT_SKIP_S if options.skip_s is None else options.skip_s)

@@ -252,11 +252,13 @@ def test_fuse_model_rebuilds_clipped_peaks_and_the_flag_overrides_it():
 
 
 def test_version_is_the_package_version():
-    """``tiltlog --version`` (from a source tree too) says what ``pyproject.toml`` says."""
+    """The version is written once (``tiltlog/_version.py``): ``pyproject.toml`` reads it, ``--version`` says it."""
     import re
     from pathlib import Path
 
     import tiltlog
 
     text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
-    assert re.search(r'^version = "([^"]+)"', text, re.M).group(1) == tiltlog.__version__
+    assert re.search(r'^version = "', text, re.M) is None and 'dynamic = ["version"]' in text
+    assert 'version = { attr = "tiltlog._version.__version__" }' in text
+    assert run("--version").output.strip() == f"tiltlog, version {tiltlog.__version__}"

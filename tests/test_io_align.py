@@ -13,11 +13,12 @@ from tiltlog.log import RawChannel
 def test_rate_override_and_span():
     raw = make_raw(seed=1, dur_s=4.0)
     raw["encoder"] = RawChannel("encoder", raw["encoder"].t_s + 0.5, raw["encoder"].values)  # starts late
-    log = align_channels(raw, rate_hz=200.0)
+    log = align_channels(raw, rate_hz=200.0)  # not the gyro's 500 Hz: a resampled grid, the inputs held
     assert log.sample_rate_hz == 200.0
     assert_allclose(np.diff(log.t_s), 0.005, rtol=1e-9)
     t0 = 0.5  # the grid starts where every channel has data
-    assert_allclose(log.gyro_dps, np.interp(log.t_s + t0, raw["gyro"].t_s, raw["gyro"].values), rtol=1e-12)
+    i = np.searchsorted(raw["gyro"].t_s, log.t_s + t0 + 1e-12, side="right") - 1
+    assert_allclose(log.gyro_dps, raw["gyro"].values[i], rtol=0)
     assert_allclose(log.encoder_deg, np.interp(log.t_s + t0, raw["encoder"].t_s, raw["encoder"].values), rtol=1e-12)
     i = np.searchsorted(raw["tilt"].t_s, log.t_s + t0 + 1e-12, side="right") - 1
     assert_allclose(log.tilt_deg, raw["tilt"].values[i], rtol=0)

@@ -5,10 +5,12 @@ Two levels:
 * :class:`RawChannel` -- one channel as it was recorded: its own timestamps and
   values, already converted to internal units (seconds, degrees, degrees per
   second). Readers produce these; the simulator produces these.
-* :class:`Log` -- all channels put on one uniform time grid (the base rate,
-  normally the gyro's own rate) by :func:`tiltlog.io.align.align_channels`:
-  tilt by zero-order hold of its latest sample, gyro and encoder by linear
-  interpolation. Everything downstream (sysid, filters, metrics, report) takes a
+* :class:`Log` -- all channels put on one grid, the gyro's own samples (one filter
+  step of ``1 / sample_rate_hz`` each), by :func:`tiltlog.io.align.align_channels`:
+  causally -- tilt by zero-order hold of its latest sample at or before each gyro
+  sample; the encoder (a reference, not a filter input) by linear interpolation.
+  Each grid sample keeps its gyro sample's own time on the source's clock
+  (``Log.t_ns``). Everything downstream (sysid, filters, metrics, report) takes a
   :class:`Log`.
 
 Internal units everywhere: ``*_s`` seconds, ``*_deg`` degrees, ``*_dps``
@@ -120,14 +122,16 @@ class Gap:
 
 @dataclass(frozen=True, eq=False)
 class Log:
-    """A log on one uniform time grid, in internal units.
+    """A log on one grid (one filter step of ``1/sample_rate_hz`` per sample), in internal units.
 
     Attributes
     ----------
     t_s : numpy.ndarray
-        Time in seconds from the first grid sample, shape (n,), uniform step ``1/sample_rate_hz``.
+        Time in seconds from the first grid sample, shape (n,): ``(t_ns - t_ns[0]) / 1e9``, the
+        gyro samples' own times (jittered when their stamps are), about ``1/sample_rate_hz`` apart.
     tilt_deg : numpy.ndarray
-        Tilt sensor output, zero-order held onto the grid, shape (n,).
+        Tilt sensor output, zero-order held onto the grid (its latest sample at or before each
+        grid time), shape (n,).
     gyro_dps : numpy.ndarray
         Gyro rate in deg/s, shape (n,).
     encoder_deg : numpy.ndarray or None
@@ -138,7 +142,7 @@ class Log:
         Boolean, shape (n,): True at the grid samples where a *new* tilt value
         arrived (not a held repeat). Filters fuse a tilt value once, when it is new.
     sample_rate_hz : float
-        The base rate of the grid.
+        The base rate: the filters take one step of ``1/sample_rate_hz`` per grid sample.
     source : str
         The file the log was read from ("" for in-memory logs).
     time_source : str
@@ -154,9 +158,13 @@ class Log:
     warnings : tuple of str
         Everything that was dropped, assumed or looks wrong, one sentence each.
     t0_ns : int or None
-        The source's time of the first grid sample in integer nanoseconds (an MCAP log time or
-        header stamp, a CSV time column's value), so that ``t0_ns + round(t_s * 1e9)`` is the
-        source clock; None for in-memory logs.
+        The source's time of the first grid sample in integer nanoseconds (``t_ns[0]``); None for
+        in-memory logs.
+    t_ns : numpy.ndarray of int64
+        Shape (n,): each grid sample's time on the source's clock, integer ns -- the gyro sample's
+        own stamp (an MCAP header stamp or log time, a CSV time column's value exactly), which is
+        the time the estimate at that sample is written at. Filled in from ``t0_ns`` (or 0) and
+        ``t_s`` when not given (in-memory logs).
     """
 
     t_s: np.ndarray
@@ -174,6 +182,13 @@ class Log:
     gyro_saturation_dps: float | None = None
     warnings: tuple[str, ...] = ()
     t0_ns: int | None = None
+    t_ns: np.ndarray = None  # type: ignore[assignment]  # filled in by __post_init__ when not given
+
+    def __post_init__(self) -> None:
+        if self.t_ns is None:
+            base = 0 if self.t0_ns is None else int(self.t0_ns)
+            object.__setattr__(self, "t_ns", base + np.rint(np.asarray(self.t_s, dtype=np.float64) * 1e9)
+                               .astype(np.int64))
 
     @property
     def n_samples(self) -> int:
@@ -199,12 +214,14 @@ class Log:
             return None if a is None else a[sl]
 
         t = self.t_s[sl]
+        t_ns = self.t_ns[sl]
         t0_ns = self.t0_ns
         if t0_ns is not None and t.size:
-            t0_ns += int(round(float(t[0]) * 1e9))  # the new first sample's source time
+            t0_ns = int(t_ns[0])  # the new first sample's source time
         return replace(
             self,
             t0_ns=t0_ns,
+            t_ns=t_ns,
             t_s=t - (t[0] if t.size else 0.0),
             tilt_deg=self.tilt_deg[sl],
             gyro_dps=self.gyro_dps[sl],

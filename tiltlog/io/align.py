@@ -6,11 +6,25 @@ Rules
   the median step: gaps and bursts excluded). For regular sampling this is
   1 / median step; it stays exact when timestamps are quantised (epoch seconds
   as float64 have a 0.24 us resolution) or jittered.
-* **Grid**: the gyro's own rate unless ``rate_hz`` is given, over
-  the time span where tilt, gyro and (if present) encoder all have data; ``t_s`` from 0.
-  A rate within 1 ppm of an integer is snapped to it (500.0, not 499.99999999999994).
-* **Tilt**: zero-order hold of its latest sample (a sensor holds its output).
-  **Gyro, encoder, truth**: linear interpolation (``numpy.interp``).
+* **Grid: the gyro's own samples.** Every grid sample is a gyro sample, at its own
+  timestamp (``Log.t_ns``: the source's clock, integer ns), over the time span where tilt,
+  gyro and (if present) encoder all have data; ``t_s`` counts from the first. The filters take
+  one step of ``1 / sample_rate_hz`` per grid sample, as the firmware's loop takes one per gyro
+  reading. ``sample_rate_hz`` is the gyro's own rate, or ``rate_hz`` when that is within
+  :data:`OWN_RATE_TOLERANCE` of it (the loop's nominal rate, e.g. 100 Hz for a ``millis()``
+  clock measured at 100.001 Hz). A rate within 1 ppm of an integer is snapped to it.
+  Within a gyro gap (a step longer than ``gap_steps`` of its median steps) the gyro is held at
+  its median step, so the filter's time keeps up with the clock's; those grid samples carry
+  the times the missing readings would have had.
+* **Causal.** No grid sample uses an input sample stamped after it: the **tilt** is a
+  zero-order hold of its latest sample at or before the grid sample's time (a sensor holds its
+  output), and so is the gyro inside a gap. The **encoder** and **truth** -- the references an
+  estimate is judged against, never filter inputs -- are linearly interpolated
+  (``numpy.interp``) onto the grid's times.
+* **Resampled grid** (``rate_hz`` further than :data:`OWN_RATE_TOLERANCE` from the gyro's
+  rate): a uniform grid at ``rate_hz`` from the start of the span, tilt *and gyro* held (latest
+  sample at or before each grid time), encoder and truth interpolated; ``t_ns`` are the grid's
+  times on the source's clock (not any sample's own stamp).
 * **tilt_new**: True at the grid samples where a new tilt value arrived. On the
   tilt channel's own samples a value that differs from the previous one is new. A
   value equal to the previous one is a held repeat, *unless* the value has stayed
@@ -45,13 +59,16 @@ from tiltlog.io.clean import monotonic_keep
 from tiltlog.io.sanity import absurd_mask, channel_problem
 from tiltlog.log import ChannelInfo, Gap, Log, RawChannel
 
-__all__ = ["align_channels", "gyro_saturation", "new_samples", "MIN_SAMPLES", "MIN_DURATION_S"]
+__all__ = ["align_channels", "gyro_saturation", "new_samples", "MIN_SAMPLES", "MIN_DURATION_S", "OWN_RATE_TOLERANCE"]
 
 MIN_SAMPLES = 50
 MIN_DURATION_S = 2.0
 REQUIRED = ("tilt", "gyro")
 #: Minimum level (deg/s) a plateau must reach to count as gyro saturation.
 MIN_SATURATION_DPS = 10.0
+#: A ``rate_hz`` within this fraction of the gyro's own rate keeps the grid on the gyro's samples
+#: (it names the loop's nominal rate); further away, the grid is resampled at ``rate_hz`` by holding.
+OWN_RATE_TOLERANCE = 0.01
 
 
 def _rate_from_step(step_s: float) -> float:
@@ -263,7 +280,7 @@ def _gaps(name: str, t_rel: np.ndarray, step: float, gap_steps: float, warnings:
     gaps = [Gap(name, float(t_rel[i]), float(t_rel[i + 1])) for i in idx]
     if gaps:
         longest = max(gaps, key=lambda g: g.duration_s)
-        how = "held" if name == "tilt" else "interpolated"
+        how = "interpolated" if name in ("encoder", "truth") else "held"
         warnings.append(
             f"{name}: {len(gaps)} gap(s) longer than {gap_steps:g} steps ({limit:.3g} s), longest "
             f"{longest.duration_s:.3g} s at t = {longest.start_s:.3f} s; values {how} across them"
@@ -271,14 +288,29 @@ def _gaps(name: str, t_rel: np.ndarray, step: float, gap_steps: float, warnings:
     return gaps
 
 
-def _on_grid(t_rel: np.ndarray, k: np.ndarray, rate: float) -> bool:
-    """True when the channel's samples are the grid's points ``k / rate`` (to a millionth of a step)."""
-    n = k.shape[0]
-    if t_rel.shape[0] < n or abs(t_rel[0]) > 1e-6 / rate:
-        return False
-    x = t_rel[:n] * rate
-    x -= k
-    return bool(np.abs(x, out=x).max() < 1e-6)
+def _own_grid(t: np.ndarray, step_s: float, gap_steps: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The grid on a gyro's own sample times ``t``, held at its median step inside its gaps.
+
+    Returns the grid's times, the index into ``t`` of the gyro sample each grid sample holds,
+    and whether any gap was filled.
+    """
+    d = np.diff(t)
+    big = np.flatnonzero(d > gap_steps * step_s)
+    if big.size == 0:
+        return t, np.arange(t.size), False
+    counts = np.ones(t.size, dtype=np.int64)
+    counts[big] = np.maximum(np.rint(d[big] / step_s).astype(np.int64), 1)
+    src = np.repeat(np.arange(t.size), counts)
+    first = np.cumsum(counts) - counts                  # where each gyro sample's block starts
+    j = np.arange(src.size) - first[src]                # 0 on the sample itself, 1.. on the held steps
+    step = np.zeros(t.size)
+    step[big] = d[big] / counts[big]
+    return t[src] + j * step[src], src, True
+
+
+def _hold(t_ns: np.ndarray, at_ns: np.ndarray) -> np.ndarray:
+    """Index of the latest sample of ``t_ns`` at or before each time of ``at_ns`` (0 before the first)."""
+    return np.maximum(np.searchsorted(t_ns, at_ns, side="right") - 1, 0)
 
 
 def align_channels(
@@ -337,13 +369,6 @@ def align_channels(
     rate = float(rate_hz) if rate_hz is not None else infos["gyro"].rate_hz
     if end <= start:
         raise LogTooShort(f"{source + ': ' if source else ''}the channels {', '.join(spanning)} do not overlap in time")
-    n = int(np.floor((end - start) * rate + 0.01)) + 1  # 1 % of a step: timestamp quantisation
-    if n < MIN_SAMPLES or n / rate < MIN_DURATION_S:
-        raise LogTooShort(f"{source + ': ' if source else ''}log too short: {n} samples, {n / rate:.3g} s where "
-                          f"tilt, gyro{' and encoder' if 'encoder' in data else ''} overlap; at least "
-                          f"{MIN_SAMPLES} samples and {MIN_DURATION_S:g} s are needed")
-    k = np.arange(n, dtype=np.float64)
-    grid = k / rate
     rel_t: dict = {}                                    # one relative time array per shared time column
     rel = {c: (rel_t[id(t)] if id(t) in rel_t else rel_t.setdefault(id(t), t - start), v)
            for c, (t, v) in data.items()}
@@ -351,20 +376,46 @@ def align_channels(
     for c, (t, _) in rel.items():
         gaps += _gaps(c, t, facts[c][2], gap_steps, out_warnings, shared)
 
-    t_tilt, v_tilt = rel["tilt"]
-    first = int(np.searchsorted(t_tilt, 1e-6 / rate, side="right")) - 1
-    on_grid: dict = {}                                  # per (time column, first index): on the grid?
+    ns_memo: dict = {}
 
-    def grid_aligned(t: np.ndarray, i0: int) -> bool:
-        key = (id(t), i0)
-        if key not in on_grid:
-            on_grid[key] = _on_grid(t[i0:], k, rate)
-        return on_grid[key]
+    def ns_of(c: str) -> np.ndarray:
+        """The channel's times in integer ns from the origin: holds compare the source's clock exactly."""
+        t = data[c][0]
+        if id(t) not in ns_memo:
+            ns_memo[id(t)] = np.rint(t * 1e9).astype(np.int64)
+        return ns_memo[id(t)]
 
-    if grid_aligned(t_tilt, max(first, 0)):
-        idx = np.arange(max(first, 0), max(first, 0) + n)
+    t_g, v_g = rel["gyro"]
+    own = abs(rate / infos["gyro"].rate_hz - 1.0) <= OWN_RATE_TOLERANCE
+    if own:
+        lo = int(np.searchsorted(t_g, 0.0, side="left"))
+        hi = int(np.searchsorted(t_g, end - start, side="right"))
+        grid, src, filled = _own_grid(t_g[lo:hi], facts["gyro"][2], gap_steps)
+        src += lo
+        gyro = v_g[src]
+        grid_ns = ns_of("gyro")[src]                    # each gyro sample's own stamp
+        if filled:                                      # the held steps in a gap: the times they would have had
+            held = np.concatenate(([False], src[1:] == src[:-1]))
+            grid_ns[held] = np.rint((grid[held] + start) * 1e9).astype(np.int64)
     else:
-        idx = np.maximum(np.searchsorted(t_tilt, grid + 1e-6 / rate, side="right") - 1, 0)
+        lo = hi = 0
+        filled = False
+        grid = np.arange(int(np.floor((end - start) * rate + 0.01)) + 1, dtype=np.float64) / rate
+        grid_ns = np.rint((grid + start) * 1e9).astype(np.int64)
+        gyro = v_g[_hold(ns_of("gyro"), grid_ns)]
+    n = grid.shape[0]
+    duration = n / rate
+    if n < MIN_SAMPLES or duration < MIN_DURATION_S:
+        raise LogTooShort(f"{source + ': ' if source else ''}log too short: {n} samples, {duration:.3g} s where "
+                          f"tilt, gyro{' and encoder' if 'encoder' in data else ''} overlap; at least "
+                          f"{MIN_SAMPLES} samples and {MIN_DURATION_S:g} s are needed")
+
+    def same_samples(c: str) -> bool:
+        """The channel shares the gyro's time column and the grid is exactly the gyro's samples."""
+        return own and not filled and rel[c][0] is t_g
+
+    v_tilt = rel["tilt"][1]
+    idx = np.arange(lo, hi) if same_samples("tilt") else _hold(ns_of("tilt"), grid_ns)
     cnew = np.cumsum(facts["tilt"][1])
     tilt_new = np.empty(n, dtype=bool)
     tilt_new[0] = True
@@ -374,9 +425,8 @@ def align_channels(
         if c not in rel:
             return None
         t, v = rel[c]
-        i0 = int(np.searchsorted(t, -1e-6 / rate))
-        if grid_aligned(t, i0):
-            return v[i0 : i0 + n].copy()
+        if same_samples(c):
+            return v[lo:hi].copy()
         return np.interp(grid, t, v)
 
     t_g = data["gyro"][0]
@@ -387,10 +437,12 @@ def align_channels(
                             "on the plateau (the rates beyond it are lost; `model` rebuilds the clipped peaks)")
     origins = {raw[c].t0_ns for c in data}
     origin = origins.pop() if len(origins) == 1 else None
-    t0_ns = (origin if origin is not None else 0) + int(round(start * 1e9))
+    t_ns = (origin if origin is not None else 0) + grid_ns
+    t_s = (t_ns - t_ns[0]).astype(np.float64)
+    t_s /= 1e9
     return Log(
-        t_s=grid, tilt_deg=v_tilt[idx], gyro_dps=interp("gyro"), encoder_deg=interp("encoder"),
+        t_s=t_s, tilt_deg=v_tilt[idx], gyro_dps=gyro, encoder_deg=interp("encoder"),
         truth_deg=interp("truth"), tilt_new=tilt_new, sample_rate_hz=rate, source=source,
         time_source=time_source, channels=infos, gaps=tuple(gaps), gyro_saturation_fraction=frac,
-        gyro_saturation_dps=level, warnings=tuple(out_warnings), t0_ns=t0_ns,
+        gyro_saturation_dps=level, warnings=tuple(out_warnings), t0_ns=int(t_ns[0]), t_ns=t_ns,
     )

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from tiltlog.errors import ParamsError
 from tiltlog.filters import DELAY_METHODS, FUSED_METHODS, METHODS, REGISTRY, Estimate, FilterParams, run_method
@@ -25,6 +25,9 @@ from tiltlog.metrics import (
 from tiltlog.paramset import Identified, ParamSet, resolve_params
 from tiltlog.sensor_choice import SensorChoice, choose_sensor
 from tiltlog.sysid.identification import Identification
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "gyro_check",
            "FUSED_METHODS"]
@@ -301,7 +304,11 @@ def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet
 
 @dataclass(frozen=True, eq=False)
 class FuseResult:
-    """One method run by ``tiltlog fuse``: the result, the window and where the delay came from."""
+    """One method run by ``tiltlog fuse``: the result, the window and where the delay came from.
+
+    ``t_ns`` (int64, shape of the estimate) is each estimate's time on the source's clock: the
+    gyro sample's own stamp it was computed at (``Log.t_ns``), for outputs stamped as the source is.
+    """
 
     result: MethodResult
     window: Window
@@ -309,18 +316,18 @@ class FuseResult:
     delay_source: str
     warnings: tuple[str, ...] = ()
     t0_ns: int | None = None
+    t_ns: np.ndarray | None = None
 
     def to_frame(self):
         """The estimate over time: ``time_s`` (from the log's start), ``log_time_ns`` (the source's
-        clock, when known), ``theta_deg`` and, where the method has them, ``bias_dps``,
+        clock: ``t_ns``), ``theta_deg`` and, where the method has them, ``bias_dps``,
         ``gyro_corrected_dps``."""
-        import numpy as np
         import pandas as pd
 
         est = self.result.estimate
         cols: dict = {"time_s": est.t_s}
-        if self.t0_ns is not None:
-            cols["log_time_ns"] = self.t0_ns + np.rint(est.t_s * 1e9).astype(np.int64)
+        if self.t_ns is not None:
+            cols["log_time_ns"] = self.t_ns
         cols.update(est.quantities())
         return pd.DataFrame(cols)
 
@@ -387,4 +394,4 @@ def fuse_log(
     gyro = gyro_check(log, ident) if method != "tilt" else None
     warnings = tuple(ident.warnings) if ident is not None else (tuple(gyro.warnings) if gyro is not None else ())
     result = run_one(method, log, identified, paramset, overrides, window=window)
-    return FuseResult(result, window, identified, source, warnings, t0_ns=log.t0_ns)
+    return FuseResult(result, window, identified, source, warnings, t0_ns=log.t0_ns, t_ns=log.t_ns)

@@ -160,11 +160,9 @@ class Log:
     t0_ns : int or None
         The source's time of the first grid sample in integer nanoseconds (``t_ns[0]``); None for
         in-memory logs.
-    t_ns : numpy.ndarray of int64
-        Shape (n,): each grid sample's time on the source's clock, integer ns -- the gyro sample's
-        own stamp (an MCAP header stamp or log time, a CSV time column's value exactly), which is
-        the time the estimate at that sample is written at. Filled in from ``t0_ns`` (or 0) and
-        ``t_s`` when not given (in-memory logs).
+    t_rel_ns : numpy.ndarray of int64
+        Shape (n,): ``t_s`` in exact integer ns (``t_rel_ns[0] == 0``); filled in from ``t_s`` when
+        not given (in-memory logs). ``t_ns`` adds ``t0_ns`` to it.
     """
 
     t_s: np.ndarray
@@ -182,13 +180,19 @@ class Log:
     gyro_saturation_dps: float | None = None
     warnings: tuple[str, ...] = ()
     t0_ns: int | None = None
-    t_ns: np.ndarray = None  # type: ignore[assignment]  # filled in by __post_init__ when not given
+    t_rel_ns: np.ndarray = None  # type: ignore[assignment]  # filled in by __post_init__ when not given
 
     def __post_init__(self) -> None:
-        if self.t_ns is None:
-            base = 0 if self.t0_ns is None else int(self.t0_ns)
-            object.__setattr__(self, "t_ns", base + np.rint(np.asarray(self.t_s, dtype=np.float64) * 1e9)
+        if self.t_rel_ns is None:
+            object.__setattr__(self, "t_rel_ns", np.rint(np.asarray(self.t_s, dtype=np.float64) * 1e9)
                                .astype(np.int64))
+
+    @property
+    def t_ns(self) -> np.ndarray:
+        """Each grid sample's time on the source's clock, int64 ns, shape (n,): the gyro sample's own
+        stamp (an MCAP header stamp or log time, a CSV time column's value exactly), the time the
+        estimate at that sample is written at. ``t0_ns + t_rel_ns`` (from 0 when ``t0_ns`` is None)."""
+        return (0 if self.t0_ns is None else int(self.t0_ns)) + self.t_rel_ns
 
     @property
     def n_samples(self) -> int:
@@ -214,14 +218,12 @@ class Log:
             return None if a is None else a[sl]
 
         t = self.t_s[sl]
-        t_ns = self.t_ns[sl]
-        t0_ns = self.t0_ns
-        if t0_ns is not None and t.size:
-            t0_ns = int(t_ns[0])  # the new first sample's source time
+        rel = self.t_rel_ns[sl]
+        first = int(rel[0]) if rel.size else 0
         return replace(
             self,
-            t0_ns=t0_ns,
-            t_ns=t_ns,
+            t0_ns=None if self.t0_ns is None else self.t0_ns + first,  # the new first sample's source time
+            t_rel_ns=rel - first,
             t_s=t - (t[0] if t.size else 0.0),
             tilt_deg=self.tilt_deg[sl],
             gyro_dps=self.gyro_dps[sl],

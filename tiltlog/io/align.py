@@ -437,12 +437,13 @@ def align_channels(
                             "on the plateau (the rates beyond it are lost; `model` rebuilds the clipped peaks)")
     origins = {raw[c].t0_ns for c in data}
     origin = origins.pop() if len(origins) == 1 else None
-    t_ns = (origin if origin is not None else 0) + grid_ns
-    t_s = (t_ns - t_ns[0]).astype(np.float64)
+    t_rel_ns = grid_ns - grid_ns[0]
+    t_s = t_rel_ns.astype(np.float64)
     t_s /= 1e9
     return Log(
         t_s=t_s, tilt_deg=v_tilt[idx], gyro_dps=gyro, encoder_deg=interp("encoder"),
         truth_deg=interp("truth"), tilt_new=tilt_new, sample_rate_hz=rate, source=source,
         time_source=time_source, channels=infos, gaps=tuple(gaps), gyro_saturation_fraction=frac,
-        gyro_saturation_dps=level, warnings=tuple(out_warnings), t0_ns=int(t_ns[0]), t_ns=t_ns,
+        gyro_saturation_dps=level, warnings=tuple(out_warnings),
+        t0_ns=(origin if origin is not None else 0) + int(grid_ns[0]), t_rel_ns=t_rel_ns,
     )

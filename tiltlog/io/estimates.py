@@ -1,16 +1,18 @@
 """Writing fused estimates back into the user's tools: CSV, MCAP (JSON or ROS 2), or a copy of the source bag.
 
-Every file is on the **source's clock**: the time of an estimate is the time of the grid sample it
-was computed at, ``t0_ns + round(t_s * 1e9)`` in the source's nanoseconds (``Log.t0_ns``: an MCAP
-log time or header stamp, a CSV time column's value), so the estimate overlays the source topics
-in Foxglove or PlotJuggler.
+Every file is on the **source's clock**: an estimate is written at the time of the grid sample it
+was computed at, which is a gyro sample's own stamp (``Log.t_ns``, integer ns: an MCAP header
+stamp or log time, a CSV time column's value; see :mod:`tiltlog.io.align`), so the estimate
+overlays the source topics in Foxglove or PlotJuggler and joins the source's rows.
 
 File conventions
 ----------------
 csv
     The source's time column (its name and unit, e.g. ``time_ms`` in ms; ``time_ns`` for an MCAP
-    source; ``time_s`` without one), then every quantity the method has: ``theta_deg`` and, where
-    it has them, ``bias_dps`` and ``gyro_corrected_dps``.
+    source; ``time_s`` without one) with the source's own values, exactly: decimal numbers
+    written from the integer ns (``9, 19, 29`` from a ``millis()`` column stays ``9, 19, 29``;
+    ``1700000000.123456`` stays that, never a float's rounding of it); then every quantity the
+    method has: ``theta_deg`` and, where it has them, ``bias_dps`` and ``gyro_corrected_dps``.
 mcap (JSON)
     Topic ``/tiltlog/<method>``, message encoding ``json``, schema ``tiltlog/Estimate``
     (``jsonschema`` naming each field, its unit and meaning); each message
@@ -39,7 +41,7 @@ from tiltlog.errors import LogFormatError, TiltlogError
 from tiltlog.io.atomic import atomic_write
 
 __all__ = ["QUANTITIES", "INPUTS", "ROS2_QUANTITIES", "estimate_times_ns", "csv_time_column", "write_estimate_file",
-           "estimate_json_schema"]
+           "estimate_json_schema", "format_times"]
 
 #: Each quantity an estimate can have: (unit, meaning).
 QUANTITIES = {
@@ -65,6 +67,27 @@ CHUNK_BYTES = 64 * 1024
 def estimate_times_ns(t_s: np.ndarray, t0_ns: int | None) -> np.ndarray:
     """The source-clock time of each grid sample, integer ns (``t0_ns`` None: from 0)."""
     return (0 if t0_ns is None else int(t0_ns)) + np.rint(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
+
+
+def format_times(t_ns: np.ndarray, unit: str) -> list[str]:
+    """Integer-ns times as exact decimal text in ``unit`` (s, ms, us or ns), no float in between.
+
+    Whole units are written as integers (``9``); otherwise each value with the fewest decimals
+    that hold it exactly (``1700000000.123456``, ``-0.5``).
+    """
+    per = _NS_PER[unit]
+    ns = np.asarray(t_ns, dtype=np.int64)
+    if per == 1:
+        return [str(x) for x in ns.tolist()]
+    whole, rest = np.divmod(np.abs(ns), per)
+    if not rest.any():
+        return [str(x) for x in (ns // per).tolist()]
+    digits = len(str(per)) - 1
+    out = []
+    for neg, w, r in zip((ns < 0).tolist(), whole.tolist(), rest.tolist()):
+        text = f"{w}.{r:0{digits}d}".rstrip("0").rstrip(".") if r else str(w)
+        out.append("-" + text if neg else text)
+    return out
 
 
 def csv_time_column(time_source: str) -> tuple[str, str]:
@@ -104,18 +127,9 @@ def _check(t_s, quantities: Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[
     return t, cols
 
 
-def _write_csv(path, t, cols, t0_ns, time_column) -> None:
+def _write_csv(path, ns, cols, time_column) -> None:
     name, unit = time_column
-    ns = estimate_times_ns(t, t0_ns)
-    per = _NS_PER[unit]
-    if per > 1 and not (ns % per).any():
-        times = [str(x) for x in (ns // per).tolist()]      # whole units: integers, as a counter writes them
-    elif unit == "ns":
-        times = [str(x) for x in ns.tolist()]
-    else:
-        base = (0 if t0_ns is None else int(t0_ns)) / per
-        times = [repr(x) for x in (base + t * (1e9 / per)).tolist()]
-    body = [times] + [[str(int(x)) for x in c.tolist()] if k == "tilt_new" else [repr(x) for x in c.tolist()]
+    body = [format_times(ns, unit)] + [[str(int(x)) for x in c.tolist()] if k == "tilt_new" else [repr(x) for x in c.tolist()]
                       for k, c in cols.items()]
     with atomic_write(path, "w") as f:
         f.write(",".join([name, *cols]) + "\n")
@@ -149,10 +163,9 @@ def _register(writer, method, names, ros2: bool) -> int:
                                   json.dumps(estimate_json_schema(method, names)).encode())
 
 
-def _write_mcap(path, method, t, cols, t0_ns, ros2: bool, append_to) -> None:
+def _write_mcap(path, method, ns, cols, ros2: bool, append_to) -> None:
     from mcap.writer import Writer
 
-    ns = estimate_times_ns(t, t0_ns)
     if ns.size and ns.min() < 0:
         raise ValueError("MCAP times must not be negative")
     chans = _messages(method, ns, cols, ros2)
@@ -216,7 +229,7 @@ def _copy_with(w, source, method, names, chans, ros2: bool) -> None:
 def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, quantities: Mapping[str, np.ndarray],
                         *, t0_ns: int | None = None, ros2: bool = False, append_to: str | os.PathLike | None = None,
                         time_column: tuple[str, str] = ("time_s", "s"),
-                        inputs: Mapping[str, np.ndarray] | None = None) -> None:
+                        inputs: Mapping[str, np.ndarray] | None = None, t_ns: np.ndarray | None = None) -> None:
     """Write one method's estimate, format by extension, atomically (see the module docstring).
 
     Parameters
@@ -230,7 +243,7 @@ def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, q
     quantities : Mapping of str to numpy.ndarray
         Some of :data:`QUANTITIES` (``theta_deg`` required), each shape (n,), internal units.
     t0_ns : int or None
-        The source's time of ``t_s == 0`` in ns (``Log.t0_ns``).
+        The source's time of ``t_s == 0`` in ns (``Log.t0_ns``); used only without ``t_ns``.
     ros2 : bool
         MCAP: ROS 2 ``std_msgs/msg/Float64`` topics in rad and rad/s instead of JSON.
     append_to : path, optional
@@ -240,6 +253,9 @@ def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, q
     inputs : Mapping of str to numpy.ndarray, optional
         Some of :data:`INPUTS` (``fuse --inputs``), written after the quantities (CSV columns, JSON
         fields), every number to round-trip exactly; not for ROS 2 output.
+    t_ns : numpy.ndarray of int, optional
+        Shape (n,): each estimate's time on the source's clock (``Log.t_ns``, ``FuseResult.t_ns``),
+        written as it is; default ``t0_ns + round(t_s * 1e9)``.
 
     Raises
     ------
@@ -256,16 +272,23 @@ def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, q
         cols.update({k: np.asarray(v, dtype=np.float64) for k, v in inputs.items()})
         if any(c.shape != t.shape for c in cols.values()):
             raise ValueError("each input must have the shape of t_s")
+    if t_ns is None:
+        ns = estimate_times_ns(t, t0_ns)
+    else:
+        ns = np.asarray(t_ns)
+        if ns.shape != t.shape or ns.dtype.kind not in "iu":
+            raise ValueError("t_ns must be integers of the shape of t_s")
+        ns = ns.astype(np.int64)
     ext = Path(path).suffix.lower()
     if ext == ".csv":
         if ros2 or append_to is not None:
             raise TiltlogError(f"{path}: --ros2 and --append need an .mcap output")
-        _write_csv(path, t, cols, t0_ns, time_column)
+        _write_csv(path, ns, cols, time_column)
     elif ext == ".mcap":
         if append_to is not None:
             if Path(path).exists() and os.path.samefile(path, append_to):
                 raise TiltlogError(f"{path}: --append writes a copy; -o must not be the source log")
-        _write_mcap(path, method, t, cols, t0_ns, ros2, append_to)
+        _write_mcap(path, method, ns, cols, ros2, append_to)
     else:
         raise LogFormatError(f"{path}: cannot write an estimate as {ext or 'a file without extension'!r}; "
                              "use .csv or .mcap")

@@ -3,7 +3,7 @@
 Conventions used by every filter in :mod:`tiltlog.filters`
 ----------------------------------------------------------
 * Units: seconds, degrees, degrees per second (suffixes ``_s``, ``_deg``, ``_dps``).
-* Time axis: sample ``k`` of the log's uniform grid, step ``Ts = 1 / sample_rate_hz``.
+* Time axis: sample ``k`` of the log's grid (the gyro's own samples), step ``Ts = 1 / sample_rate_hz``.
 * **Bias sign.** ``bias_dps`` is the gyro bias in the sense of the paper's eq. 1,
   ``omega_gyro = omega_true + b``: a gyro that reads 0.5 deg/s too high has
   ``bias_dps = +0.5``.  The paper's state model (eq. 16) writes ``+ b``; here the

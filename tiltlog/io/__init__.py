@@ -83,7 +83,7 @@ def load_log(
     time_source: str | None = None,
     gap_steps: float = 5.0,
 ) -> Log:
-    """Read a log file and put its channels on one uniform grid.
+    """Read a log file and put its channels on one grid, the gyro's own samples (see :mod:`tiltlog.io.align`).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Put raw channels, each on its own clock, onto one uniform time grid (a :class:`Log`).
+"""Put raw channels, each on its own clock, onto one grid: the gyro's own samples, causally (a :class:`Log`).
 
 Rules
 -----
@@ -322,14 +322,16 @@ def align_channels(
     gap_steps: float = 5.0,
     warnings: Sequence[str] = (),
 ) -> Log:
-    """Align raw channels onto one uniform grid (see the module docstring for the rules).
+    """Align raw channels onto one grid, causally (see the module docstring for the rules).
 
     Parameters
     ----------
     raw : Mapping of str to RawChannel
         Must hold ``tilt`` and ``gyro``; ``encoder`` and ``truth`` are optional.
     rate_hz : float, optional
-        Base rate of the grid; default the gyro's own rate.
+        Base rate (the filters' step); default the gyro's own rate. Within
+        :data:`OWN_RATE_TOLERANCE` of it the grid stays on the gyro's samples; further away it is
+        resampled at this rate, every input held.
     source, time_source : str
         Copied into the Log.
     gap_steps : float

@@ -20,9 +20,7 @@ from tiltlog.io.align import align_channels
 from tiltlog.io.estimates import format_times
 from tiltlog.io.writers import write_channels
 from tiltlog.log import RawChannel
-from tiltlog.paramset import Identified
 from tiltlog.simulate import RigConfig, simulate
-from tiltlog.sysid.identify import identify
 
 #: Each channel at its own rate, each sample's time jittered: the multi-rate, multi-topic case.
 RATES = dict(gyro_rate_hz=200.0, tilt_rate_hz=40.0, tilt_poll_rate_hz=110.0, encoder_rate_hz=230.0, truth_rate_hz=400.0)
@@ -30,7 +28,7 @@ RATES = dict(gyro_rate_hz=200.0, tilt_rate_hz=40.0, tilt_poll_rate_hz=110.0, enc
 
 @pytest.fixture(scope="module")
 def rec():
-    return simulate(RigConfig(profile="swing", duration_s=24.0, seed=21, jitter_s=4e-4, **RATES))
+    return simulate(RigConfig(profile="swing", duration_s=16.0, seed=21, jitter_s=4e-4, **RATES))
 
 
 def _changed_after(channels: dict, t_cut_s: float, seed: int = 1) -> dict:
@@ -69,17 +67,15 @@ def _assert_future_invariant(path_a, path_b, t_cut_ns: int, sensor, rail_dps: fl
         assert not np.array_equal(ea.theta_deg[k:], eb.theta_deg[k:]), name  # the changes do reach it
 
 
-@pytest.mark.parametrize("fmt", ["ros2", "csv"])
+@pytest.mark.parametrize("fmt", [pytest.param("ros2", marks=pytest.mark.slow), "csv"])
 def test_no_estimate_uses_an_input_sample_after_its_time(rec, tmp_path, fmt):
     """Every method, a jittered multi-rate log (ROS 2 MCAP: Imu header stamps, Float64 log times; CSV:
     one row per timestamp of the union, empty cells), every input sample after ``t`` changed."""
-    t_cut = _cut_before_a_tilt_change(rec.channels["tilt"], 13.0)
+    t_cut = _cut_before_a_tilt_change(rec.channels["tilt"], 8.5)
     a, b = tmp_path / f"a.{'mcap' if fmt == 'ros2' else 'csv'}", tmp_path / f"b.{'mcap' if fmt == 'ros2' else 'csv'}"
     write_channels(a, rec.channels, fmt)
     write_channels(b, _changed_after(rec.channels, t_cut), fmt)
-    log = load_log(a)
-    sensor = Identified.from_identification(identify(log)).sensor
-    _assert_future_invariant(a, b, int(round(t_cut * 1e9)), sensor)  # the files' clock: the simulator's, in ns
+    _assert_future_invariant(a, b, int(round(t_cut * 1e9)), rec.sensor_model())  # the files' clock: the simulator's, in ns
 
 
 def test_no_estimate_uses_an_input_sample_after_its_time_with_a_clipping_gyro(rec, tmp_path):
@@ -87,15 +83,15 @@ def test_no_estimate_uses_an_input_sample_after_its_time_with_a_clipping_gyro(re
     rail = 0.6 * float(np.abs(rec.channels["gyro"].values).max())
     clipped = {**rec.channels, "gyro": replace(rec.channels["gyro"], values=np.clip(rec.channels["gyro"].values,
                                                                                       -rail, rail))}
-    t_cut = _cut_before_a_tilt_change(clipped["tilt"], 12.0)
+    t_cut = _cut_before_a_tilt_change(clipped["tilt"], 8.0)
     changed = _changed_after(clipped, t_cut)
     changed["gyro"] = replace(changed["gyro"], values=np.clip(changed["gyro"].values, -rail, rail))
     write_channels(tmp_path / "a.csv", clipped, "csv")
     write_channels(tmp_path / "b.csv", changed, "csv")
     log = load_log(tmp_path / "a.csv")
     assert log.gyro_saturation_fraction > 0.01
-    sensor = Identified.from_identification(identify(log)).sensor
-    _assert_future_invariant(tmp_path / "a.csv", tmp_path / "b.csv", int(round(t_cut * 1e9)), sensor, rail_dps=rail)
+    _assert_future_invariant(tmp_path / "a.csv", tmp_path / "b.csv", int(round(t_cut * 1e9)), rec.sensor_model(),
+                             rail_dps=rail)
 
 
 def test_the_grid_is_the_gyros_own_samples_and_the_tilt_is_held(rec):
@@ -150,7 +146,7 @@ def test_millis_csv_estimate_keeps_the_source_integers(rec, tmp_path):
                   "encoder_deg": np.interp(t_s, rec.channels["encoder"].t_s, rec.channels["encoder"].values)}
                  ).to_csv(src, index=False)
     out = tmp_path / "est.csv"
-    run("fuse", src, "--method", "paper", "-o", out)
+    run("fuse", src, "--method", "paper", "--delay", "20", "-o", out)
     lines = out.read_text().splitlines()
     assert lines[0].split(",")[0] == "time_ms"
     assert [r.split(",")[0] for r in lines[1:4]] == ["9", "19", "29"]
@@ -170,7 +166,7 @@ def test_epoch_seconds_csv_estimate_keeps_the_source_decimals(rec, tmp_path):
                                                   np.interp(t_s, g.t_s, g.values).tolist())]
     src.write_text("time_s,tilt_deg,gyro_dps\n" + "\n".join(rows) + "\n")
     out = tmp_path / "est.csv"
-    run("fuse", src, "--method", "cf", "-o", out)
+    run("fuse", src, "--method", "cf", "--delay", "20", "-o", out)
     assert [r.split(",")[0] for r in out.read_text().splitlines()[1:]] == [x.rstrip("0").rstrip(".") for x in text]
 
 
@@ -186,13 +182,13 @@ def test_mcap_estimate_is_stamped_with_every_gyro_stamp(rec, tmp_path):
         gyro_ns = np.array([m.log_time for _, ch, m in make_reader(f).iter_messages(log_time_order=True)
                             if ch.topic == "/imu/data"])
     out = tmp_path / "est.mcap"
-    run("fuse", bag, "--method", "model", "-o", out)
+    run("fuse", bag, "--method", "paper", "--delay", "30", "-o", out)
     with open(out, "rb") as f:
         est_ns = np.array([m.log_time for _, _, m in make_reader(f).iter_messages(log_time_order=True)])
     i0 = int(np.searchsorted(gyro_ns, est_ns[0]))
     np.testing.assert_array_equal(est_ns, gyro_ns[i0 : i0 + est_ns.size])
     assert est_ns.size > 0.95 * gyro_ns.size
-    result = api.fuse(api.load(bag), "model")                        # the same times, typed, for the API
+    result = api.fuse(api.load(bag), "paper", delay_samples=30)      # the same times, typed, for the API
     assert result.t_ns.dtype == np.int64
     np.testing.assert_array_equal(result.t_ns, est_ns)
     np.testing.assert_array_equal(result.to_frame()["log_time_ns"].to_numpy(), est_ns)

@@ -90,7 +90,7 @@ def main() -> None:
     if args.json:
         print(json.dumps(out, indent=2))
         return
-    print("exported filter, sample_logs/fast.csv inputs, cc -O2: ns per step (median of %d runs)" % args.runs)
+    print(f"exported filter, sample_logs/fast.csv inputs, cc -O2: ns per step (median of {args.runs} runs)")
     print("| method / type | median ns | min | max | state bytes | ops/step |")
     print("|---|---:|---:|---:|---:|---:|")
     for k, v in out["timing_ns_per_step"].items():

@@ -22,10 +22,15 @@ def ref_augmented(tilt, gyro, dt, A1, qa, qb, N, new=None, p0b=1.0):
         F[2, 0] = 1.0
         for i in range(3, d):
             F[i, i - 1] = 1.0
-    G = np.zeros(d); G[0] = dt
-    Q = np.zeros((d, d)); Q[0, 0], Q[1, 1] = qa, qb
-    H = np.zeros(d); H[0 if N == 0 else d - 1] = 1.0
-    x = np.zeros(d); x[0] = tilt[0]; x[2:] = tilt[0]
+    G = np.zeros(d)
+    G[0] = dt
+    Q = np.zeros((d, d))
+    Q[0, 0], Q[1, 1] = qa, qb
+    H = np.zeros(d)
+    H[0 if N == 0 else d - 1] = 1.0
+    x = np.zeros(d)
+    x[0] = tilt[0]
+    x[2:] = tilt[0]
     P = np.zeros((d, d))
     idx = [0] + list(range(2, d))
     for a in idx:
@@ -42,7 +47,8 @@ def ref_augmented(tilt, gyro, dt, A1, qa, qb, N, new=None, p0b=1.0):
             K = P @ H / S
             x = x + K * (tilt[k] - H @ x)
             P = P - np.outer(K, K) * S
-        th.append(x[0]); bs.append(x[1])
+        th.append(x[0])
+        bs.append(x[1])
     return np.array(th), np.array(bs)
 
 

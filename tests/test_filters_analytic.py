@@ -111,9 +111,12 @@ def test_causal_future_perturbation_leaves_past_unchanged(method, corrections):
     k = 1234
     a = run_method(method, log, p, sensor=sensor).theta_deg
     rng = np.random.default_rng(0)
-    tilt = log.tilt_deg.copy(); tilt[k + 1:] += rng.normal(0, 5, tilt.size - k - 1)
-    gyro = log.gyro_dps.copy(); gyro[k:] += rng.normal(0, 50, gyro.size - k)   # u_k drives k -> k+1
-    new = log.tilt_new.copy(); new[k + 1:] = rng.random(new.size - k - 1) < 0.5
+    tilt = log.tilt_deg.copy()
+    tilt[k + 1:] += rng.normal(0, 5, tilt.size - k - 1)
+    gyro = log.gyro_dps.copy()
+    gyro[k:] += rng.normal(0, 50, gyro.size - k)   # u_k drives k -> k+1
+    new = log.tilt_new.copy()
+    new[k + 1:] = rng.random(new.size - k - 1) < 0.5
     from dataclasses import replace
     log2 = replace(log, tilt_deg=tilt, gyro_dps=gyro, tilt_new=new)
     b = run_method(method, log2, p, sensor=sensor).theta_deg
@@ -128,6 +131,7 @@ def test_held_repeats_are_not_measurements():
     b = kalman(log.tilt_deg, log.gyro_dps, log.dt_s, 0.5, 1e-5, 1e-7, tilt_new=None)[0]
     assert not np.allclose(a, b, atol=1e-3)
     # perturbing held (not new) samples does not change anything
-    tilt = log.tilt_deg.copy(); tilt[~log.tilt_new] += 3.0
+    tilt = log.tilt_deg.copy()
+    tilt[~log.tilt_new] += 3.0
     c = kalman(tilt, log.gyro_dps, log.dt_s, 0.5, 1e-5, 1e-7, tilt_new=log.tilt_new)[0]
     assert_allclose(c, a, atol=1e-12, rtol=0)

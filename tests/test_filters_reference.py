@@ -38,7 +38,8 @@ def mask_for(kind, log):
     if kind == "all":
         return None
     if kind == "every3":
-        m = np.zeros(n, bool); m[::3] = True
+        m = np.zeros(n, bool)
+        m[::3] = True
         return m
     if kind == "held75":  # 75 Hz on a 100 Hz grid: gaps 1,1,2 (periodic pattern)
         return small_log(n, update_hz=75).tilt_new

@@ -44,7 +44,7 @@ def keep_freed_memory() -> bool:
     try:
         libc = ctypes.CDLL(None)
         mallopt = libc.mallopt
-        libc.gnu_get_libc_version        # glibc only: musl's mallopt is a no-op stub
+        _ = libc.gnu_get_libc_version    # glibc only: musl's mallopt is a no-op stub
     except (OSError, AttributeError):
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]

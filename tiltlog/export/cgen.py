@@ -57,7 +57,7 @@ def c_real(x: float) -> str:
     x = float(x)
     if not math.isfinite(x):
         raise ValueError(f"cannot bake a non-finite constant {x!r} into C")
-    s = "%.17g" % x
+    s = f"{x:.17g}"
     if not any(c in s for c in ".eE"):
         s += ".0"
     return s

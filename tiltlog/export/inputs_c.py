@@ -163,8 +163,8 @@ def clip_block(range_dps: float, dt_s: float, source: str, single: bool) -> Bloc
     init = "    f->clip_omega = -1.0;\n"
     ops = 2 * 12 + 2 * (m + 1) + 30
     return Block("clip", fields, consts, _CLIP_STEP, init, _CLIP_HELPERS, defines, ops=ops,
-                 ops_note=("clipped-gyro rebuild ~%d (worst step: where a stretch's exit slope becomes known, "
-                           "also ~20 per sample it spent on the rail and %d bisection steps)" % (ops, 40 if single else 64)),
+                 ops_note=(f"clipped-gyro rebuild ~{ops} (worst step: where a stretch's exit slope becomes known, "
+                           f"also ~20 per sample it spent on the rail and {40 if single else 64} bisection steps)"),
                  math=True)
 
 

@@ -38,8 +38,8 @@ def _decoupling(T: np.ndarray, blocks: list[tuple[int, int]]) -> np.ndarray | No
             ri = slice(i, i + ni)
             rhs = -T[ri, cj].copy()
             for lb in range(ib + 1, jb):
-                l, nl = blocks[lb]
-                rhs -= T[ri, l:l + nl] @ S[l:l + nl, cj]
+                lo, nl = blocks[lb]
+                rhs -= T[ri, lo:lo + nl] @ S[lo:lo + nl, cj]
             try:
                 S[ri, cj] = scipy.linalg.solve_sylvester(T[ri, ri], -T[cj, cj], rhs)
             except (np.linalg.LinAlgError, ValueError):

@@ -77,7 +77,7 @@ def periodic_reference(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: float, pa
     Ps = np.empty((p, dim, dim))
     Ks = np.empty((p, dim))
     Ss = np.empty(p)
-    for sweep in range(4):                    # 3 polishing passes, then the recorded one
+    for _sweep in range(4):                    # 3 polishing passes, then the recorded one
         P = P0
         for r in range(p):
             Ps[r] = P

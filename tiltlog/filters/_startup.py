@@ -35,28 +35,28 @@ def _powers_table(Phi_per, O_per, nmax):
     """``[(Phi_per^(2^k), O_(2^k))]`` for ``2^k <= nmax``."""
     table = [(np.asarray(Phi_per, dtype=float), np.asarray(O_per, dtype=float))]
     while 2 ** len(table) <= nmax:
-        A, O = table[-1]
-        O2 = O + A.T @ O @ A
+        A, Ob = table[-1]
+        O2 = Ob + A.T @ Ob @ A
         table.append((A @ A, 0.5 * (O2 + O2.T)))
     return table
 
 
 def _at(table, n, dim):
     """``(Phi_per^n, O_n)`` from the binary-powering table."""
-    A, O = np.eye(dim), np.zeros((dim, dim))
+    A, Ob = np.eye(dim), np.zeros((dim, dim))
     k = 0
     while n:
         if n & 1:
             Ak, Ok = table[k]
-            O = O + A.T @ Ok @ A             # the earlier run first: O_(a+b) = O_a + Phi^aT O_b Phi^a
+            Ob = Ob + A.T @ Ok @ A             # the earlier run first: O_(a+b) = O_a + Phi^aT O_b Phi^a
             A = Ak @ A
         n >>= 1
         k += 1
-    return A, 0.5 * (O + O.T)
+    return A, 0.5 * (Ob + Ob.T)
 
 
-def _x(D0, O):
-    X = D0 @ np.linalg.inv(np.eye(D0.shape[0]) + O @ D0)
+def _x(D0, Ob):
+    X = D0 @ np.linalg.inv(np.eye(D0.shape[0]) + Ob @ D0)
     return 0.5 * (X + X.T)
 
 
@@ -70,8 +70,8 @@ def switch_blocks(switch, Phi_per, O_per, D0, nmax):
     zero = np.zeros(dim)
 
     def ok(n):
-        A, O = _at(table, n, dim)
-        X = _x(D0, O)
+        A, Ob = _at(table, n, dim)
+        X = _x(D0, Ob)
         return switch.bound(A, X, zero) < DROP_TOL / 4, A, X
 
     hi = 1
@@ -149,5 +149,5 @@ def scan_until_switch(d, F, Q, H, R, P_first, ref, Psi, switch, pat, steady_post
 def _retry(switch, Phi_per, O_per, D0, n):
     """``(n, Phi_per^n, X_n)`` for a later candidate (the bound with the measured delta failed)."""
     dim = D0.shape[0]
-    A, O = _at(_powers_table(Phi_per, O_per, n), n, dim)
-    return n, A, _x(D0, O)
+    A, Ob = _at(_powers_table(Phi_per, O_per, n), n, dim)
+    return n, A, _x(D0, Ob)

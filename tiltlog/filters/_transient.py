@@ -78,19 +78,19 @@ def transient(d, ref, D0, Psi, e_post_ss, e_init, H, R, C, Jb, Jc, switch=None):
             h = h + w * Phi[:, a, :]
         ph = np.arange(i0, i1) % p
         hw = h / Sb[ph][:, None]
-        O = np.empty((L, dim, dim))
-        O[0] = O_c
+        Ob = np.empty((L, dim, dim))
+        Ob[0] = O_c
         if L > 1:
-            np.cumsum(hw[:-1, :, None] * h[:-1, None, :], axis=0, out=O[1:])
-            O[1:] += O_c
-        O_c = O[-1] + np.outer(hw[-1], h[-1])
+            np.cumsum(hw[:-1, :, None] * h[:-1, None, :], axis=0, out=Ob[1:])
+            Ob[1:] += O_c
+        O_c = Ob[-1] + np.outer(hw[-1], h[-1])
         z = np.empty((L, dim))
         z[0] = z_c
         if L > 1:
             np.cumsum(hw[:-1] * nu[i0:i1 - 1, None], axis=0, out=z[1:])
             z[1:] += z_c
         z_c = z[-1] + hw[-1] * nu[i1 - 1]
-        M = (O.reshape(L * dim, dim) @ D0).reshape(L, dim, dim)
+        M = (Ob.reshape(L * dim, dim) @ D0).reshape(L, dim, dim)
         M[:, range(dim), range(dim)] += 1.0              # I + O_i D0
         rhs = np.stack([z, h], axis=2)                   # (L, dim, 2)
         sol = solve_small(M, rhs)

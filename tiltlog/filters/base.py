@@ -125,7 +125,7 @@ class FilterParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "FilterParams":
+    def from_dict(cls, d: dict) -> FilterParams:
         """Inverse of :meth:`to_dict`; missing keys take their defaults.
 
         Raises

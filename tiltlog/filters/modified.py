@@ -116,25 +116,25 @@ def _finite_a2(y, theta_ol, F, Q, H, A1, A2, P0, N):
     """
     n = y.size
     dim = 2
-    I = np.eye(dim)
+    eye = np.eye(dim)
     B = -(-n // N)                      # blocks [bN, (b+1)N), the last one maybe partial
     d = y - theta_ol                    # normal updates: measurement of theta_k
     # ---- interior closed form (shared by every block)
     Pb, Kb, Sb = steady_state(F, Q, H, A2)
-    Ab = F @ (I - np.outer(Kb, H))
+    Ab = F @ (eye - np.outer(Kb, H))
     pw = matrix_powers(Ab, N)                                  # Ab^m, m = 0..N-1
     h = np.tensordot(pw, H, axes=([1], [0]))                   # (N, dim): H Ab^m
-    O = np.zeros((N, dim, dim))
+    Ob = np.zeros((N, dim, dim))
     if N > 1:
-        np.cumsum(h[:-1, :, None] * h[:-1, None, :], axis=0, out=O[1:])
-    O /= Sb
+        np.cumsum(h[:-1, :, None] * h[:-1, None, :], axis=0, out=Ob[1:])
+    Ob /= Sb
     PbH = Pb @ H
     Kn = np.zeros((B, N, dim))          # normal gains (row r = 0 unused for b >= 1)
     MFK = np.zeros((B, dim))            # delayed-correction gain at the instant b N (b >= 1)
     b_conv = B
     P, Kn[0, 0], _ = riccati_step(P0, H, A2)        # k = 0: a normal update
     Ps_prev = None
-    M_prev = I
+    M_prev = eye
     Mb = np.empty((B, dim, dim))        # eq. 32's product over block b's interior
     for b in range(B):
         if b >= 1:                                  # instant: Larsen's correction (P is the prior here)
@@ -144,7 +144,7 @@ def _finite_a2(y, theta_ol, F, Q, H, A1, A2, P0, N):
             P = 0.5 * (P + P.T)
         Ps_prev = P.copy()
         D = F @ P @ F.T + Q - Pb                   # prior at r = 1 minus the steady prior
-        Mm = (O.reshape(N * dim, dim) @ D).reshape(N, dim, dim)
+        Mm = (Ob.reshape(N * dim, dim) @ D).reshape(N, dim, dim)
         Mm[:, 0, 0] += 1.0
         Mm[:, 1, 1] += 1.0                          # I + O_m D
         sol = solve_small(Mm, h[:, :, None])[:, :, 0]         # (I + O_m D)^-1 H^T-part
@@ -155,7 +155,7 @@ def _finite_a2(y, theta_ol, F, Q, H, A1, A2, P0, N):
         X_end = D @ np.linalg.inv(Mm[N - 1])                   # m = N - 1: the next instant's prior
         P = Pb + pw[N - 1] @ X_end @ pw[N - 1].T
         P = 0.5 * (P + P.T)
-        M_prev = pw[N - 1] @ np.linalg.inv(I + D @ O[N - 1])   # prod_{i=1}^{N-1} F (I - K_{k-i} H)
+        M_prev = pw[N - 1] @ np.linalg.inv(eye + D @ Ob[N - 1])   # prod_{i=1}^{N-1} F (I - K_{k-i} H)
         Mb[b] = M_prev
         if b >= 3:
             tol = 1e-14

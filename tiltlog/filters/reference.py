@@ -77,7 +77,8 @@ def ref_kf(tilt, gyro, dt, A1, qa, qb, new=None, p0b=1.0):
             K = P @ H / S
             x = x + K * (tilt[k] - H @ x)
             P = (np.eye(2) - np.outer(K, H)) @ P
-        th.append(x[0]); bs.append(x[1])
+        th.append(x[0])
+        bs.append(x[1])
     return np.array(th), np.array(bs)
 
 
@@ -96,7 +97,8 @@ def ref_horizon(tilt, gyro, dt, A1, qa, qb, N, new=None, p0b=1.0):
             xp = np.array([tilt[0], 0.0])
             for i in range(k):
                 xp = F @ xp + G * gyro[i]
-            th.append(xp[0]); bs.append(xp[1])
+            th.append(xp[0])
+            bs.append(xp[1])
             continue
         if s > 0:
             x = F @ x + G * gyro[s - 1]
@@ -109,7 +111,8 @@ def ref_horizon(tilt, gyro, dt, A1, qa, qb, N, new=None, p0b=1.0):
         xp = x.copy()
         for i in range(s, k):
             xp = F @ xp + G * gyro[i]
-        th.append(xp[0]); bs.append(xp[1])
+        th.append(xp[0])
+        bs.append(xp[1])
     return np.array(th), np.array(bs)
 
 
@@ -128,7 +131,7 @@ def ref_mkf(y, gyro, dt, A1, qa, qb, N, A2=math.inf, new=None, p0b=1.0):
         return ref_kf(y, gyro, dt, A1, qa, qb, new=new, p0b=p0b)
     n = len(y)
     F, G, Q, H = model_2state(dt, qa, qb)
-    I = np.eye(2)
+    eye = np.eye(2)
     x = np.array([y[0], 0.0])
     P = np.diag([A1, p0b])
     xs, Ps, Ks = {}, {}, {}
@@ -142,9 +145,9 @@ def ref_mkf(y, gyro, dt, A1, qa, qb, N, A2=math.inf, new=None, p0b=1.0):
             Pd, xd = Ps[k - N], xs[k - N]
             S = H @ Pd @ H + A1
             Kd = Pd @ H / S
-            M = I
+            M = eye
             for i in range(1, N):
-                M = M @ (F @ (I - np.outer(Ks[k - i], H)))
+                M = M @ (F @ (eye - np.outer(Ks[k - i], H)))
             MFK = M @ F @ Kd
             x = x + MFK * (y[k] - H @ xd)
             P = P - np.outer(MFK, MFK) * S
@@ -155,7 +158,8 @@ def ref_mkf(y, gyro, dt, A1, qa, qb, N, A2=math.inf, new=None, p0b=1.0):
             P = P - np.outer(K, K) * S
             Ks[k] = K
         xs[k], Ps[k] = x.copy(), P.copy()
-        th.append(x[0]); bs.append(x[1])
+        th.append(x[0])
+        bs.append(x[1])
     return np.array(th), np.array(bs)
 
 
@@ -173,7 +177,8 @@ def lag_model_continuous(sensor):
     else:
         w0, z = 2 * math.pi * sensor.f0_hz, sensor.zeta
         A = np.array([[0, -1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [w0 ** 2, 0, -w0 ** 2, -2 * z * w0]], float)
-    B = np.zeros((A.shape[0], 1)); B[0, 0] = 1.0
+    B = np.zeros((A.shape[0], 1))
+    B[0, 0] = 1.0
     return A, B
 
 
@@ -192,11 +197,16 @@ def ref_model(tilt, gyro, dt, sensor, A1, qa, qb, new=None, p0b=1.0):
     d = A.shape[0]
     F, G, _, _, _ = cont2discrete((A, B, np.eye(d), np.zeros((d, 1))), dt, method="zoh")
     G = G[:, 0]
-    Q = np.zeros((d, d)); Q[0, 0], Q[1, 1] = qa, qb
-    H = np.zeros(d); H[2] = 1.0
-    x0 = np.zeros(d); x0[0] = x0[2] = tilt[0]
-    v = np.zeros(d); v[0] = v[2] = 1.0
-    P = A1 * np.outer(v, v); P[1, 1] = p0b
+    Q = np.zeros((d, d))
+    Q[0, 0], Q[1, 1] = qa, qb
+    H = np.zeros(d)
+    H[2] = 1.0
+    x0 = np.zeros(d)
+    x0[0] = x0[2] = tilt[0]
+    v = np.zeros(d)
+    v[0] = v[2] = 1.0
+    P = A1 * np.outer(v, v)
+    P[1, 1] = p0b
     x = x0.copy()
     th, bs = [], []
     for k in range(n):
@@ -205,7 +215,8 @@ def ref_model(tilt, gyro, dt, sensor, A1, qa, qb, new=None, p0b=1.0):
             xp = x0.copy()
             for i in range(k):
                 xp = F @ xp + G * gyro[i]
-            th.append(xp[0]); bs.append(xp[1])
+            th.append(xp[0])
+            bs.append(xp[1])
             continue
         if s > 0:
             x = F @ x + G * gyro[s - 1]
@@ -218,7 +229,8 @@ def ref_model(tilt, gyro, dt, sensor, A1, qa, qb, new=None, p0b=1.0):
         xp = x.copy()
         for i in range(s, k):
             xp = F @ xp + G * gyro[i]
-        th.append(xp[0]); bs.append(xp[1])
+        th.append(xp[0])
+        bs.append(xp[1])
     return np.array(th), np.array(bs)
 
 
@@ -249,7 +261,8 @@ def ref_moving_average(tilt, gyro, dt, sensor, A1, qa, qb, new, p0b=1.0):
     for k in range(n):
         s = k - Nh
         if s < 0:
-            th.append(tilt[0] + dt * sum(gyro[:k])); bs.append(0.0)
+            th.append(tilt[0] + dt * sum(gyro[:k]))
+            bs.append(0.0)
             continue
         if s > 0:
             x = F @ x + G * gyro[s - 1]
@@ -262,6 +275,7 @@ def ref_moving_average(tilt, gyro, dt, sensor, A1, qa, qb, new, p0b=1.0):
         xp = x.copy()
         for i in range(s, k):
             xp = F @ xp + G * gyro[i]
-        th.append(xp[0]); bs.append(xp[1])
+        th.append(xp[0])
+        bs.append(xp[1])
     return np.array(th), np.array(bs)
 

@@ -74,7 +74,7 @@ class SurveyOptions:
     skip_s: float | None = None
 
     @classmethod
-    def with_params(cls, params_path: str | None, **kw) -> "SurveyOptions":
+    def with_params(cls, params_path: str | None, **kw) -> SurveyOptions:
         """Options with ``params_path`` and its digest filled in (None: no params file)."""
         digest = log_digest(params_path) if params_path is not None else ""
         return cls(params_path=None if params_path is None else str(params_path), params_digest=digest, **kw)
@@ -149,7 +149,7 @@ class SurveyRow:
         return {f: getattr(self, f) for f in ROW_FIELDS}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "SurveyRow":
+    def from_dict(cls, d: Mapping[str, Any]) -> SurveyRow:
         """A row read back from ``survey.jsonl`` (unknown keys ignored, so an older row still reads)."""
         return cls(**{f: d[f] for f in ROW_FIELDS if f in d})
 

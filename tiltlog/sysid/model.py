@@ -172,7 +172,7 @@ class SensorModel:
         return {"kind": self.kind, "delay_s": float(self.delay_s), **self.params(), "accel_s2": float(self.accel_s2)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SensorModel":
+    def from_dict(cls, d: dict) -> SensorModel:
         """Inverse of :meth:`to_dict` (extra keys are ignored only if they are known derived figures)."""
         known = {"kind", "delay_s", "tau_s", "f0_hz", "zeta", "window_s", "accel_s2"}
         return cls(**{k: (v if k == "kind" else float(v)) for k, v in d.items() if k in known})

@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from tiltlog.errors import LogFormatError, UnitError
 from tiltlog.io import load_log
+from tiltlog.io.csv import read_csv_channels
 from tiltlog.io.spec import parse_spec
 
 
@@ -130,3 +131,68 @@ def test_utf16_is_refused_with_the_fix(tmp_path, plain):
     p.write_bytes(text("time_s\ttilt\tgyro", [t, tilt, gyro], sep="\t").encode("utf-16"))
     with pytest.raises(LogFormatError, match="UTF-16.*CSV UTF-8"):
         load_log(p)
+
+
+def _wide(n_extra, rows_cols, first=False, short=False):
+    """A header of ``n_extra`` unused columns and the channels (first or last); full or short rows."""
+    extra = [f"unused_{i}" for i in range(n_extra)]
+    names = ["time_s", "tilt_deg", "gyro_dps", "encoder_deg"]
+    header = ",".join(names + extra if first else extra + names)
+    lines = [header]
+    for r in zip(*rows_cols):
+        cells = [repr(float(v)) for v in r]
+        if short:
+            lines.append(",".join(cells))
+        else:
+            lines.append(",".join(cells + ["0"] * n_extra if first else ["0"] * n_extra + cells))
+    return "\n".join(lines) + "\n"
+
+
+def test_a_header_wider_than_the_first_block_is_read_whole(tmp_path, plain):
+    # 20,000 columns are ~250 KiB of header: the channels at its end lie past the first 64 KiB
+    t, tilt, gyro, enc = (c[:120] for c in plain[1])
+    p = tmp_path / "wide.csv"
+    p.write_text(_wide(20_000, [t, tilt, gyro, enc]))
+    assert p.stat().st_size > 20 * (1 << 16)
+    q = tmp_path / "narrow.csv"
+    q.write_text(text("time_s,tilt_deg,gyro_dps,encoder_deg", [t, tilt, gyro, enc]))
+    (wide, src_w, warn_w), (narrow, src_n, warn_n) = read_csv_channels(p), read_csv_channels(q)
+    assert src_w == src_n and warn_w == warn_n == [] and wide.keys() == narrow.keys() == {"tilt", "gyro", "encoder"}
+    for name, ch in narrow.items():
+        assert_array_equal(wide[name].t_s, ch.t_s)
+        assert_array_equal(wide[name].values, ch.values)
+        assert wide[name].t0_ns == ch.t0_ns
+
+
+def test_a_wide_header_over_short_rows_reads_the_channels(tmp_path, plain):
+    # the rows have only the four channels' fields: the parser pads them to the rows' width, not the header's
+    t, tilt, gyro, enc = plain[1]
+    p = tmp_path / "wide.csv"
+    p.write_text(_wide(50_000, [t, tilt, gyro, enc], first=True, short=True))
+    q = tmp_path / "narrow.csv"
+    q.write_text(text("time_s,tilt_deg,gyro_dps,encoder_deg", [t, tilt, gyro, enc]))
+    (wide, _, warn), (narrow, _, _) = read_csv_channels(p), read_csv_channels(q)
+    # every row is shorter than the header, so the last one reads as cut off (as it always did)
+    assert len(warn) == 1 and "truncated last line dropped (line 1501 has 4 of 50004 fields)" in warn[0]
+    for name, ch in narrow.items():
+        assert_array_equal(wide[name].t_s, ch.t_s[:-1])
+        assert_array_equal(wide[name].values, ch.values[:-1])
+
+
+def test_a_first_row_wider_than_the_header_is_refused(tmp_path, plain):
+    t, tilt, gyro, enc = plain[1]
+    p = tmp_path / "wider.csv"
+    p.write_text(text("time_s,tilt_deg,gyro_dps", [t, tilt, gyro, enc]))
+    with pytest.raises(LogFormatError, match="has 3 fields but the first data row has 4"):
+        load_log(p)
+
+
+def test_a_wide_header_error_lists_a_few_columns(tmp_path, plain):
+    t, tilt, gyro, enc = (c[:60] for c in plain[1])
+    p = tmp_path / "wide.csv"
+    p.write_text(_wide(30_000, [t, tilt, gyro, enc]).replace("gyro_dps", "g"))
+    from tiltlog.errors import ChannelNotFound
+
+    with pytest.raises(ChannelNotFound, match=r"'unused_19', \.\.\. \(30004 columns\)") as err:
+        load_log(p)
+    assert len(str(err.value)) < 1000

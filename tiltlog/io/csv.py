@@ -35,7 +35,7 @@ import pandas as pd
 from tiltlog.errors import ChannelNotFound, LogFormatError
 from tiltlog.io.clean import monotonic_keep
 from tiltlog.io.csv_sniff import CsvLayout, sniff_layout, unit_token
-from tiltlog.io.spec import ChannelSpec, discover_columns, to_internal
+from tiltlog.io.spec import ChannelSpec, column_listing, discover_columns, to_internal
 from tiltlog.io.timecol import relative_seconds, ticks_from_float, ticks_from_text
 from tiltlog.log import RawChannel
 
@@ -93,14 +93,22 @@ class _Lines:
 
 
 def _last_line(path) -> tuple[str, bool]:
-    """The last data line of the file and whether the file ends with a newline."""
+    """The last data line of the file and whether the file ends with a newline.
+
+    Read from a tail of 64 KiB, or as long as holds that line whole (tails growing fourfold).
+    """
     size = os.path.getsize(path)
+    want = _HEAD_BYTES
     with open(path, "rb") as f:
-        f.seek(max(0, size - _HEAD_BYTES))
-        tail = f.read()
-    lines = tail.decode("utf-8", errors="replace").splitlines()
-    last = next((line for line in reversed(lines) if _is_data(line)), "")
-    return last, tail.endswith((b"\n", b"\r"))
+        while True:
+            f.seek(max(0, size - want))
+            tail = f.read()
+            lines = tail.decode("utf-8", errors="replace").splitlines()
+            whole = lines if want >= size else lines[1:]  # the tail's first line may be cut
+            last = next((line for line in reversed(whole) if _is_data(line)), None)
+            if last is not None or want >= size:
+                return last or "", tail.endswith((b"\n", b"\r"))
+            want *= 4
 
 
 def _scan(path, needle: bytes, start: int = 0) -> bool:
@@ -114,10 +122,19 @@ def _has_nan_tokens(path, start: int) -> bool:
         return _NAN_RE.search(mm, start) is not None
 
 
-def _read_frame(path, lay: CsvLayout, **extra) -> pd.DataFrame:
-    """Parse with the C engine, adding only the options this file needs (each costs parse time)."""
+def _read_frame(path, lay: CsvLayout, width: int | None = None, **extra) -> pd.DataFrame:
+    """Parse with the C engine, adding only the options this file needs (each costs parse time).
+
+    With ``width``, the header line is skipped and the columns are numbered ``0 .. width - 1``:
+    the parser pads a short row to the number of names it has, so a header far wider than the
+    rows (200,000 names over rows of 3 fields) would cost rows x header fields otherwise.
+    """
     skip = lay.skip_lines
-    opts = dict(sep=lay.delimiter, header=0, engine="c", skiprows=skip if lay.unit_line else len(skip))
+    if width is None:
+        opts = dict(sep=lay.delimiter, header=0, engine="c", skiprows=skip if lay.unit_line else len(skip))
+    else:
+        opts = dict(sep=lay.delimiter, header=None, names=range(width), engine="c",
+                    skiprows=sorted(skip + [lay.header_line - 1]) if lay.unit_line else lay.header_line)
     if lay.encoding != "utf-8":
         opts["encoding"] = lay.encoding
     if lay.decimal != ".":
@@ -135,6 +152,16 @@ def _read_frame(path, lay: CsvLayout, **extra) -> pd.DataFrame:
         raise LogFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start} of a block)") from None
     except (pd.errors.ParserError, ValueError) as exc:
         raise LogFormatError(f"{path}: malformed CSV: {exc}".replace("\n", " ").strip()) from None
+
+
+def _width(lay: CsvLayout, used: list[int]) -> int:
+    """How many fields a row is padded to: the header's, unless the rows are narrower (then theirs, or the channels').
+
+    The parser needs at least as many names as the first data row has fields.
+    """
+    if lay.row_fields == 0:
+        return len(lay.names)
+    return min(len(lay.names), max(max(used) + 1, lay.row_fields))
 
 
 _NAN_TOKENS = ("nan", "-nan", "+nan", "na", "n/a", "null", "none", "inf", "-inf", "+inf")
@@ -175,7 +202,7 @@ def _numeric(path, frame: pd.DataFrame, col: int, where: Callable[[int], str],
     )
 
 
-def _time_ticks(path, lay: CsvLayout, frame: pd.DataFrame, col: int, traw: np.ndarray, n: int,
+def _time_ticks(path, lay: CsvLayout, width: int, col: int, traw: np.ndarray, n: int,
                 rows: np.ndarray | None) -> tuple[np.ndarray, int, bool, str]:
     """The time column as exact integer ticks, ticks per column unit, whether exact, and a note.
 
@@ -187,7 +214,7 @@ def _time_ticks(path, lay: CsvLayout, frame: pd.DataFrame, col: int, traw: np.nd
         return traw, 1, True, ""
     got = ticks_from_float(traw)
     if got is None:
-        cells = _read_frame(path, lay, usecols=[col], dtype=str, keep_default_na=False).iloc[:n, 0]
+        cells = _read_frame(path, lay, width, usecols=[col], dtype=str, keep_default_na=False).iloc[:n, 0]
         cells = cells if rows is None else cells.iloc[rows]
         got = ticks_from_text(cells, lay.decimal)
     if got is None:
@@ -227,7 +254,7 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     delim, names, header_line, header_end = lay.delimiter, lay.names, lay.header_line, lay.header_end
     stated = {c: u for c, u in ((c, unit_token(t)) for c, t in lay.units.items()) if u is not None}
     found = discover_columns(names, spec, stated)
-    listing = ", ".join(repr(n) for n in names)
+    listing = column_listing(names)
     if "time" not in found:
         raise ChannelNotFound(f"{path}: no time column (t, time, time_s, time_ms, t_us, ...); columns are {listing}; "
                               "name it with --map time=COLUMN")
@@ -235,17 +262,25 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     if missing:
         raise ChannelNotFound(f"{path}: no {' or '.join(missing)} column; columns are {listing}; "
                               f"name it with --map {missing[0]}=COLUMN")
-    pos = {col: names.index(col) for col, _ in found.values()}
-    frame = _read_frame(path, lay)
+    index = {}
+    for i, name in enumerate(names):
+        index.setdefault(name, i)
+    used = sorted({index[col] for col, _ in found.values()})
+    pos_file = {col: index[col] for col, _ in found.values()}
+    if lay.row_fields > len(names):
+        raise LogFormatError(f"{path}: the header (line {header_line}) has {len(names)} fields but the first "
+                             f"data row has {lay.row_fields}")
+    width = _width(lay, used)
+    # only the channels' columns become arrays (a wide file's others are tokenised, never converted)
+    frame = _read_frame(path, lay, width, usecols=used)
     warnings: list[str] = []
     where = _Lines(path, header_line, lay.unit_line, "utf-8" if lay.encoding == "utf-8-sig" else lay.encoding)
     if lay.encoding == "cp1252":
         warnings.append(f"{path}: not UTF-8; read as Windows-1252 text (as Excel saves a plain CSV)")
     if len(frame) == 0:
         raise LogFormatError(f"{path}: header only, no data rows (line {header_line} is the header)")
-    if frame.shape[1] != len(names):
-        raise LogFormatError(f"{path}: the header (line {header_line}) has {len(names)} fields but the rows "
-                             f"have {frame.shape[1]}")
+    frame.columns = [names[i] for i in used]
+    pos = {col: used.index(index[col]) for col, _ in found.values()}  # file column -> frame column
     last, ends_nl = _last_line(path)
     nfields = len(next(_csv.reader([last], delimiter=delim))) if last else len(names)
     drop_last = nfields < len(names)
@@ -267,10 +302,10 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     has_nan = [c for c, v in arrays.items() if c not in explicit_nan and np.isnan(v).any()]
     if has_nan and _has_nan_tokens(path, header_end):
         # slow path, only for files that spell NaN out: empty cells (no sample) vs "nan" (a failed sample)
-        text = _read_frame(path, lay, usecols=[pos[c] for c in has_nan],
+        text = _read_frame(path, lay, width, usecols=[pos_file[c] for c in has_nan],
                            dtype=str, keep_default_na=False, na_values=[""])
         for c in has_nan:
-            tok = text[names[pos[c]]].str.strip().str.lower().isin(_NAN_TOKENS).to_numpy()
+            tok = text[pos_file[c]].str.strip().str.lower().isin(_NAN_TOKENS).to_numpy()
             explicit_nan[c] = tok[: len(frame)]
     n = len(frame) - (1 if soft_dropped else 0)
     if n == 0:
@@ -290,7 +325,7 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     def row(i: int) -> int:
         return int(i if rows is None else rows[i])
 
-    traw, per_unit, exact, msg = _time_ticks(path, lay, frame, pos[tcol], traw, n, rows)
+    traw, per_unit, exact, msg = _time_ticks(path, lay, width, pos_file[tcol], traw, n, rows)
     if msg:
         warnings.append(f"{path}: column {tcol!r}: {msg}")
     inferred = ""

@@ -25,6 +25,7 @@ from tiltlog.errors import LogFormatError, UnitError
 __all__ = ["CsvLayout", "sniff_layout", "unit_token"]
 
 _HEAD_BYTES = 1 << 16
+_SAMPLE_CELLS = 256  # cells per line looked at for the decimal mark (a wide file's lines stay cheap)
 _BOM = b"\xef\xbb\xbf"
 _LINE_END = re.compile(r"\r\n|\r|\n")
 _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
@@ -54,6 +55,8 @@ class CsvLayout:
         1-based line number of the unit row.
     units : dict of str to str
         Column name -> the unit token its unit-row cell states (raw, as written).
+    row_fields : int
+        Fields in the first data row (0: none in the first block).
     """
 
     delimiter: str
@@ -65,6 +68,7 @@ class CsvLayout:
     encoding: str = "utf-8"
     unit_line: int | None = None
     units: dict[str, str] = field(default_factory=dict)
+    row_fields: int = 0
 
     @property
     def skip_lines(self) -> list[int]:
@@ -112,6 +116,31 @@ def _decode(path, head: bytes) -> tuple[str, str]:
             raise LogFormatError(f"{path}: not a text log (invalid UTF-8 at byte {exc.start})") from None
 
 
+def _head_lines(path) -> tuple[str, str, list[int], list[str]]:
+    """The file's first block as text, its encoding, the line ends' offsets and the lines.
+
+    The block is 64 KiB, or as many bytes as hold the header line and the two lines after it whole
+    (a header of 200,000 columns is megabytes long), read in blocks growing fourfold: linear
+    in the header's width.
+    """
+    size = os.path.getsize(path)
+    want = _HEAD_BYTES
+    with open(path, "rb") as f:
+        while True:
+            f.seek(0)
+            head = f.read(want)
+            if not head.strip():
+                raise LogFormatError(f"{path}: empty file")
+            text, enc = _decode(path, head)
+            ends = [m.end() for m in _LINE_END.finditer(text)]
+            starts = [0] + ends
+            lines = [text[a:b].rstrip("\r\n") for a, b in zip(starts, ends + [len(text)])]
+            whole = sum(1 for line in lines[: len(ends)] if _is_data(line))
+            if len(head) >= size or whole >= 4:  # (a sep= line,) the header, (a unit row,) a data row whole
+                return text, enc, ends, lines
+            want *= 4
+
+
 def sniff_layout(path: str | os.PathLike, decimal: str | None = None) -> CsvLayout:
     """Read the layout of a CSV file from its first 64 KiB.
 
@@ -126,14 +155,7 @@ def sniff_layout(path: str | os.PathLike, decimal: str | None = None) -> CsvLayo
     LogFormatError
         Empty file, binary data, UTF-16, no header line, a decimal comma with comma delimiters.
     """
-    with open(path, "rb") as f:
-        head = f.read(_HEAD_BYTES)
-    if not head.strip():
-        raise LogFormatError(f"{path}: empty file")
-    text, enc = _decode(path, head)
-    ends = [m.end() for m in _LINE_END.finditer(text)]
-    starts = [0] + ends
-    lines = [text[a:b].rstrip("\r\n") for a, b in zip(starts, ends + [len(text)])]
+    text, enc, ends, lines = _head_lines(path)
     forced = None
     data_idx = [i for i, line in enumerate(lines) if _is_data(line)]
     if data_idx and re.fullmatch(r"sep=(.)", lines[data_idx[0]].strip()):
@@ -166,14 +188,16 @@ def sniff_layout(path: str | os.PathLike, decimal: str | None = None) -> CsvLayo
         decimal = "."
         if best != ",":
             sample = [c.strip() for i in data_idx[1 : 1 + 50] if i != last or unit_line is None
-                      for c in lines[i].split(best)]
+                      for c in lines[i].split(best, _SAMPLE_CELLS)[:_SAMPLE_CELLS]]
             if any(_COMMA_DECIMAL.match(c) for c in sample) and not any(_DOT_DECIMAL.match(c) for c in sample):
                 decimal = ","
     elif decimal not in (".", ","):
         raise UnitError(f"--decimal {decimal!r}: the decimal mark is '.' or ','")
     if decimal == "," and best == ",":
         raise LogFormatError(f"{path}: decimal commas need another delimiter, but the columns are separated by ','")
+    first = data_idx[2 if unit_line else 1] if len(data_idx) > (2 if unit_line else 1) else None
+    row_fields = len(next(_csv.reader([lines[first]], delimiter=best))) if first is not None else 0
     header_end = len(text[: ends[last] if last < len(ends) else len(text)].encode(
         "cp1252" if enc == "cp1252" else "utf-8")) + (len(_BOM) if enc == "utf-8-sig" else 0)
     return CsvLayout(delimiter=best, names=names, header_line=hi + 1, header_end=header_end, spaced=spaced,
-                     decimal=decimal, encoding=enc, unit_line=unit_line, units=units)
+                     decimal=decimal, encoding=enc, unit_line=unit_line, units=units, row_fields=row_fields)

@@ -33,6 +33,7 @@ __all__ = [
     "unit_from_name",
     "match_channel",
     "discover_columns",
+    "column_listing",
 ]
 
 #: Channels a spec can name (``time`` is the CSV time column).
@@ -62,6 +63,7 @@ _BASE_NAMES = {
     "encoder": ("encoder", "enc"),
     "truth": ("truth",),
 }
+_BASE_CHANNEL = {base: channel for channel, bases in _BASE_NAMES.items() for base in bases}
 _SUFFIXES = {
     "s": "s", "sec": "s", "ms": "ms", "us": "us", "µs": "us", "ns": "ns",
     "deg": "deg", "rad": "rad",
@@ -190,16 +192,23 @@ def match_channel(name: str) -> tuple[str, str | None] | None:
     ``"gyro_rad_s"`` -> ``("gyro", "rad/s")``, ``"gyro [deg/s]"`` -> ``("gyro", "deg/s")``.
     """
     low = name.strip().lower()
-    for channel, bases in _BASE_NAMES.items():
-        for base in bases:
-            if low == base:
-                return channel, None
-            m = _SUFFIX_RE.search(low)
-            if m is not None and low[: m.start(1)].rstrip(" _-[(") == base:
-                unit = _SUFFIXES[m.group(1)]
-                if _UNITS[unit][0] == _KIND[channel]:
-                    return channel, unit
-    return None
+    channel = _BASE_CHANNEL.get(low)
+    if channel is not None:
+        return channel, None
+    m = _SUFFIX_RE.search(low)  # once per name: a header of 200,000 columns is read in linear time
+    if m is None:
+        return None
+    channel = _BASE_CHANNEL.get(low[: m.start(1)].rstrip(" _-[("))
+    if channel is None:
+        return None
+    unit = _SUFFIXES[m.group(1)]
+    return (channel, unit) if _UNITS[unit][0] == _KIND[channel] else None
+
+
+def column_listing(names: Sequence[str], limit: int = 20) -> str:
+    """Column names for a message: all of them, or the first ``limit`` and how many there are."""
+    shown = ", ".join(repr(n) for n in names[:limit])
+    return shown if len(names) <= limit else f"{shown}, ... ({len(names)} columns)"
 
 
 def discover_columns(names: Sequence[str], spec: ChannelSpec,
@@ -233,7 +242,7 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec,
         m = match_channel(name)
         if m is not None:
             candidates.setdefault(m[0], []).append((name, m[1]))
-    listing = ", ".join(repr(n) for n in names)
+    listing = column_listing(names)
     for channel in SPEC_CHANNELS:
         if channel in spec.maps:
             src = spec.maps[channel]

@@ -26,6 +26,7 @@ rest, rounded), so times that are whole nanoseconds round-trip exactly.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Mapping
@@ -36,6 +37,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 
 from tiltlog.errors import LogFormatError
 from tiltlog.io.atomic import atomic_write
+from tiltlog.io.mcap_bulk import write_messages
 from tiltlog.io.ros2_msgs import FLOAT64, IMU, JOINT_STATE
 from tiltlog.log import RawChannel
 
@@ -95,8 +97,8 @@ def _write_csv(path, channels: Mapping[str, RawChannel]) -> None:
         f.writelines(",".join(row) + "\n" for row in zip(*cols))
 
 
-def _merged(channels: Mapping[str, RawChannel], names: list[str]):
-    """(channel, ns, value) for every sample, in time order (ties in channel order)."""
+def _merged_arrays(channels: Mapping[str, RawChannel], names: list[str]):
+    """Channel index, ns and value of every sample as arrays, in time order (ties in channel order)."""
     ns = [seconds_to_ns(channels[c].t_s) for c in names]
     if any(a.size and a.min() < 0 for a in ns):
         raise ValueError("MCAP times must not be negative (log time is an unsigned ns count)")
@@ -104,21 +106,32 @@ def _merged(channels: Mapping[str, RawChannel], names: list[str]):
     all_ns = np.concatenate(ns)
     vals = np.concatenate([np.asarray(channels[c].values, dtype=np.float64) for c in names])
     order = np.lexsort((which, all_ns))
-    return zip(which[order].tolist(), all_ns[order].tolist(), vals[order].tolist())
+    return which[order], all_ns[order], vals[order]
+
+
+def _merged(channels: Mapping[str, RawChannel], names: list[str]):
+    """(channel, ns, value) for every sample, in time order (ties in channel order)."""
+    which, all_ns, vals = _merged_arrays(channels, names)
+    return zip(which.tolist(), all_ns.tolist(), vals.tolist())
+
+
+def _json_number(v: float) -> str:
+    """``json.dumps(v)``: the shortest repr, ``NaN`` / ``Infinity`` / ``-Infinity`` for the others."""
+    return repr(v) if math.isfinite(v) else json.dumps(v)
 
 
 def _write_mcap_json(path, channels: Mapping[str, RawChannel]) -> None:
     names = _ordered(channels)
+    which, all_ns, vals = _merged_arrays(channels, names)
+    sec, nsec = np.divmod(all_ns, 1_000_000_000)
+    # each message exactly as json.dumps({"stamp": {"sec": S, "nanosec": NS}, "value": V}) writes it
+    values = vals.tolist()
+    text = [repr(v) for v in values] if np.isfinite(vals).all() else [_json_number(v) for v in values]
+    data = [('{"stamp": {"sec": %d, "nanosec": %d}, "value": %s}' % m).encode()
+            for m in zip(sec.tolist(), nsec.tolist(), text)]
     with atomic_write(path, "wb") as f:
-        w = McapWriter(f, chunk_size=CHUNK_BYTES)
-        w.start(profile="", library="tiltlog")
-        schema = w.register_schema("tiltlog/Sample", "jsonschema", json.dumps(_JSON_SCHEMA).encode())
-        ids = [w.register_channel(JSON_TOPICS[c], "json", schema) for c in names]
-        for i, t_ns, v in _merged(channels, names):
-            sec, nsec = divmod(t_ns, 1_000_000_000)
-            data = json.dumps({"stamp": {"sec": sec, "nanosec": nsec}, "value": v}).encode()
-            w.add_message(ids[i], log_time=t_ns, data=data, publish_time=t_ns)
-        w.finish()
+        write_messages(f, [("tiltlog/Sample", "jsonschema", json.dumps(_JSON_SCHEMA).encode())],
+                       [(JSON_TOPICS[c], "json", 1) for c in names], which, all_ns, data, chunk_bytes=CHUNK_BYTES)
 
 
 def _ros2_message(channel: str, t_ns: int, value: float) -> dict:

@@ -32,7 +32,7 @@ import numpy as np
 from mcap_ros2.decoder import DecoderFactory
 
 from tiltlog.errors import ChannelNotFound, LogFormatError, UnitError
-from tiltlog.io import cdr
+from tiltlog.io import cdr, json_columns
 from tiltlog.io.clean import monotonic_keep
 from tiltlog.io.mcap_paths import (JOINT_STATE, JointName, _by_name, _fields, _get, not_a_number, parse_source,
                                    path_text, slash_path)
@@ -53,6 +53,9 @@ _JOINT = JOINT_STATE
 #: Read ROS 2 messages of :data:`tiltlog.io.cdr.FAST_TYPES` with numpy. Same numbers either
 #: way; False forces the generic mcap_ros2 decoder (tests and benchmarks compare the two).
 USE_FAST_CDR = True
+#: Read JSON topics whose messages share one shape in bulk (:mod:`tiltlog.io.json_columns`). Same
+#: numbers either way; False decodes one message at a time (tests and benchmarks compare the two).
+USE_BULK_JSON = True
 
 
 def is_mcap(path: str | os.PathLike) -> bool:
@@ -180,13 +183,45 @@ def _extract_fast(topic: _Topic, tokens: list, time_source, order: np.ndarray):
     return t_ns, vals, kind
 
 
+def _extract_json(topic: _Topic, tokens: list, time_source, order: np.ndarray):
+    """(t_ns, values, kind) of a JSON topic read in bulk (:mod:`tiltlog.io.json_columns`), or None."""
+    if not USE_BULK_JSON or topic.channel.message_encoding != "json":
+        return None
+    msgs = topic.messages
+    first = json_columns.first_message(msgs.data(int(order[0])))
+    if not isinstance(first, dict):
+        return None
+    leaves = json_columns.numeric_leaves(first)
+    path = tuple(tokens)
+    stamped = _has_stamp(first)
+    kind = time_source if time_source is not None else ("header" if stamped else "log")
+    base = ("header", "stamp") if "header" in first else ("stamp",)
+    stamp = [(*base, "sec"), (*base, "nanosec")] if kind == "header" else []
+    if path not in leaves or (kind == "header" and not stamped) or any(p not in leaves for p in stamp):
+        return None  # the generic path gives the value or the error
+    cols = json_columns.read_columns(msgs.u8, msgs.start[order], msgs.size[order], first)
+    if cols is None:
+        return None
+    vals = cols[leaves.index(path)].astype(np.float64)
+    if kind == "header":
+        sec, nsec = (cols[leaves.index(p)] for p in stamp)
+        if sec.dtype != np.int64 or nsec.dtype != np.int64 or (sec.size and np.abs(sec).max() > 9_000_000_000):
+            return None
+        return sec * 1_000_000_000 + nsec, vals, kind
+    t = (msgs.log_time if kind == "log" else msgs.publish_time)[order]
+    if t.size and t.max() > np.iinfo(np.int64).max:
+        return None
+    return t.astype(np.int64), vals, kind
+
+
 def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, truncated: bool, warnings: list):
     tokens = parse_source(path_text)
     decode = topic.decoder(factory)
     msgs = topic.messages
     order = np.argsort(msgs.log_time, kind="stable")
     name = topic.channel.topic
-    fast = _extract_fast(topic, tokens, time_source, order) if len(msgs) else None
+    fast = (_extract_fast(topic, tokens, time_source, order)
+            or _extract_json(topic, tokens, time_source, order)) if len(msgs) else None
     if fast is not None:
         t_ns, vals, kind = fast
     else:

@@ -14,6 +14,7 @@ __all__ = [
     "NotIdentifiable",
     "ParamsError",
     "UnusableChannel",
+    "GridTooLarge",
 ]
 
 
@@ -47,3 +48,7 @@ class ParamsError(TiltlogError):
 
 class UnusableChannel(TiltlogError):
     """A channel was found but holds no signal (constant, e.g. a gyro mapped to an axis that does not move)."""
+
+
+class GridTooLarge(TiltlogError):
+    """The grid a log and its ``--rate`` ask for would not fit in the memory available (the estimate is named)."""

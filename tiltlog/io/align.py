@@ -56,6 +56,7 @@ import numpy as np
 
 from tiltlog.errors import ChannelNotFound, LogFormatError, LogTooShort
 from tiltlog.io.clean import monotonic_keep
+from tiltlog.io.memory import check_grid_fits
 from tiltlog.io.sanity import absurd_mask, channel_problem
 from tiltlog.log import ChannelInfo, Gap, Log, RawChannel
 
@@ -402,7 +403,9 @@ def align_channels(
     else:
         lo = hi = 0
         filled = False
-        grid = np.arange(int(np.floor((end - start) * rate + 0.01)) + 1, dtype=np.float64) / rate
+        n_grid = int(np.floor((end - start) * rate + 0.01)) + 1
+        check_grid_fits(n_grid, rate, source)  # a --rate of the user's: refused before any array of its length
+        grid = np.arange(n_grid, dtype=np.float64) / rate
         grid_ns = np.rint((grid + start) * 1e9).astype(np.int64)
         gyro = v_g[_hold(ns_of("gyro"), grid_ns)]
     n = grid.shape[0]

@@ -70,11 +70,7 @@ def write_messages(f: BinaryIO, schemas: Sequence[tuple[str, str, bytes]],
         raise ValueError("channel, log_time_ns and data must have one entry per message")
     if n and (np.diff(times) < 0).any():
         raise ValueError("messages must be in log-time order")
-    ids = (channel + 1).tolist()
-    tl = times.tolist()
-    pack = _MESSAGE.pack
-    records = [pack(5, 22 + len(d), c, 0, t, t) + d for c, t, d in zip(ids, tl, data)]  # 5: Opcode.MESSAGE
-    ends = np.cumsum(np.fromiter(map(len, data), dtype=np.int64, count=n) + _MESSAGE.size)
+    ends = np.cumsum(np.fromiter(map(len, data), dtype=np.int64, count=n) + _MESSAGE.size)  # of each record
 
     out = RecordBuilder()
     f.write(MCAP0_MAGIC)
@@ -94,7 +90,7 @@ def write_messages(f: BinaryIO, schemas: Sequence[tuple[str, str, bytes]],
         # the first message after which the chunk holds more than chunk_bytes closes it
         stop = int(np.searchsorted(ends, base + chunk_bytes - len(prefix), side="right")) + 1
         stop = min(stop, n)
-        body = prefix + b"".join(records[start:stop])
+        body = prefix + _records(channel[start:stop], times[start:stop], data[start:stop])
         offsets = len(prefix) + np.concatenate(([0], ends[start:stop - 1] - base))
         chunk_indexes.append(_write_chunk(f, out, body, channel[start:stop], times[start:stop], offsets,
                                           compressor))
@@ -136,6 +132,13 @@ def write_messages(f: BinaryIO, schemas: Sequence[tuple[str, str, bytes]],
     Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc).write(out)
     f.write(out.end())
     f.write(MCAP0_MAGIC)
+
+
+def _records(channel: np.ndarray, times: np.ndarray, data: Sequence[bytes]) -> bytes:
+    """One chunk's message records, joined (built chunk by chunk: never a second copy of every message)."""
+    pack = _MESSAGE.pack
+    return b"".join([pack(5, 22 + len(d), c, 0, t, t) + d  # 5: Opcode.MESSAGE
+                     for c, t, d in zip((channel + 1).tolist(), times.tolist(), data)])
 
 
 def _write_chunk(f: BinaryIO, out: RecordBuilder, body: bytes, channel: np.ndarray, times: np.ndarray,

@@ -120,10 +120,10 @@ def _dask(fn, calls, scheduler: str, say) -> Iterator[Done]:
         for fut in ac:
             i = index.pop(fut.key)
             if fut.status == "error":
-                exc = fut.exception()
-                if isinstance(exc, Exception) and not _is_lost_worker(exc):
-                    raise exc
-                done = Done(i, died=f"its Dask worker died ({type(exc).__name__})")
+                error = fut.exception()
+                if isinstance(error, Exception) and not _is_lost_worker(error):
+                    raise error
+                done = Done(i, died=f"its Dask worker died ({type(error).__name__})")
             else:
                 done = Done(i, fut.result())
             fut.release()

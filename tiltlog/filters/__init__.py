@@ -22,6 +22,7 @@ model      delayed-horizon KF that also models the identified sensor lag (and
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from tiltlog import defaults
 from tiltlog.defaults import GYRO_NOISE_DENSITY_DPS_RTHZ, GYRO_RATE_RANDOM_WALK_DPS_RTS
@@ -132,8 +133,8 @@ def run_method(name: str, log: Log, params: FilterParams, sensor: SensorModel | 
     if m.needs_sensor and sensor is None:
         raise ParamsError(f"method {name!r} needs the identified sensor model (run identify first)")
     theta, bias = m.run(Inputs(tilt, gyro, rate, dt, new, sensor), p)
-    used_params: dict = {k: getattr(p, k) for k in used}
-    if m.needs_sensor:
+    used_params: dict[str, Any] = {k: getattr(p, k) for k in used}
+    if m.needs_sensor and sensor is not None:  # (None raised above)
         used_params.update({f"sensor_{k}": v for k, v in sensor.to_dict().items()})
     return Estimate(method=name, t_s=log.t_s, theta_deg=theta, bias_dps=bias, params=used_params,
                     gyro_corrected_dps=gyro if corrected else None)

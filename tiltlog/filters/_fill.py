@@ -71,7 +71,8 @@ def angle_bias_block(F: np.ndarray) -> float | None:
     return None
 
 
-def fill_states(e_post: np.ndarray, idx: np.ndarray, n: int, F: np.ndarray, rows=(0, 1)) -> list[np.ndarray]:
+def fill_states(e_post: np.ndarray, idx: np.ndarray, n: int, F: np.ndarray,
+                rows: tuple[int, ...] = (0, 1)) -> list[np.ndarray]:
     """Error state at every sample: ``e_k = F^(k - idx_j) e+_j`` after the last update ``idx_j <= k``.
 
     Before the first update the error state is zero. Returns the requested

@@ -12,6 +12,7 @@ importing each other.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tiltlog.errors import ParamsError
 
@@ -26,7 +27,7 @@ def angle_bias_model(dt_s: float, q_angle_deg2: float, q_bias_dps2: float) -> tu
     return F, Q, H
 
 
-def check_mask(tilt_new, n: int) -> np.ndarray:
+def check_mask(tilt_new: ArrayLike | None, n: int) -> np.ndarray:
     """``tilt_new`` as a boolean array of length n (all True when None)."""
     if tilt_new is None:
         return np.ones(n, dtype=bool)

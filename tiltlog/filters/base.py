@@ -25,8 +25,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tiltlog import defaults
 from tiltlog.errors import ParamsError
@@ -120,12 +122,12 @@ class FilterParams:
             raise ParamsError(f"delay_samples must be an integer >= 0, got {n!r}")
         object.__setattr__(self, "delay_samples", int(n))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The parameters as a plain dict (``A2_deg2 = inf`` stays ``math.inf``)."""
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> FilterParams:
+    def from_dict(cls, d: dict[str, Any]) -> FilterParams:
         """Inverse of :meth:`to_dict`; missing keys take their defaults.
 
         Raises
@@ -178,7 +180,7 @@ class Estimate:
     t_s: np.ndarray
     theta_deg: np.ndarray
     bias_dps: np.ndarray | None
-    params: dict
+    params: dict[str, Any]
     gyro_corrected_dps: np.ndarray | None = None
 
     def quantities(self) -> dict[str, np.ndarray]:
@@ -192,7 +194,7 @@ class Estimate:
         return out
 
 
-def as_signal_pair(tilt_deg, gyro_dps) -> tuple[np.ndarray, np.ndarray]:
+def as_signal_pair(tilt_deg: ArrayLike, gyro_dps: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Validate and convert a (tilt, gyro) pair to float64 arrays of one length.
 
     Raises

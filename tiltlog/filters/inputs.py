@@ -14,11 +14,15 @@ A gyro driven past its range reads its rail: a swing at 60 deg/s on a 40 deg/s g
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import optimize
 
 from tiltlog.timebase import to_samples_dt
+
+if TYPE_CHECKING:
+    from tiltlog.sysid.model import SensorModel
 
 __all__ = ["compensate_gyro_lag", "remove_dynamic_acceleration", "rebuild_clipped_gyro",
            "rebuild_clipped_gyro_parts", "CLIP_SLOPE_WINDOW_S"]
@@ -54,7 +58,8 @@ def compensate_gyro_lag(gyro_dps: np.ndarray, dt_s: float, lag_s: float) -> np.n
     return out
 
 
-def remove_dynamic_acceleration(tilt_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float, sensor) -> np.ndarray:
+def remove_dynamic_acceleration(tilt_deg: np.ndarray, gyro_dps: np.ndarray, dt_s: float,
+                                sensor: SensorModel) -> np.ndarray:
     """Take the tangential-acceleration term out of an accelerometer tilt, causally, with the gyro.
 
     The sensor reads ``lag * delay * (theta + accel_s2 theta'')`` (:class:`~tiltlog.sysid.model.SensorModel`);
@@ -142,7 +147,8 @@ def rebuild_clipped_gyro_parts(gyro_dps: np.ndarray, dt_s: float, range_dps: flo
         on_rail[sign] = signed[sign] >= level
         edges = np.diff(np.concatenate(([0], on_rail[sign].astype(np.int8), [0])))
         runs += [(a, b, sign) for a, b in zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist())]
-    omega, pending = math.nan, []  # the motion's angular frequency (last stretch), and those not yet known
+    omega = math.nan                        # the motion's angular frequency (last stretch)
+    pending: list[tuple[int, float]] = []   # (from sample, omega): those not yet known
     for a, b, sign in sorted(runs):
         while pending and pending[0][0] <= a:
             omega = pending.pop(0)[1]

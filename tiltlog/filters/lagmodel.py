@@ -55,7 +55,8 @@ def window_length(sensor: SensorModel, dt_s: float) -> int:
     return max(1, to_samples_dt(sensor.window_s, dt_s))
 
 
-def lag_state_model(sensor: SensorModel, dt_s: float, q_angle_deg2: float, q_bias_dps2: float):
+def lag_state_model(sensor: SensorModel, dt_s: float, q_angle_deg2: float,
+                    q_bias_dps2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Discrete augmented model ``(F, G, Q, H)`` for a first- or second-order lag.
 
     State ``[theta, b, z(, dz/dt)]``; ``theta_k = theta_{k-1} + Ts (u_{k-1} - b_{k-1})``.
@@ -87,7 +88,7 @@ def lag_state_model(sensor: SensorModel, dt_s: float, q_angle_deg2: float, q_bia
     return F, G, Q, H
 
 
-def _lag_output(F, G, theta_ol, dt_s):
+def _lag_output(F: np.ndarray, G: np.ndarray, theta_ol: np.ndarray, dt_s: float) -> np.ndarray:
     """``z_ol`` (the lag output) of the open-loop run, by one real IIR filter of the angle.
 
     With no bias, ``u_{k-1} = (theta_k - theta_{k-1}) / Ts``, so the lag states obey

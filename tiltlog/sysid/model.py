@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -167,12 +168,13 @@ class SensorModel:
         }[self.kind]
         return {k: float(getattr(self, k)) for k in keys}
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """``{"kind": ..., "delay_s": ..., <params>, "accel_s2": ...}``."""
         return {"kind": self.kind, "delay_s": float(self.delay_s), **self.params(), "accel_s2": float(self.accel_s2)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> SensorModel:
+    def from_dict(cls, d: dict[str, Any]) -> SensorModel:
         """Inverse of :meth:`to_dict` (extra keys are ignored only if they are known derived figures)."""
         known = {"kind", "delay_s", "tau_s", "f0_hz", "zeta", "window_s", "accel_s2"}
-        return cls(**{k: (v if k == "kind" else float(v)) for k, v in d.items() if k in known})
+        kwargs: dict[str, Any] = {k: (v if k == "kind" else float(v)) for k, v in d.items() if k in known}
+        return cls(**kwargs)

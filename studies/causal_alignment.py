@@ -67,7 +67,7 @@ def compare(before_path: str, after_path: str) -> str:
     key = lambda c: (c["profile"], c["rate_hz"], c["seed"])  # noqa: E731
     b = {key(c): c for c in before}
     lines = [("| base rate | method | median RMS before (interpolated gyro) | median RMS after (causal) | "
-             "median after / before | worst after / before |"), "|---|---|---|---|---|---|"]
+              "median after / before | worst after / before |"), "|---|---|---|---|---|---|"]
     for rate in RATES_HZ:
         cases = [c for c in after if c["rate_hz"] == rate and key(c) in b]
         for name in cases[0]["rms_deg"]:

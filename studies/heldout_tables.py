@@ -43,7 +43,7 @@ def refusals(*row_lists: list[dict]) -> str:
 
 def rig_table(rows: list[dict]) -> str:
     out = [("| family | rig | tuned on | held out | rec | sensor model | rec on tuning log | rec RMS | paper default | model0 "
-           "| tilt | gyro | rec/paper | rec/model0 | targets |"),
+            "| tilt | gyro | rec/paper | rec/model0 | targets |"),
            "|---|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         a, b = r["rec_deg"] / r["paper_deg"], r["rec_deg"] / r["model0_deg"]
@@ -58,7 +58,7 @@ def rig_table(rows: list[dict]) -> str:
 
 def summary(rows: list[dict]) -> str:
     out = [("| family | held-out logs | tuning refused | rec <= 0.5 paper | rec <= 1.05 model0 (of those with both) "
-           "| median rec/paper | median rec/model0 | worst rec/paper | worst rec/model0 |"),
+            "| median rec/paper | median rec/model0 | worst rec/paper | worst rec/model0 |"),
            "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for fam in dict.fromkeys(r["family"] for r in rows):
         rs = [r for r in rows if r["family"] == fam]
@@ -77,7 +77,7 @@ def _nanstat(fn, x: np.ndarray) -> float:
 
 def ident_table(rows: list[dict]) -> str:
     out = [("| rig | motion | family (true) | pure delay s (true) | err [samples] | group delay s (true) | "
-           "bandwidth Hz (true) | bw err |"), "|---|---|---|---:|---:|---:|---:|---:|"]
+            "bandwidth Hz (true) | bw err |"), "|---|---|---|---:|---:|---:|---:|---:|"]
     refused: dict[str, list[str]] = {}
     for r in rows:
         if "kind" not in r:
@@ -148,7 +148,7 @@ def broad_tables(rows: list[dict], per_log: list[dict]) -> str:
 def broad_multi_table(rows: list[dict]) -> str:
     """BROAD tuned on several logs together (``tiltlog tune A B C``), each held-out log replayed."""
     out = [("| split | tuned on | held out | rec | sensor model | rec RMS | tilt | gyro | paper default | model0 "
-           "| rec/better of tilt, gyro | target |"), "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
+            "| rec/better of tilt, gyro | target |"), "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
     n_ok = 0
     for r in rows:
         a = r["rec_deg"] / min(r["tilt_deg"], r["gyro_deg"])
@@ -172,7 +172,7 @@ def rules_table(rows: list[dict]) -> str:
     """The recorded replays of every rig row under each rule of :data:`RULES`, against both targets, and the
     sensor models the rule used."""
     out = [("| family | rule | rec <= 1.05 model0 | median rec/model0 | worst rec/model0 | rec <= 0.5 paper "
-           "| worst rec/paper | RMS sum [deg] |"), "|---|---|---:|---:|---:|---:|---:|---:|"]
+            "| worst rec/paper | RMS sum [deg] |"), "|---|---|---:|---:|---:|---:|---:|---:|"]
     tail = []
     for fam in dict.fromkeys(r["family"] for r in rows):
         rs = [r for r in rows if r["family"] == fam and not r["error"]]

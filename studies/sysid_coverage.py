@@ -91,7 +91,7 @@ def table(rows: list[dict], duration_s: float) -> str:
     ok = [r for r in rows if "got" in r]
     lines = [f"# Identification coverage on {duration_s:g} s logs of first-order rigs (issue 10)", "",
              (f"`python studies/sysid_coverage.py --cases {len(rows)} --duration {duration_s:g}` "
-             f"(seeded; {len(rows)} cases, {len(rows) - len(ok)} refused). See the script's docstring for the rigs."),
+              f"(seeded; {len(rows)} cases, {len(rows) - len(ok)} refused). See the script's docstring for the rigs."),
              "", "| figure | intervals covering the truth | coverage | median 90 % width | cases with an interval |",
              "|---|---:|---:|---:|---:|"]
     for name in FIGURES:

@@ -36,7 +36,7 @@ def survey_summary(result) -> list[str]:
     n, failed = len(result.rows), len(result.failed)
     ood = result.out_of_family_logs()
     lines = [(f"{n} log{'s' if n != 1 else ''} surveyed ({result.reused} from an earlier run), {failed} failed, "
-             f"{len(ood)} out of family")]
+              f"{len(ood)} out of family")]
     for o in result.outliers:
         lines.append(f"  out of family: {o.describe()}")
     for r in result.failed:
@@ -106,14 +106,14 @@ def survey_markdown(result, *, params: str | None = None, figure: str | None = "
     if figure:
         out += ["", f"![each figure over the population]({figure})", "",
                 ("Each panel: every log's value with its 90 % interval (sorted), the family's band shaded, "
-                "out-of-family units in red; at the right the distribution.")]
+                 "out-of-family units in red; at the right the distribution.")]
     if failed:
         out += ["", "## Logs that could not be analysed", "", "| log | error |", "|---|---|"]
         out += [f"| {_cell(r.log)} | {_cell(r.error)} |" for r in failed]
     if n <= FULL_TABLE_MAX_LOGS:
         out += ["", "## Every log", "",
                 ("| log | pure delay (s) | group delay (s) | bandwidth (Hz) | family | gyro bias (deg/s) | gyro scale "
-                "| tilt noise (deg) | recommended | RMS (deg) | findings |"),
+                 "| tilt noise (deg) | recommended | RMS (deg) | findings |"),
                 "|---|---:|---:|---:|---|---:|---:|---:|---|---:|---|"]
         for r in result.rows:
             if r.error:

@@ -51,8 +51,9 @@ from tiltlog.filters import run_method  # noqa: E402
 from tiltlog.io import load_log  # noqa: E402
 from tiltlog.log import Log  # noqa: E402
 from tiltlog.metrics import DEFAULT_SKIP_S, error_metrics, evaluation_window  # noqa: E402
-from tiltlog.paramset import Identified, ParamSet, resolve_params  # noqa: E402
-from tiltlog.sensor_choice import _rebased, choose_sensor  # noqa: E402
+from tiltlog.paramset import Identified, ParamSet  # noqa: E402
+from tiltlog.resolve import log_evidence, resolve_filter  # noqa: E402
+from tiltlog.sensor_choice import choose_sensor  # noqa: E402
 from tiltlog.sysid.identify import identify  # noqa: E402
 from tiltlog.tune import identify_for_tuning, method_start, starting_params, tune  # noqa: E402
 from heldout_tables import render  # noqa: E402
@@ -74,6 +75,31 @@ SIM_RIGS = {
 
 
 # --------------------------------------------------------------------------------------------- glue
+#: The method-table keys the rule before issue 21 re-based with the log's own model (kept here for its variants).
+MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s", "gyro_lag_s",
+                      "gyro_scale")
+
+
+def resolve_params(method, log, identified, paramset=None):
+    """The one resolution (tiltlog.resolve) of ``identified`` + ``paramset``'s table on ``log``, as it is."""
+    from dataclasses import replace
+
+    ps = replace(paramset, identified=identified) if paramset is not None else ParamSet(identified=identified)
+    return resolve_filter(method, log_evidence(log, ps, identify=False), ps, choose=False).params
+
+
+def _rebased(paramset: ParamSet, log: Log, identified: Identified) -> ParamSet:
+    """The rule before issue 21: the file's model-coupled keys replaced by ``log``'s own data-driven start."""
+    from dataclasses import replace
+
+    start = starting_params(log, identified)
+    methods = {}
+    for name, table in paramset.methods.items():
+        own = method_start(start, name, log, identified)
+        methods[name] = {k: (float(own[k]) if k in MODEL_COUPLED_KEYS and k in own else v) for k, v in table.items()}
+    return replace(paramset, methods=methods)
+
+
 @dataclass(frozen=True)
 class Replay:
     """A tuned parameters file replayed on held-out logs (``error`` set when tuning was refused)."""
@@ -123,20 +149,27 @@ def tune_and_replay(tune_logs: Sequence[Log], held: Sequence[Log], skip_s: float
         def rms(identified, paramset):
             return float(run_one(rec, h, identified, paramset, window=window, with_bandwidth=False).errors.rms_deg)
 
-        rule = rms(choice.identified, choice.paramset)
+        # the rule: the one resolution (tiltlog.resolve: tuned file / tuned on the log's model / CLI defaults)
+        from dataclasses import replace as _replace
+
+        ev = _replace(log_evidence(h, ps, identify=False, skip_s=skip_s), identification=ident, identify_error=err,
+                      sensor_choice=choice)
+        resolved = resolve_filter(rec, ev, ps)
+        rule = float(error_metrics(resolved.estimate.theta_deg, h.encoder_deg, window).rms_deg) \
+            if resolved.estimate is not None else rms(resolved.identified, ps)
         out.append(rule)
         used.append(choice.used)
         # the same replay under other rules (each equal to the rule's own where the rule made it): the file as
         # is; the chosen model with the file's tuned values; the chosen model with the log's own starting
         # values (the rule for `log`); the log's own model and starting values whatever the choice
         by_file = choice.used == "file"
-        v = {"file_as_is": rule if by_file else rms(ps.identified, ps),
-             "chosen_file_noise": rule if by_file else rms(choice.identified, ps),
+        v = {"file_as_is": rms(ps.identified, ps),
+             "chosen_file_noise": rms(choice.identified, ps), "ran": resolved.ran,
              "file_sse_deg2": choice.file_held_out_sse_deg2, "log_sse_deg2": choice.log_held_out_sse_deg2}
         if ident is not None:
             own = ident.summary()
-            v["chosen_log_noise"] = rule if not by_file else rms(choice.identified, _rebased(ps, h, choice.identified))
-            v["log_own"] = rule if not by_file else rms(own, _rebased(ps, h, own))
+            v["chosen_log_noise"] = rms(choice.identified, _rebased(ps, h, choice.identified))
+            v["log_own"] = rms(own, _rebased(ps, h, own))
             # upper edges of the excited bands, the file's and this log's: a tie rule by band was tried on them
             v["band_top_hz"] = [(i.figures.get("excited_band_hz") or [None, None])[1] for i in (ps.identified, own)]
             v["intervals"] = [i.figures.get("intervals") for i in (ps.identified, own)]

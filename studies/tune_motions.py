@@ -28,7 +28,8 @@ import statistics
 from tiltlog.errors import NotIdentifiable
 from tiltlog.filters import default_params, run_method
 from tiltlog.metrics import error_metrics, evaluation_window
-from tiltlog.paramset import Identified, ParamSet, resolve_params
+from tiltlog.paramset import Identified, ParamSet
+from tiltlog.resolve import log_evidence, resolve_filter
 from tiltlog.simulate import RigConfig, simulate
 from tiltlog.sysid.identify import identify
 from tiltlog.tune import identify_for_tuning, method_start, starting_params, tune
@@ -45,6 +46,14 @@ RIGS = {
 }
 PROFILES = (("one-direction", 1), ("swing", 2), ("fast", 3))
 
+
+
+def resolve_params(method, log, identified, paramset=None):
+    """The one resolution (tiltlog.resolve) of ``identified`` + ``paramset``'s table on ``log``, as it is."""
+    from dataclasses import replace
+
+    ps = replace(paramset, identified=identified) if paramset is not None else ParamSet(identified=identified)
+    return resolve_filter(method, log_evidence(log, ps, identify=False), ps, choose=False).params
 
 def _rms(method, log, params, sensor) -> float:
     w = evaluation_window(log.n_samples, log.sample_rate_hz, 2.0)

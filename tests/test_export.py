@@ -78,35 +78,44 @@ def fast_params(tmp_path_factory):
     return p
 
 
+LOGS = ("fast.csv", "swing.csv", "one_direction.csv")
+
+
 @pytest.fixture(scope="module")
 def cli_exports(fast_params, tmp_path_factory):
-    """Every method exported through the CLI, double and float, each compiled once."""
+    """Every method exported through the CLI with --log (each sample log's evidence, as fuse takes it), double
+    (and float on fast.csv), each compiled once."""
     jobs = {}
-    for method in EXPORTABLE:
-        for single in (False, True):
-            d = tmp_path_factory.mktemp(f"{method}_{'float' if single else 'double'}")
-            args = ["export", "--params", str(fast_params), "--method", method, "-o", str(d)] + (["--float"] if single else [])
-            res = CliRunner().invoke(cli, args)
-            assert res.exit_code == 0, res.output
-            assert "bytes" in res.output and "operations per step" in res.output
-            exported = export_filter(ParamSet.from_tables(read_params(fast_params), source=str(fast_params)), method,
-                                     single=single)
-            assert (d / "tiltlog_filter.c").read_text().split("*/", 1)[1] == exported.source.split("*/", 1)[1]
-            jobs[method, single] = (exported, d)
+    ps = ParamSet.from_tables(read_params(fast_params), source=str(fast_params))
+    for log_name in LOGS:
+        log = read_log_for_test(log_name)
+        for method in EXPORTABLE:
+            for single in ((False, True) if log_name == "fast.csv" else (False,)):
+                d = tmp_path_factory.mktemp(f"{method}_{'float' if single else 'double'}")
+                args = ["export", "--params", str(fast_params), "--method", method, "-o", str(d),
+                        "--log", str(ROOT / "sample_logs" / log_name)] + (["--float"] if single else [])
+                res = CliRunner().invoke(cli, args)
+                assert res.exit_code == 0, res.output
+                assert "bytes" in res.output and "operations per step" in res.output
+                exported = export_filter(ps, method, single=single, log=log)
+                assert (d / "tiltlog_filter.c").read_text() == exported.source
+                assert (d / "tiltlog_filter.h").read_text() == exported.header
+                jobs[log_name, method, single] = (exported, d)
     exes = build_all(jobs)
     return {k: (jobs[k][0], exes[k]) for k in jobs}
 
 
-@pytest.mark.parametrize("log_name", ["fast.csv", "swing.csv", "one_direction.csv"])
-def test_cli_export_equals_fuse_inputs_on_the_sample_logs(log_name, fast_params, cli_exports, tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize("log_name", LOGS)
+def test_cli_export_log_equals_fuse_inputs_on_the_sample_logs(log_name, fast_params, cli_exports, tmp_path):
     for method in EXPORTABLE:
         est = tmp_path / f"{method}.csv"
         res = CliRunner().invoke(cli, ["fuse", str(ROOT / "sample_logs" / log_name), "--params", str(fast_params),
                                        "--method", method, "-o", str(est), "--inputs"])
         assert res.exit_code == 0, res.output
         df = pd.read_csv(est)
-        for single in (False, True):
-            exported, exe = cli_exports[method, single]
+        for single in ((False, True) if log_name == "fast.csv" else (False,)):
+            exported, exe = cli_exports[log_name, method, single]
             size, theta = replay(exe, df.gyro_dps, df.tilt_deg, df.tilt_new)
             assert size == exported.state_bytes
             err = np.max(np.abs(theta - df.theta_deg.to_numpy()))
@@ -123,11 +132,12 @@ def scaled_exports(fast_params, tmp_path_factory):
     jobs = {}
     for method, single in (("model", False), ("model", True), ("mkf", False)):
         out = d / f"{method}_{single}"
-        res = CliRunner().invoke(cli, ["export", "--params", str(p), "--method", method, "-o", str(out)]
+        res = CliRunner().invoke(cli, ["export", "--params", str(p), "--method", method, "-o", str(out),
+                                       "--log", str(ROOT / "sample_logs" / "fast.csv")]
                                  + (["--float"] if single else []))
         assert res.exit_code == 0, res.output
         jobs[method, single] = (export_filter(ParamSet.from_tables(read_params(p), source=str(p)), method,
-                                              single=single), out)
+                                              single=single, log=read_log_for_test()), out)
     exes = build_all(jobs)
     return p, {k: (jobs[k][0], exes[k]) for k in jobs}
 
@@ -137,7 +147,7 @@ def test_a_gyro_scale_is_exported_and_equals_fuse(scaled_exports, tmp_path):
     for (method, single), (exported, exe) in builds.items():
         assert exported.params.gyro_scale == 0.9
         assert "static const double TL_GYRO_SCALE = 0.90000000000000002;" in exported.source or single
-        assert f"gyro_scale = 0.9  (from {p} [{method}])" in exported.header
+        assert f"gyro_scale = 0.9  (tuned: [{method}] of {p.name})" in exported.header
         est = tmp_path / f"{method}.csv"
         res = CliRunner().invoke(cli, ["fuse", str(ROOT / "sample_logs" / "fast.csv"), "--params", str(p),
                                        "--method", method, "-o", str(est), "--inputs"])
@@ -152,10 +162,10 @@ def test_a_gyro_scale_is_exported_and_equals_fuse(scaled_exports, tmp_path):
         assert np.max(np.abs(unscaled - df.theta_deg.to_numpy())) > 100 * DOUBLE_TOL_DEG
 
 
-def read_log_for_test():
+def read_log_for_test(name: str = "fast.csv"):
     from tiltlog.io import load_log
 
-    return load_log(str(ROOT / "sample_logs" / "fast.csv"))
+    return load_log(str(ROOT / "sample_logs" / name))
 
 
 def test_the_fast_log_exercises_every_correction(fast_params):
@@ -165,8 +175,9 @@ def test_the_fast_log_exercises_every_correction(fast_params):
     for name in ("TL_RAIL_DPS", "TL_GYRO_LAG_RATIO", "TL_ACCEL_S2", "TL_MA_SCALE"):
         assert name in exported.source
     h = exported.header
-    assert "method 'model' (double)" in h and "sample rate: 100 Hz" in h and str(fast_params) in h
-    assert "gyro_range_dps = " in h and "(from [identified] gyro_saturation_dps)" in h
+    assert "method 'model' (double)" in h and "sample rate: 100 Hz" in h and fast_params.name in h
+    assert str(fast_params.parent) not in h + exported.source             # no absolute path
+    assert "gyro_range_dps = " in h and f"(identified: gyro rail of [identified] of {fast_params.name})" in h
     assert f"state: {exported.state_bytes} bytes" in h and f"about {exported.ops_per_step} floating-point" in h
 
 
@@ -253,13 +264,15 @@ def test_export_equals_fuse_on_simulated_rigs(name, sim_builds):
     ps, exported, exe = sim_builds[name]
     log = rig(sensor, update_hz, seed=sorted(CASES).index(name))
     assert np.any(np.abs(log.gyro_dps) >= RAIL)                          # the gyro clips
-    est = fuse_log(log, method=method, paramset=ps).result.estimate
+    # the firmware's log has no encoder: fuse runs the file as it is, as the export without --log does
+    est = fuse_log(dataclasses.replace(log, encoder_deg=None), method=method, paramset=ps).result.estimate
     size, theta = replay(exe, log.gyro_dps, log.tilt_deg, log.tilt_new)
     assert size == exported.state_bytes
     assert ("TL_GYRO_SCALE" in exported.source) == (exported.params.gyro_scale != 1.0)
     if name in SCALED:
         assert exported.params.gyro_scale == SCALED[name]
-        assert "gyro_scale = 0.9  (from [identified] gyro_scale (1 outside its 90 % interval" in exported.header
+        assert "gyro_scale = 0.9  (identified: gyro scale of [identified] of sim.toml (1 outside its 90 % interval" \
+            in exported.header
     np.testing.assert_allclose(theta, est.theta_deg, rtol=0, atol=DOUBLE_TOL_DEG, err_msg=name)
 
 
@@ -275,7 +288,7 @@ def test_float_bound_over_ten_minutes(method, tmp_path):
     sensor = SensorModel("moving_average", delay_s=0.2, window_s=0.6, accel_s2=0.004)
     log = rig(sensor, 75.0, seed=11, seconds=600.0, amp_deg=20.0)
     ps = paramset_for(sensor, {})
-    est = fuse_log(log, method=method, paramset=ps).result.estimate
+    est = fuse_log(dataclasses.replace(log, encoder_deg=None), method=method, paramset=ps).result.estimate
     exported = export_filter(ps, method, single=True)
     _, theta = replay(build(exported, tmp_path), log.gyro_dps, log.tilt_deg, log.tilt_new)
     err = np.max(np.abs(theta - est.theta_deg))

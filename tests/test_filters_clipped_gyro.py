@@ -12,9 +12,18 @@ from tiltlog.errors import ParamsError
 from tiltlog.filters import FilterParams, rebuild_clipped_gyro, run_method
 from tiltlog.filters.inputs import CLIP_SLOPE_WINDOW_S
 from tiltlog.log import Log
-from tiltlog.paramset import Identified, resolve_params
+from tiltlog.paramset import Identified, ParamSet
+from tiltlog.resolve import log_evidence, resolve_filter
 from tiltlog.simulate import RigConfig, simulate
 from tiltlog.sysid.model import SensorModel
+
+def resolve_params(method, log, identified, paramset=None, flags=None):
+    """The parameters the one resolution gives, the file as it is (identification fixed, no choice by the encoder)."""
+    from dataclasses import replace
+
+    ps = replace(paramset, identified=identified) if paramset is not None else ParamSet(identified=identified)
+    return resolve_filter(method, log_evidence(log, ps, identify=False), ps, flags, choose=False).params
+
 
 
 def clipped_swing(fs=100.0, amp_dps=60.0, rail=40.0, f_hz=0.5, seconds=20.0, noise=0.0, seed=0):

@@ -9,7 +9,8 @@ import pytest
 
 from tiltlog.errors import ParamsError
 from tiltlog.io.params_file import read_params, write_params
-from tiltlog.paramset import ParamSet, params_from_table, resolve_params, table_from_params
+from tiltlog.paramset import ParamSet, params_from_table, table_from_params
+from tiltlog.resolve import log_evidence, resolve_filter
 from tiltlog.filters import FilterParams
 from tiltlog.simulate import RigConfig, simulate
 
@@ -17,6 +18,14 @@ from cli_run import run
 
 _200 = dict(gyro_rate_hz=200.0, encoder_rate_hz=200.0, truth_rate_hz=200.0)
 _IDENT = {"sample_rate_hz": 100.0, "delay_s": 0.2, "model": {"kind": "moving_average", "window_s": 0.6}}
+
+def resolve_params(method, log, identified, paramset=None, flags=None):
+    """The parameters the one resolution gives, the file as it is (identification fixed, no choice by the encoder)."""
+    from dataclasses import replace
+
+    ps = replace(paramset, identified=identified) if paramset is not None else ParamSet(identified=identified)
+    return resolve_filter(method, log_evidence(log, ps, identify=False), ps, flags, choose=False).params
+
 
 
 @pytest.fixture(scope="module")

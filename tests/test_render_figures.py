@@ -16,7 +16,7 @@ import tiltlog
 from tiltlog.cli import cli
 from tiltlog.render.figure_data import zoom_window
 from tiltlog.render.figures import plot_comparison, plot_errors, plot_gyro_bias
-from tiltlog.render.schema import load_schema, schema_text, validate
+from tiltlog.render.schema import SCHEMA_VERSION, load_schema, schema_text, validate
 from tiltlog.render.write import figure_makers, render_figure
 
 SWING = Path(__file__).resolve().parents[1] / "sample_logs" / "swing.csv"
@@ -125,16 +125,16 @@ def test_formats_are_reproducible(analysis, fmt, magic):
 
 def test_schema_is_shipped_printed_and_versioned(tmp_path):
     schema = load_schema()
-    assert schema["properties"]["schema_version"]["const"] == 1
+    assert schema["properties"]["schema_version"]["const"] == SCHEMA_VERSION == 2
     res = CliRunner().invoke(cli, ["report", "--schema"], catch_exceptions=False)
     assert res.exit_code == 0 and json.loads(res.output) == schema and res.output == schema_text()
 
 
 def test_validator_catches_what_breaks_the_schema():
-    good = {"schema_version": 1, "logs": []}
+    good = {"schema_version": SCHEMA_VERSION, "logs": []}
     assert validate(good) == []
     assert validate({"logs": []}) == ["$: missing key 'schema_version'"]
-    bad = {"schema_version": 1, "logs": [{"log": "x", "identify": {}, "window_s": [1.0], "has_encoder": "yes",
+    bad = {"schema_version": SCHEMA_VERSION, "logs": [{"log": "x", "identify": {}, "window_s": [1.0], "has_encoder": "yes",
                                           "methods": {"kf": {"rms_deg": "1"}}, "recommended": "kf",
                                           "recommended_reason": ""}]}
     errs = validate(bad)

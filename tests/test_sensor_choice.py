@@ -27,7 +27,8 @@ from tiltlog.io.params_file import read_params, write_params  # noqa: E402
 from tiltlog.paramset import ParamSet  # noqa: E402
 from tiltlog.render.markdown import metrics_dict  # noqa: E402
 from tiltlog.render.schema import validate  # noqa: E402
-from tiltlog.sensor_choice import MODEL_COUPLED_KEYS, choose_sensor  # noqa: E402
+from tiltlog.resolve import log_evidence, resolve_filter  # noqa: E402
+from tiltlog.sensor_choice import choose_sensor  # noqa: E402
 from tiltlog.sysid.holdout import held_out_sse  # noqa: E402
 from tiltlog.sysid.identify import identify  # noqa: E402
 from tiltlog.sysid.model import SensorModel  # noqa: E402
@@ -77,29 +78,33 @@ def test_a_swing_file_on_a_broadband_log_gives_way_to_the_logs_own_model(rig_log
     _, ps = swing_file
     own = identify(fast)
     c = choose_sensor(fast, ps, own)
-    assert c.used == "log" and c.noise_from == "log"
+    assert c.used == "log"
     assert c.identified.sensor == own.model
     assert abs(c.identified.delay_s - TRUTH.pure_delay_s) * fast.sample_rate_hz <= 2
     assert c.log_held_out_sse_deg2 < 0.2 * c.file_held_out_sse_deg2
-    # the model-coupled keys of the file's table are the log's own start; the others stay
-    from tiltlog.tune import starting_params
-
-    start = starting_params(fast, c.identified).table
-    for k in MODEL_COUPLED_KEYS:
-        if k in ps.methods["model"]:
-            assert c.paramset.methods["model"][k] == pytest.approx(start[k]), k
+    # the resolution weighs three candidates on the log's encoder; the tuned values are never replaced by
+    # starting values: they run on the file's model, on the log's own, or the untuned defaults run
+    r = resolve_filter("model", log_evidence(fast, ps, identify=True), ps)
+    assert [x.name for x in r.candidates] == ["tuned", "tuned_log_model", "defaults"]
+    assert r.ran != "tuned" and r.identified.sensor == own.model
+    if r.ran == "tuned_log_model":
+        assert r.params.A1_deg2 == 7.5 and r.origins["A1_deg2"].source == "tuned"
+    else:
+        assert r.params.A1_deg2 == 0.5 and r.origins["A1_deg2"].source == "default"
     assert ps.methods["model"]["A1_deg2"] == 7.5            # the file's ParamSet is not modified
     # and model's error on the new log drops by far against the file taken as is
-    as_is = run_one("model", fast, ps.identified, ps, with_bandwidth=False).errors.rms_deg
-    chosen = run_one("model", fast, c.identified, c.paramset, with_bandwidth=False).errors.rms_deg
-    assert chosen < 0.5 * as_is
+    as_is = run_one("model", fast, ps.identified, ps, window=log_evidence(fast).window or None,
+                    with_bandwidth=False).errors.rms_deg
+    rms = dict((x.name, x.rms_deg) for x in r.candidates)
+    assert rms["tuned"] == pytest.approx(as_is, rel=1e-12)
+    assert min(rms.values()) < 0.5 * as_is
 
 
 def test_without_an_encoder_the_files_model_is_used(rig_logs, swing_file):
     _, fast = rig_logs["fast"]
     _, ps = swing_file
     c = choose_sensor(replace(fast, encoder_deg=None), ps, None)
-    assert c.used == "file" and c.identified is ps.identified and c.paramset is ps
+    assert c.used == "file" and c.identified is ps.identified
     assert "no encoder" in c.reason
     c = choose_sensor(fast, ps, None, "too little band")
     assert c.used == "file" and "too little band" in c.reason
@@ -114,7 +119,7 @@ def test_a_file_and_a_log_that_agree_run_the_logs_own_model(rig_logs):
     nudged = replace(s.sensor, delay_s=0.5 * (s.sensor.delay_s + iv["delay_s"][1]))
     ps = ParamSet(identified=replace(s, sensor=nudged), source="near")
     c = choose_sensor(fast, ps, own)
-    assert c.used == "log" and c.noise_from == "log" and "agree within their 90 % intervals" in c.reason
+    assert c.used == "log" and "agree within their 90 % intervals" in c.reason
     assert c.identified.sensor == own.model          # the log's own, not a mean of the two
     # an old file (no intervals) cannot be shown to agree: chosen by the held-out scores alone
     old = ParamSet(identified=replace(s, figures={k: v for k, v in s.figures.items() if k != "intervals"}),
@@ -172,7 +177,8 @@ def test_report_params_says_which_model_it_used(rig_logs, swing_file, tmp_path):
     metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert validate(metrics) == []
     entry = metrics["logs"][0]
-    assert entry["sensor_choice"]["used"] == "log" and entry["sensor_choice"]["noise_from"] == "log"
+    assert entry["sensor_choice"]["used"] == "log"
+    assert entry["methods"]["model"]["filter"]["ran"] != "tuned"
     assert "**Sensor model used: log**" in (tmp_path / "r" / "report.md").read_text()
 
 

@@ -21,7 +21,8 @@ from tiltlog.errors import NotIdentifiable
 from tiltlog.filters import FilterParams, run_method
 from tiltlog.io.align import align_channels
 from tiltlog.metrics import error_metrics as error_stats
-from tiltlog.paramset import Identified, ParamSet, resolve_params
+from tiltlog.paramset import Identified, ParamSet
+from tiltlog.resolve import log_evidence, resolve_filter
 from tiltlog.simulate import RigConfig, simulate
 from tiltlog.sysid.identify import Identification, identify
 from tiltlog.sysid.intervals import block_sandwich
@@ -29,6 +30,14 @@ from tiltlog.sysid.model import SensorModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
 from sysid_coverage import make_case  # noqa: E402
+
+def resolve_params(method, log, identified, paramset=None, flags=None):
+    """The parameters the one resolution gives, the file as it is (identification fixed, no choice by the encoder)."""
+    from dataclasses import replace
+
+    ps = replace(paramset, identified=identified) if paramset is not None else ParamSet(identified=identified)
+    return resolve_filter(method, log_evidence(log, ps, identify=False), ps, flags, choose=False).params
+
 
 
 def _rig(profile, seed, duration_s, **opts):

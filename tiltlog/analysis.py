@@ -22,14 +22,15 @@ from tiltlog.metrics import (
     error_metrics,
     evaluation_window,
 )
-from tiltlog.paramset import Identified, ParamSet, resolve_params
-from tiltlog.sensor_choice import SensorChoice, choose_sensor
+from tiltlog.paramset import Identified, ParamSet
+from tiltlog.resolve import ResolvedFilter, log_evidence, resolve_filter
+from tiltlog.sensor_choice import SensorChoice
 from tiltlog.sysid.identification import Identification
 
 if TYPE_CHECKING:
     import numpy as np
 
-__all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "fuse_log", "gyro_check",
+__all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "run_resolved", "fuse_log", "gyro_check",
            "FUSED_METHODS"]
 
 
@@ -42,6 +43,7 @@ class MethodResult:
     estimate: Estimate
     errors: ErrorMetrics | None
     bandwidth: BandwidthEstimate | None
+    resolved: ResolvedFilter | None = None  # what ran and where each value came from (tiltlog.resolve)
 
     def to_dict(self) -> dict:
         """``{"rms_deg", "max_deg", "bandwidth_hz", "bandwidth_lower_bound", "params"}`` (None without a reference)."""
@@ -53,6 +55,7 @@ class MethodResult:
             "bandwidth_hz": None if b is None else _num(b.bandwidth_hz),
             "bandwidth_lower_bound": None if b is None else bool(b.lower_bound),
             "params": {k: _num(v) if isinstance(v, float) else v for k, v in self.estimate.params.items()},
+            **({"filter": self.resolved.to_dict()} if self.resolved is not None else {}),
         }
 
 
@@ -153,15 +156,29 @@ def run_one(
     with_bandwidth: bool = True,
     meter: BandwidthMeter | None = None,
 ) -> MethodResult:
-    """Resolve the parameters of ``method`` for ``log``, run it and measure it against the encoder.
+    """Run ``method`` on ``log`` with ``identified`` and ``paramset``'s table as they are (no choice by the
+    log's encoder: :func:`tiltlog.resolve.resolve_filter` with ``choose=False``), and measure it.
+
+    For studies and tests that fix the identification; the commands resolve through
+    :func:`tiltlog.resolve.resolve_filter` and run with :func:`run_resolved`.
+    """
+    from dataclasses import replace
+
+    ps = replace(paramset, identified=identified) if paramset is not None else (
+        ParamSet(identified=identified) if identified is not None else None)
+    resolved = resolve_filter(method, log_evidence(log, ps, identify=False), ps, overrides, choose=False)
+    return run_resolved(resolved, log, window, with_bandwidth=with_bandwidth, meter=meter)
+
+
+def run_resolved(resolved: ResolvedFilter, log: Log, window: Window | None = None, *, with_bandwidth: bool = True,
+                 meter: BandwidthMeter | None = None) -> MethodResult:
+    """Run a resolved filter on ``log`` and measure it against the encoder.
 
     ``meter`` (one per log and window) saves recomputing the encoder's spectra for every method.
     """
-    params = resolve_params(method, log, identified, paramset, overrides)
-    sensor = identified.sensor if identified is not None else None
-    if REGISTRY[method].needs_sensor and sensor is None:
-        raise ParamsError(f"method {method!r} needs an identified sensor model: the log could not be identified")
-    est = run_method(method, log, params, sensor)
+    est = resolved.estimate
+    if est is None:
+        est = run_method(resolved.method, log, resolved.params, resolved.sensor)
     errors = bandwidth = None
     if log.encoder_deg is not None:
         errors = error_metrics(est.theta_deg, log.encoder_deg, window)
@@ -169,7 +186,7 @@ def run_one(
             if meter is None:
                 meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window)
             bandwidth = meter.measure(est.theta_deg)
-    return MethodResult(method, params, est, errors, bandwidth)
+    return MethodResult(resolved.method, resolved.params, est, errors, bandwidth, resolved)
 
 
 def analyse(
@@ -187,10 +204,11 @@ def analyse(
     ``results`` hold what has run, it recommends nothing (``recommended == ""``). What a caller can
     show early -- ``report`` hands the figures that need no more to its workers then.
 
-    With a ``paramset`` that has ``[identified]``, a log with an encoder is identified too and the
-    sensor model the methods run with is chosen by :func:`tiltlog.sensor_choice.choose_sensor`
-    (the file's or the log's own, by held-out prediction of this log's tilt); without an
-    encoder the file's model is used.
+    Every method is resolved by :func:`tiltlog.resolve.resolve_filter` -- the one resolution
+    ``fuse`` uses too, so a row here equals ``fuse`` for that method, log and file. With a
+    ``paramset`` and an encoder, the log's encoder decides between the file's tuned values (on the
+    file's or this log's sensor model) and the untuned CLI defaults, and the recommendation is the
+    lowest RMS; without an encoder the file runs as it is and recommends.
 
     Without an encoder the error metrics are None and the recommendation is by design (``model``
     when a sensor model is known, else ``horizon``).
@@ -198,9 +216,6 @@ def analyse(
     Sequential and pure: a command that wants a second core runs whole calls in a pool around it
     (see :mod:`tiltlog.commands.report`).
     """
-    from tiltlog.errors import NotIdentifiable
-    from tiltlog.sysid.identify import identify
-
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ParamsError(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
@@ -208,36 +223,26 @@ def analyse(
         window = evaluation_window(log.n_samples, log.sample_rate_hz, skip_s)
     except ValueError as exc:
         raise ParamsError(str(exc)) from None
-
-    ident = None
-    ident_error = None
-    choice = None
-    run_params = paramset
-    if paramset is not None and paramset.identified is not None:
-        if log.has_encoder:  # the new log is evidence too: its own identification, weighed against the file's
-            try:
-                ident = identify(log)
-            except NotIdentifiable as exc:
-                ident_error = str(exc)
-        choice = choose_sensor(log, paramset, ident, ident_error)
-        identified, run_params = choice.identified, choice.paramset
-    else:
-        try:
-            ident = identify(log)
-            identified = Identified.from_identification(ident)
-        except NotIdentifiable as exc:
-            identified = None
-            ident_error = str(exc)
+    ev = log_evidence(log, paramset, identify=True, skip_s=skip_s)
+    ident, ident_error, choice = ev.identification, ev.identify_error, ev.sensor_choice
+    file_id = paramset.identified if paramset is not None else None
+    identified = ev.own if ev.own is not None else file_id
+    if choice is not None:
+        identified = choice.identified
+    elif file_id is not None and (not log.has_encoder or ev.own is None):
+        identified = file_id
 
     results: dict[str, MethodResult] = {}
     defaults: dict[str, FilterParams] = {}
     meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window) if log.has_encoder else None
-    runnable = [m for m in methods if not (REGISTRY[m].needs_sensor and identified is None)]  # else reported unavailable
+    has_sensor = ev.own is not None or file_id is not None
+    runnable = [m for m in methods if not (REGISTRY[m].needs_sensor and not has_sensor)]  # else reported unavailable
     early = on_references
     for m in runnable:
-        results[m] = run_one(m, log, identified, run_params, window=window, meter=meter)
-        if paramset is not None and m in paramset.methods:
-            defaults[m] = resolve_params(m, log, identified, None)
+        resolved = resolve_filter(m, ev, paramset)
+        results[m] = run_resolved(resolved, log, window, meter=meter)
+        if paramset is not None and m in paramset.methods and not (REGISTRY[m].needs_sensor and ev.own is None):
+            defaults[m] = resolve_filter(m, ev, None).params
         if early is not None and "tilt" in results and "gyro" in results:
             callback, early = early, None
             callback(LogAnalysis(
@@ -286,16 +291,23 @@ def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet
     if fused and problems:
         return "", ("the gyro unit check fails (" + "; ".join(problems)
                     + "): every fused method would be wrong until the gyro is read in its unit")
-    if paramset is not None and paramset.recommended in results:
-        return paramset.recommended, f"recommended by the params file {paramset.source or ''} (lowest held-out RMS when tuned)".replace("  ", " ")
+    file_rec = paramset.recommended if paramset is not None and paramset.recommended in results else None
     if log.encoder_deg is not None and fused:
-        best = min(fused, key=lambda m: results[m].errors.rms_deg if results[m].errors else math.inf)
+        best = min(fused, key=lambda m: (results[m].errors.rms_deg if results[m].errors else math.inf,
+                                         m != file_rec))
         e = results[best].errors
         before = results["tilt"].errors if "tilt" in results else None
         text = f"lowest RMS error against the encoder ({e.rms_deg:.3g} deg"
         if before is not None and e.rms_deg > 0:
             text += f", {before.rms_deg / e.rms_deg:.1f}x better than the raw tilt sensor"
-        return best, text + ")"
+        text += ")"
+        if file_rec is not None:
+            src = paramset.source or "the params file"
+            text += (f"; {src} recommends it too" if file_rec == best else
+                     f"; {src} recommends {file_rec} ({results[file_rec].errors.rms_deg:.3g} deg on this log)")
+        return best, text
+    if file_rec is not None:
+        return file_rec, f"recommended by the params file {paramset.source or ''} (lowest held-out RMS when tuned)".replace("  ", " ")
     if not fused:
         return (next(iter(results)) if results else "tilt"), "only one method was run"
     pick = "model" if "model" in results else ("horizon" if "horizon" in results else fused[-1])
@@ -344,6 +356,7 @@ class FuseResult:
             "max_deg": r["max_deg"],
             "bandwidth_hz": r["bandwidth_hz"],
             "bandwidth_lower_bound": r["bandwidth_lower_bound"],
+            **({"filter": r["filter"]} if "filter" in r else {}),
         }
 
 
@@ -355,14 +368,13 @@ def fuse_log(
     overrides: Mapping[str, float | None] | None = None,
     skip_s: float = DEFAULT_SKIP_S,
 ) -> FuseResult:
-    """Run one method on ``log`` as ``tiltlog fuse`` does.
+    """Run one method on ``log`` as ``tiltlog fuse`` does: resolved by :func:`tiltlog.resolve.resolve_filter`.
 
-    The log is identified only when needed: for ``model``, or when the delay is 'auto' (no
-    ``delay_samples`` override) for a method that uses it, and the params file has no
-    ``[identified]`` table.
+    The log is identified when needed: for ``model``, or when the delay is 'auto' (no
+    ``delay_samples`` override) for a method that uses it and the params file has no
+    ``[identified]`` table -- and, with a params file on a log with an encoder, to weigh the file
+    against the log's own evidence exactly as ``report`` does (so its RMS equals ``report``'s row).
     """
-    from tiltlog.sysid.identify import identify
-
     if method is None:
         method = paramset.recommended if paramset is not None and paramset.recommended else "paper"
     if method not in METHODS:
@@ -372,26 +384,37 @@ def fuse_log(
     except ValueError as exc:
         raise ParamsError(str(exc)) from None
     overrides = dict(overrides or {})
-    explicit_delay = overrides.get("delay_samples") is not None
-    in_table = paramset is not None and "delay_s" in paramset.methods.get(method, {})
-    needs_ident = REGISTRY[method].needs_sensor or (method in DELAY_METHODS and not explicit_delay and not in_table)
-    identified = paramset.identified if paramset is not None else None
-    ident = None
-    if identified is not None:
-        source = f"from {paramset.source} [identified]"
-    elif needs_ident:
-        ident = identify(log)
-        identified = Identified.from_identification(ident)
-        source = "identified on this log"
-    else:
-        source = "given"
-    if explicit_delay:
+    table = paramset.methods.get(method, {}) if paramset is not None else {}
+    needs_ident = (paramset is None or paramset.identified is None) and (
+        REGISTRY[method].needs_sensor
+        or (method in DELAY_METHODS and overrides.get("delay_samples") is None and "delay_s" not in table))
+    ev = log_evidence(log, paramset, identify=True if needs_ident else None, skip_s=skip_s)
+    if needs_ident and ev.identification is None:
+        from tiltlog.errors import NotIdentifiable
+
+        raise NotIdentifiable(ev.identify_error or "the log could not be identified")
+    resolved = resolve_filter(method, ev, paramset, overrides)
+    delay = resolved.origins.get("delay_samples")
+    if delay is None:
+        source = "not used"
+    elif delay.source == "flag":
         source = "given (--delay)"
-    elif in_table:
-        source = f"from {paramset.source} [{method}]"
-    elif method == "model":
-        source += "; model uses the pure delay plus the identified lag"
+    elif delay.source == "tuned":
+        source = f"from {delay.detail}"
+    elif delay.source == "identified":
+        source = delay.detail.split(" of ", 1)[-1].split(" at ")[0]
+        source = f"from {source}" if source.startswith("[identified]") else "identified on this log"
+    else:
+        source = "default (no delay known)"
+    if method == "model":
+        source = "model uses the pure delay plus the identified lag"
+    ident = ev.identification
     gyro = gyro_check(log, ident) if method != "tilt" else None
     warnings = tuple(ident.warnings) if ident is not None else (tuple(gyro.warnings) if gyro is not None else ())
-    result = run_one(method, log, identified, paramset, overrides, window=window)
-    return FuseResult(result, window, identified, source, warnings, t0_ns=log.t0_ns, t_ns=log.t_ns)
+    from tiltlog.resolve import rate_mismatch
+
+    mismatch = rate_mismatch(paramset, log.sample_rate_hz)
+    if mismatch:
+        warnings += (mismatch,)
+    result = run_resolved(resolved, log, window)
+    return FuseResult(result, window, resolved.identified, source, warnings, t0_ns=log.t0_ns, t_ns=log.t_ns)

@@ -24,7 +24,8 @@ from typing import Mapping, Sequence
 from tiltlog.errors import ParamsError
 from tiltlog.log import Log
 
-__all__ = ["load", "identify", "fuse", "analyse", "tune", "survey", "IdentifyResult", "TuneReport", "as_paramset"]
+__all__ = ["load", "identify", "fuse", "resolve", "analyse", "tune", "survey", "IdentifyResult", "TuneReport",
+           "as_paramset"]
 
 
 def _items(arg, what: str) -> list[str]:
@@ -213,6 +214,26 @@ def fuse(log: Log, method: str | None = None, params=None, *, skip_s: float | No
                           f"{', '.join(params_used(method)) or 'no parameters'})")
     return fuse_log(_usable(log), method=method, paramset=paramset, overrides=given,
                     skip_s=DEFAULT_SKIP_S if skip_s is None else skip_s)
+
+
+def resolve(log: Log | None, method: str | None = None, params=None, **flags):
+    """The filter ``method`` runs on ``log`` with ``params`` and ``flags``, and where each value came from.
+
+    The one resolution (:func:`tiltlog.resolve.resolve_filter`) that :func:`fuse`, :func:`analyse`, ``tune``
+    and ``export`` use; ``log=None`` resolves at the params file's rate (as ``export`` without ``--log``).
+
+    Returns
+    -------
+    ResolvedFilter
+        ``params``, ``identified``, ``sample_rate_hz``, ``origins`` (per value: ``source``, ``detail``),
+        ``ran`` and ``reason``; ``to_dict()`` the ``filter`` entry of ``fuse --json`` / ``metrics.json``.
+    """
+    from tiltlog.resolve import resolve_filter
+
+    paramset = as_paramset(params)
+    if method is None:
+        method = paramset.recommended if paramset is not None and paramset.recommended else "paper"
+    return resolve_filter(method, _usable(log) if log is not None else None, paramset, flags)
 
 
 # -------------------------------------------------------------------------------------------- analyse

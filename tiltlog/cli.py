@@ -14,7 +14,8 @@ import traceback
 
 import click
 
-from tiltlog.cli_options import (NONNEGATIVE, POSITIVE, POSITIVE_OR_INF, channel_options, choices, log_options,
+from tiltlog.cli_options import (MAX_RATE_HZ, NONNEGATIVE, POSITIVE, POSITIVE_OR_INF, Number, channel_options, choices,
+                                 log_options,
                                  parse_delay, parse_report_methods, parse_tune_methods, simulate_options)
 from tiltlog.commands.session import SESSION, error_text
 from tiltlog.defaults import (A1_DEG2, BETA_RAD_S, DEFAULT_SKIP_S, GYRO_NOISE_DENSITY_DPS_RTHZ,
@@ -286,22 +287,42 @@ def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_j
 
 @cli.command("export")
 @click.option("--params", "params_path", required=True, type=click.Path(dir_okay=False),
-              help="params.toml from identify / tune (its [identified] sample_rate_hz is baked in).")
+              help="params.toml from identify / tune.")
 @click.option("--method", "method", default=None,
               help=f"{choices(m for m in METHODS if REGISTRY[m].exportable)}. Default: the params file's "
                    "'recommended', else paper.")
 @click.option("--float", "single", is_flag=True, help="Every type float (an MCU without a double FPU).")
+@click.option("--rate", "rate_hz", type=Number(0.0, high=MAX_RATE_HZ), default=None,
+              help="The MCU loop's rate in Hz: the constants are computed for it (default: --log's rate, "
+                   "else the params file's [identified] sample_rate_hz).")
+@click.option("--gyro-range", "gyro_range_dps", type=POSITIVE, default=None,
+              help="The gyro's datasheet rail in deg/s: the C rebuilds the peaks clipped on it.")
+@click.option("--log", "log_path", type=click.Path(dir_okay=True), default=None,
+              help="Take this log's evidence exactly as `fuse LOG --params` does (its rate, its gyro's rail, "
+                   "the choice on its encoder): the C then equals `fuse` on it.")
+@click.option("--map", "map_items", multiple=True, metavar="CHANNEL=SOURCE",
+              help="Where --log's channels come from, as for fuse.")
+@click.option("--unit", "unit_items", multiple=True, metavar="CHANNEL=UNIT", help="--log's units, as for fuse.")
+@click.option("--prefix", "prefix", default="tiltlog", show_default=True,
+              help="Prefix of the C symbols and files (PREFIX_filter.h, PREFIX_filter_step): two filters in one "
+                   "firmware take two prefixes.")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
-              help="Directory for tiltlog_filter.h and tiltlog_filter.c.")
-def export(params_path, method, single, out_dir) -> None:
-    """The tuned filter as plain C99 for the microcontroller: tiltlog_filter.h / .c.
+              help="Directory for PREFIX_filter.h and PREFIX_filter.c.")
+def export(params_path, method, single, rate_hz, gyro_range_dps, log_path, map_items, unit_items, prefix,
+           out_dir) -> None:
+    """The tuned filter as plain C99 for the microcontroller: PREFIX_filter.h / .c.
 
-    No heap, nothing of libc beyond <math.h>; the constants baked in, with where each came from.
-    Call tiltlog_filter_step once per base-rate sample; it equals `tiltlog fuse` on the same samples.
+    No heap, nothing of libc beyond <math.h>, C++-safe; the constants baked in, with where each came
+    from (default / identified / tuned / log / flag), no paths or dates (same inputs, same bytes).
+    Call PREFIX_filter_step once per base-rate sample; with --log LOG it equals `tiltlog fuse LOG
+    --params` on the same samples.
     """
     from tiltlog.commands.export import export_command
+    from tiltlog.commands.session import Loader
 
-    export_command(params_path, out_dir, method=method, single=single)
+    export_command(params_path, out_dir, method=method, single=single, rate_hz=rate_hz,
+                   gyro_range_dps=gyro_range_dps, log_path=log_path,
+                   load=Loader(tuple(map_items), tuple(unit_items)), prefix=prefix)
 
 
 @cli.command()

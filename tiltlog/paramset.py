@@ -29,9 +29,9 @@ read it::
     at_bound = "A1_deg2 (lower)"     # tune: parameters that ended on their search bound
     note = "..."                     # tune: why the starting values were kept, held-out RMS
 
-Resolution for a log, lowest to highest precedence: data-driven defaults
-(:func:`tiltlog.filters.default_params`, delay from the identification), the method's table,
-explicit overrides (command-line flags). Delays are kept in seconds and noises as densities and
+What a file, a log and the flags mean together is resolved in one place,
+:func:`tiltlog.resolve.resolve_filter` (defaults < identification < the method's table < the
+log's evidence < flags, with where each value came from). Delays are kept in seconds and noises as densities and
 turned into per-sample values at each log's own base rate, so a file tuned at 100 Hz is right at
 200 Hz. ``A1_deg2`` is the variance of one tilt reading: the filters fuse each fresh reading once
 (``Log.tilt_new``), whatever the base rate, so it needs no conversion.
@@ -54,12 +54,11 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 from tiltlog.errors import ParamsError
-from tiltlog.filters import METHODS, FilterParams, default_params
-from tiltlog.log import Log
+from tiltlog.filters import METHODS, FilterParams
 from tiltlog.sysid.identification import Identified
 from tiltlog.timebase import to_samples
 
-__all__ = ["ParamSet", "Identified", "resolve_params", "table_from_params", "params_from_table", "TABLE_KEYS",
+__all__ = ["ParamSet", "Identified", "table_from_params", "params_from_table", "TABLE_KEYS",
            "NOTE_KEYS"]
 
 _FILTER_FIELDS = {f.name for f in dataclasses.fields(FilterParams)}
@@ -221,41 +220,3 @@ def _evidence(figures: Mapping) -> dict:
     if isinstance(iv, Mapping) and iv:
         out["intervals"] = {str(k): nums(r) for k, r in iv.items() if isinstance(r, (list, tuple)) and len(r) == 2}
     return out
-
-
-def resolve_params(
-    method: str,
-    log: Log,
-    identified: Identified | None,
-    paramset: ParamSet | None = None,
-    overrides: Mapping[str, float] | None = None,
-) -> FilterParams:
-    """The parameters ``method`` runs with on ``log``: defaults < params-file table < overrides.
-
-    The delay-only methods get the identified *group* delay in samples of the log's rate as their
-    ``delay_samples`` default; ``model`` uses the sensor model's pure delay itself, and also
-    compensates the identified gyro lag (``gyro_lag_s``), rebuilds the peaks where the gyro
-    clipped at its identified saturation (``gyro_range_dps``) and divides out the identified gyro
-    scale when it differs from 1 beyond its interval (``gyro_scale``); the paper's methods model none,
-    so their defaults stay 0 and inf. The method's table is rate-free (:func:`params_from_table`
-    turns it into per-sample values at the log's rate). When the log itself clips, its own rail
-    (``log.gyro_saturation_dps``) replaces whatever the identification or the file say for
-    ``model`` and for any method whose file table gives a finite rail: what the log shows is
-    never switched off by a file (only an explicit override can).
-    """
-    delay = identified.group_delay_samples(log.sample_rate_hz) if identified is not None else None
-    sensor = identified.sensor if identified is not None else None
-    base = default_params(log, sensor, delay_samples=delay)
-    merged = base.to_dict()
-    if method == "model" and identified is not None:
-        merged["gyro_lag_s"] = identified.gyro_lag_s
-        merged["gyro_range_dps"] = identified.gyro_range_dps
-        merged["gyro_scale"] = identified.gyro_scale
-    if paramset is not None and method in paramset.methods:
-        merged.update(params_from_table(paramset.methods[method], log.sample_rate_hz))
-    seen = getattr(log, "gyro_saturation_dps", None)  # a grid-only stand-in (export) has none
-    if seen is not None and math.isfinite(seen) and seen > 0 and (method == "model" or math.isfinite(merged["gyro_range_dps"])):
-        merged["gyro_range_dps"] = float(seen)
-    if overrides:
-        merged.update({k: v for k, v in overrides.items() if v is not None})
-    return FilterParams.from_dict(merged)

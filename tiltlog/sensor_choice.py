@@ -36,18 +36,13 @@ intervals 28 against 13 ms), ran 4.13 deg where the fast run's own model gives 2
 file's interval was the narrower one (tuned on a one-direction run, held out on a swing: 50 against
 356 ms) the file's model was the right one (0.77 deg against 1.17).
 
-The noise parameters go with the sensor model: a method table's ``A1_deg2`` is the tilt's residual
-against the model it was tuned with (on a swing it came out ten times a one-direction run's),
-``delay_s`` that model's group delay, the noise densities and ``beta_rad_s`` were tuned jointly with
-them, and ``gyro_lag_s`` / ``gyro_scale`` were copied from the same identification. So when the
-log's own model is used, those keys (:data:`MODEL_COUPLED_KEYS`) of every method table are taken
-from the log's own data-driven start (:func:`tiltlog.tune_start.starting_params`,
-:func:`tiltlog.tune_start.method_start`), what ``tune`` would start from on that log; with the
-file's model the file's tuned values stay. The evidence is mixed and recorded in
-``studies/RESULTS_heldout.md``: tuned on a broadband run, the file's noises beat the log's starting
-ones on most held-out logs; tuned on a one-direction run (the tilt trusted), they lose badly on a
-swing (S3: 0.416 deg against 0.198 for the log's own start). Without an encoder (or when the log
-cannot be identified) the file's model is used as it is.
+The noise parameters are never swapped here (they once were: with the log's own model, the method
+tables' model-coupled keys became the log's data-driven starting values, which on a user's rig were
+worse than the CLI defaults -- the tuning was thrown away). This module only says which sensor model
+describes the log better; :func:`tiltlog.resolve.resolve_filter` then runs the file's tuned values on
+the file's model, the tuned values on the log's own model (when this choice is ``log``) and the
+untuned CLI defaults on the log's encoder, and the lowest RMS runs, said in words. Without an encoder
+(or when the log cannot be identified) the file's model is used as it is.
 """
 
 from __future__ import annotations
@@ -61,11 +56,8 @@ from tiltlog.log import Log
 from tiltlog.paramset import Identified, ParamSet
 from tiltlog.sysid.holdout import MIN_GAIN, held_out_sse
 
-__all__ = ["SensorChoice", "choose_sensor", "MODEL_COUPLED_KEYS", "USED", "TIE_INTERVAL_RATIO"]
+__all__ = ["SensorChoice", "choose_sensor", "USED", "TIE_INTERVAL_RATIO"]
 
-#: Method-table keys that belong to the identification they were tuned (or copied) with: re-based with it.
-MODEL_COUPLED_KEYS = ("A1_deg2", "q_angle_deg2_per_s", "q_bias_dps2_per_s", "beta_rad_s", "delay_s", "gyro_lag_s",
-                      "gyro_scale")
 #: The possible values of :attr:`SensorChoice.used`.
 USED = ("file", "log")
 #: On a tie, the log's own model runs when its pure-delay interval is at most this fraction of the file's width.
@@ -82,32 +74,25 @@ class SensorChoice:
         ``"file"`` or ``"log"`` (the log's own identification).
     identified : Identified
         What the methods run with.
-    paramset : ParamSet
-        The file's tables as they run on this log (model-coupled keys re-based when ``used != "file"``).
     reason : str
         One sentence: why.
     file_held_out_sse_deg2, log_held_out_sse_deg2 : float or None
         The two models' held-out squared prediction errors of this log's tilt, over the same blocks
         (None when not scored).
-    noise_from : str
-        ``"file"`` or ``"log"``: where the model-coupled method parameters came from (the same as
-        ``used``).
     """
 
     used: str
     identified: Identified
-    paramset: ParamSet
     reason: str
     file_held_out_sse_deg2: float | None = None
     log_held_out_sse_deg2: float | None = None
-    noise_from: str = "file"
 
     def to_dict(self) -> dict:
         """The ``sensor_choice`` entry of ``metrics.json``."""
         def num(x):
             return float(x) if x is not None and math.isfinite(x) else None
 
-        return {"used": self.used, "reason": self.reason, "noise_from": self.noise_from,
+        return {"used": self.used, "reason": self.reason,
                 "model": self.identified.sensor.to_dict(),
                 "file_held_out_sse_deg2": num(self.file_held_out_sse_deg2),
                 "log_held_out_sse_deg2": num(self.log_held_out_sse_deg2)}
@@ -143,24 +128,6 @@ def _agree(file_id: Identified, log_id: Identified) -> bool:
     return True
 
 
-def _rebased(paramset: ParamSet, log: Log, identified: Identified) -> ParamSet:
-    """The file's method tables with their model-coupled keys from ``log``'s own data-driven start."""
-    from dataclasses import replace
-
-    from tiltlog.tune_start import method_start, starting_params
-
-    start = starting_params(log, identified)
-    methods = {}
-    for name, table in paramset.methods.items():
-        own = method_start(start, name, log, identified)
-        t = dict(table)
-        for k in MODEL_COUPLED_KEYS:
-            if k in t and k in own:
-                t[k] = float(own[k])
-        methods[name] = t
-    return replace(paramset, methods=methods)
-
-
 def choose_sensor(log: Log, paramset: ParamSet, identification=None, identify_error: str | None = None) -> SensorChoice:
     """Weigh the params file's sensor model against ``log``'s own identification (see the module docstring).
 
@@ -184,44 +151,43 @@ def choose_sensor(log: Log, paramset: ParamSet, identification=None, identify_er
         raise ValueError("choose_sensor needs a params file with an [identified] table")
     src = paramset.source or "the params file"
     if not log.has_encoder:
-        return SensorChoice("file", file_id, paramset, f"the sensor model of {src}: no encoder in this log to test it on")
+        return SensorChoice("file", file_id, f"the sensor model of {src}: no encoder in this log to test it on")
     if identification is None:
         why = f" ({identify_error})" if identify_error else ""
-        return SensorChoice("file", file_id, paramset, f"the sensor model of {src}: this log could not be identified{why}")
+        return SensorChoice("file", file_id, f"the sensor model of {src}: this log could not be identified{why}")
     refined = identification.refined
     if refined is None or refined.holdout is None or not refined.stretches:
-        return SensorChoice("file", file_id, paramset,
+        return SensorChoice("file", file_id,
                             f"the sensor model of {src}: this log has no time-domain fit to test it on")
     own = identification.summary()
     log_folds = np.asarray(refined.holdout.fold_sse.get(refined.model.kind, ()), dtype=float)
     file_folds = np.asarray(held_out_sse(file_id.sensor, refined.stretches, len(log_folds) or 5), dtype=float)
     f_sse, l_sse = float(file_folds.sum()), float(log_folds.sum())
     if log_folds.size != file_folds.size or not (np.all(np.isfinite(log_folds)) and np.all(np.isfinite(file_folds))):
-        return SensorChoice("file", file_id, paramset, f"the sensor model of {src}: the held-out scores are not finite",
+        return SensorChoice("file", file_id, f"the sensor model of {src}: the held-out scores are not finite",
                             f_sse, l_sse)
     scores = (f"held-out error of this log's tilt: {src}'s model {f_sse:.4g} deg^2, "
               f"this log's own ({own.sensor.kind.replace('_', ' ')}) {l_sse:.4g} deg^2")
     if _agree(file_id, own):
-        return SensorChoice("log", own, _rebased(paramset, log, own),
+        return SensorChoice("log", own,
                             f"{src}'s model and this log's own agree within their 90 % intervals: this log's own, "
-                            f"fitted in the band it excites, with its own starting noise parameters ({scores})",
-                            f_sse, l_sse, "log")
+                            f"fitted in the band it excites ({scores})",
+                            f_sse, l_sse)
     d = file_folds - log_folds
     se = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
     if d.mean() > max(se, MIN_GAIN * float(file_folds.mean())):
-        return SensorChoice("log", own, _rebased(paramset, log, own),
+        return SensorChoice("log", own,
                             f"this log's own identification predicts its tilt clearly better than {src}'s model "
-                            f"({scores}); the noise parameters are this log's own starting values too -- "
-                            "tune on both logs together (tiltlog tune A B) for one file that holds on both",
-                            f_sse, l_sse, "log")
+                            f"({scores}) -- tune on both logs together (tiltlog tune A B) for one file that holds on both",
+                            f_sse, l_sse)
     file_better = -d.mean() > max(se, MIN_GAIN * float(log_folds.mean()))
     wf, wl = (_width(_interval(i.figures, "delay_s")) for i in (file_id, own))
     if not file_better and wf is not None and wl is not None and wl <= TIE_INTERVAL_RATIO * wf:
-        return SensorChoice("log", own, _rebased(paramset, log, own),
+        return SensorChoice("log", own,
                             f"{src}'s model and this log's own predict it about as well ({scores}), and this log "
                             f"pins the pure delay down better (90 % interval {1e3 * wl:.3g} ms wide against "
-                            f"{1e3 * wf:.3g} ms): this log's own, with its own starting noise parameters",
-                            f_sse, l_sse, "log")
-    return SensorChoice("file", file_id, paramset,
+                            f"{1e3 * wf:.3g} ms): this log's own",
+                            f_sse, l_sse)
+    return SensorChoice("file", file_id,
                         f"the sensor model of {src}: it predicts this log's tilt as well as its own identification "
                         f"or better ({scores})", f_sse, l_sse)

@@ -32,7 +32,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -44,7 +44,8 @@ from tiltlog.metrics import DEFAULT_SKIP_S
 from tiltlog.paramset import Identified, ParamSet
 from tiltlog.tune_score import blocked_split, mean_rms, whole_log
 from tiltlog.tune_search import BOX_DECADES, REGULARISATION, SEARCH_SPACE, SearchResult, search
-from tiltlog.tune_start import StartingValues, identify_for_tuning, method_start, paper_default_table, starting_params
+from tiltlog.tune_start import (StartingValues, cli_default_start, identify_for_tuning, method_start,
+                                paper_default_table, starting_params)
 
 __all__ = ["MethodTuning", "TuneResult", "tune_method", "tune", "one_motion_advice", "recommend", "PREFER_MODEL",
            # the starting values (tune_start) and the search (tune_search), the steps this module judges:
@@ -79,6 +80,8 @@ class MethodTuning:
     validate_tuned_deg: tuple[float, ...] = ()
     kept_start: bool = False
     reason: str = ""
+    start_from: str = "data"   # "data": tune_start's data-driven values; "defaults": the CLI defaults (data worse)
+    start_note: str = ""       # why it started from the defaults (empty: from the data)
 
     @property
     def chosen(self) -> Mapping[str, float]:
@@ -131,8 +134,9 @@ class TuneResult:
             n = {}
             if t.at_bound:
                 n["at_bound"] = ", ".join(t.at_bound)
-            if t.reason:
-                n["note"] = t.reason
+            text = "; ".join(x for x in (t.start_note, t.reason) if x)
+            if text:
+                n["note"] = text
             if n:
                 notes[m] = n
         ident = self.identified
@@ -213,6 +217,7 @@ def tune(
         raise ParamsError("a --validate log needs an encoder to measure errors against")
     start = starting_params(logs, identified)
     results, untuned = {}, {}
+    wholes = [whole_log(i, lg, skip_s) for i, lg in enumerate(logs)]
     for m in methods:
         s = method_start(start, m, logs[0], identified)
         if m not in SEARCH_SPACE:
@@ -220,7 +225,15 @@ def tune(
             continue
         if progress:
             progress(f"tuning {m} ({', '.join(SEARCH_SPACE[m])})")
-        results[m] = tune_method(m, logs, identified, s, validate=validate, skip_s=skip_s)
+        # the data-driven start must not be worse than the CLI defaults on the logs it comes from
+        d = cli_default_start(m, logs[0], identified)
+        rs, rd = mean_rms(m, logs, wholes, s, identified), mean_rms(m, logs, wholes, d, identified)
+        r = tune_method(m, logs, identified, d if rd < rs else s, validate=validate, skip_s=skip_s)
+        if rd < rs:
+            r = replace(r, start_from="defaults",
+                        start_note=f"started from the CLI defaults: the data-driven start gave {rs:.4g} deg RMS on the "
+                                   f"tuning log(s) against {rd:.4g} deg for the defaults")
+        results[m] = r
     if not results:
         raise ParamsError("nothing to tune: choose some of " + ", ".join(SEARCH_SPACE))
     recommended, why = recommend(results, n_logs=len(logs), validated=bool(validate))

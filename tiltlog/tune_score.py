@@ -18,7 +18,8 @@ import numpy as np
 from tiltlog.filters import run_method
 from tiltlog.log import Log
 from tiltlog.metrics import evaluation_window
-from tiltlog.paramset import Identified, ParamSet, resolve_params
+from tiltlog.paramset import Identified, ParamSet
+from tiltlog.resolve import log_evidence, resolve_filter
 
 __all__ = ["Piece", "blocked_split", "whole_log", "rms_on", "params_on", "BLOCKS"]
 
@@ -62,8 +63,11 @@ def blocked_split(index: int, log: Log, skip_s: float, blocks: int = BLOCKS) -> 
 
 
 def params_on(method: str, log: Log, table: Mapping[str, float], identified: Identified):
-    """The per-sample parameters a rate-free ``table`` gives on ``log`` (as ``--params`` applies it)."""
-    return resolve_params(method, log, identified, ParamSet(methods={method: table}))
+    """The per-sample parameters a rate-free ``table`` gives on ``log``: the one resolution
+    (:func:`tiltlog.resolve.resolve_filter`) of a file of ``identified`` and ``table``, as it is (``choose=False``:
+    what is scored is the table itself)."""
+    ps = ParamSet(identified=identified, methods={method: table})
+    return resolve_filter(method, log_evidence(log, ps, identify=False), ps, choose=False).params
 
 
 def errors_on(method: str, log: Log, table: Mapping[str, float], identified: Identified) -> np.ndarray:

@@ -14,10 +14,12 @@ import numpy as np
 
 from tiltlog.filters import default_params
 from tiltlog.log import Log
-from tiltlog.paramset import Identified, resolve_params, table_from_params
+from tiltlog.paramset import Identified, ParamSet, table_from_params
+from tiltlog.resolve import log_evidence, resolve_filter
 from tiltlog.sysid.noise import gyro_noise, tilt_noise_var
 
-__all__ = ["StartingValues", "identify_for_tuning", "starting_params", "method_start", "paper_default_table"]
+__all__ = ["StartingValues", "identify_for_tuning", "starting_params", "method_start", "paper_default_table",
+           "cli_default_start"]
 
 
 @dataclass(frozen=True)
@@ -86,12 +88,13 @@ def starting_params(logs: Log | Sequence[Log], identified: Identified) -> Starti
 def method_start(start: StartingValues, method: str, log: Log, identified: Identified) -> dict:
     """``start`` plus what ``method`` runs with by default beyond the shared values.
 
-    That is the gyro's lag and clipping level: :func:`~tiltlog.paramset.resolve_params` gives
+    That is the gyro's lag and clipping level: :func:`~tiltlog.resolve.resolve_filter` gives
     ``model`` the identified ones and the paper's methods none. A search that started without them
     would tune ``model`` around a 10 ms-late (or clipped) gyro, with A1 and q_angle pushed to
     trusting the tilt.
     """
-    r = resolve_params(method, log, identified)
+    ps = ParamSet(identified=identified)
+    r = resolve_filter(method, log_evidence(log, ps, identify=False), ps, choose=False).params
     t = {k: v for k, v in start.table.items() if k not in ("gyro_lag_s", "gyro_range_dps", "gyro_scale")}
     t["gyro_lag_s"] = r.gyro_lag_s
     t["gyro_scale"] = r.gyro_scale
@@ -106,3 +109,10 @@ def paper_default_table(log: Log, identified: Identified) -> dict:
     t = table_from_params(p, log.sample_rate_hz)
     t["delay_s"] = identified.group_delay_s
     return t
+
+
+def cli_default_start(method: str, log: Log, identified: Identified) -> dict:
+    """The untuned CLI defaults as a start for ``method`` (what ``fuse`` / ``report`` without a params file run on
+    ``log`` with ``identified``): the paper's defaults, the identified group delay, ``model``'s gyro lag / rail /
+    scale. ``tune`` starts from these when the data-driven start is worse on the tuning logs."""
+    return method_start(StartingValues(paper_default_table(log, identified), {}), method, log, identified)

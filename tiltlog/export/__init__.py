@@ -6,6 +6,6 @@ from the per-sample references (:mod:`tiltlog.filters.reference`,
 :mod:`tiltlog.filters.reference_inputs`); :mod:`~tiltlog.export.cgen` the C text helpers.
 """
 
-from tiltlog.export.build import EXPORTABLE, ExportedFilter, export_filter, write_export
+from tiltlog.export.build import DEFAULT_PREFIX, EXPORTABLE, NO_RAIL_WARNING, ExportedFilter, export_filter, write_export
 
-__all__ = ["EXPORTABLE", "ExportedFilter", "export_filter", "write_export"]
+__all__ = ["DEFAULT_PREFIX", "EXPORTABLE", "NO_RAIL_WARNING", "ExportedFilter", "export_filter", "write_export"]

@@ -1,16 +1,20 @@
 """``tiltlog export``: a params file's tuned filter as plain C99, the same arithmetic as ``fuse``.
 
-:func:`export_filter` resolves the method's parameters as ``fuse`` would on a log of the params
-file's sample rate, picks the C blocks (input corrections, then the filter core) and assembles
-``tiltlog_filter.h`` and ``tiltlog_filter.c``.
+:func:`export_filter` resolves the method through the one resolution
+(:func:`tiltlog.resolve.resolve_filter`) -- with ``log``, exactly as ``fuse LOG --params`` does
+(the log's rate, its gyro's rail, the choice on its encoder); without, the file as it is at the
+file's rate or ``sample_rate_hz`` (``--rate``, the MCU loop's) -- picks the C blocks (input
+corrections, then the filter core) and assembles ``PREFIX_filter.h`` and ``PREFIX_filter.c``
+(``PREFIX`` default ``tiltlog``). The files hold no absolute path and no date: the same inputs give
+the same bytes. The header is C++-safe (``extern "C"``).
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import math
 import os
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,13 +25,20 @@ from tiltlog.export.cgen import Block, Field, c_real, render, render_const, stat
 from tiltlog.filters import REGISTRY, FilterParams, params_used
 from tiltlog.filters.kalman import angle_bias_model
 from tiltlog.filters.lagmodel import delay_in_samples, lag_state_model, window_length
-from tiltlog.paramset import ParamSet, resolve_params
+from tiltlog.paramset import ParamSet
+from tiltlog.resolve import ResolvedFilter, log_evidence, resolve_filter
 from tiltlog.sysid.model import SensorModel
 
-__all__ = ["ExportedFilter", "EXPORTABLE", "export_filter", "write_export"]
+__all__ = ["ExportedFilter", "EXPORTABLE", "DEFAULT_PREFIX", "NO_RAIL_WARNING", "export_filter", "write_export"]
 
 #: The methods the registry marks exportable (every method of ``fuse`` but the raw sensor).
 EXPORTABLE: tuple[str, ...] = tuple(name for name, m in REGISTRY.items() if m.exportable)
+#: The symbols' prefix without ``--prefix``: ``tiltlog_filter``, ``tiltlog_filter_step``, ...
+DEFAULT_PREFIX = "tiltlog"
+#: Said when the exported filter has no gyro rail (none in the file, none given, none in --log's log).
+NO_RAIL_WARNING = ("no gyro rail in the params file nor --gyro-range: the C will not rebuild clipped peaks "
+                   "(give the gyro's datasheet range with --gyro-range DPS)")
+_PREFIX = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,30}")
 
 
 @dataclass(frozen=True)
@@ -54,6 +65,12 @@ class ExportedFilter:
         The resolved parameters.
     sensor : SensorModel or None
         The identified sensor (``model``).
+    resolved : ResolvedFilter or None
+        The one resolution it was built from (provenance of every value).
+    prefix : str
+        The symbols' prefix (``PREFIX_filter``, ``PREFIX_filter_step``, macros ``PREFIX_...``).
+    warnings : tuple of str
+        What the firmware engineer must know (no rail: clipped peaks are not rebuilt).
     """
 
     method: str
@@ -66,50 +83,22 @@ class ExportedFilter:
     sample_rate_hz: float
     params: FilterParams
     sensor: SensorModel | None
-
-
-@dataclass(frozen=True)
-class _Grid:
-    """What :func:`resolve_params` reads from a log: its rate (the params file's, here)."""
-
-    sample_rate_hz: float
+    resolved: ResolvedFilter | None = None
+    prefix: str = DEFAULT_PREFIX
+    warnings: tuple[str, ...] = ()
 
     @property
-    def dt_s(self) -> float:
-        return 1.0 / self.sample_rate_hz
+    def file_names(self) -> tuple[str, str]:
+        """``(PREFIX_filter.h, PREFIX_filter.c)``."""
+        return f"{self.prefix}_filter.h", f"{self.prefix}_filter.c"
 
 
-def _rate(paramset: ParamSet, sample_rate_hz: float | None) -> float:
-    if sample_rate_hz is None and paramset.identified is not None:
-        sample_rate_hz = paramset.identified.figures.get("sample_rate_hz")
-    if not isinstance(sample_rate_hz, (int, float)) or not (math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-        raise ParamsError(f"{paramset.source or 'params'}: no sample rate to bake in ([identified] sample_rate_hz); "
-                          "run `tiltlog identify LOG -o params.toml` first")
-    return float(sample_rate_hz)
-
-
-def _sources(method: str, paramset: ParamSet, rate_hz: float) -> dict[str, str]:
-    """Where each resolved parameter came from, in words."""
-    table = paramset.methods.get(method, {})
-    src = paramset.source or "params"
-    out = {}
-    for k in FilterParams.__dataclass_fields__:
-        if k in table:
-            out[k] = f"from {src} [{method}]"
-        elif k == "delay_samples" and paramset.identified is not None:
-            out[k] = f"[identified] group delay {paramset.identified.group_delay_s:.6g} s at {rate_hz:g} Hz"
-        elif k == "gyro_lag_s" and method == "model" and paramset.identified is not None:
-            out[k] = "from [identified] gyro_lag_s"
-        elif k == "gyro_range_dps" and method == "model" and paramset.identified is not None:
-            out[k] = "from [identified] gyro_saturation_dps"
-        elif k == "gyro_scale" and method == "model" and paramset.identified is not None \
-                and paramset.identified.figures.get("gyro_scale") is not None:
-            f = paramset.identified.figures
-            out[k] = ("from [identified] gyro_scale (1 outside its 90 % interval "
-                      f"{f.get('gyro_scale_low')!r}..{f.get('gyro_scale_high')!r})"
-                      if paramset.identified.gyro_scale != 1.0 else "1: [identified] gyro_scale's 90 % interval holds 1")
-        else:
-            out[k] = f"default, tiltlog.filters.default_params at {rate_hz:g} Hz"
+def _sources(resolved: ResolvedFilter) -> dict[str, str]:
+    """Where each parameter came from, in words: ``(tuned: [paper] of params.toml)`` (every FilterParams field)."""
+    out = {k: f"(default: tiltlog default at {resolved.sample_rate_hz:.9g} Hz)"
+           for k in FilterParams.__dataclass_fields__}
+    for k, o in resolved.origins.items():
+        out[k] = f"({o.source}: {o.detail})"
     return out
 
 
@@ -148,7 +137,7 @@ def _core_blocks(method: str, p: FilterParams, sensor: SensorModel | None, dt: f
         return blocks + [core.mkf_block(F, Q, p.A1_deg2, p.A2_deg2, P0, N, mk_src)]
     # model
     Nd = delay_in_samples(sensor, dt)
-    nh_src = f"the sensor's pure delay {sensor.delay_s:.6g} s in samples ([identified.model] delay_s)"
+    nh_src = f"the sensor's pure delay {sensor.delay_s:.6g} s in samples {src['sensor']}"
     title = f"Kalman filter with the identified {sensor.kind} lag and delay (ref_model)"
     if sensor.kind in ("first_order", "second_order"):
         Fl, Gl, Ql, Hl = lag_state_model(sensor, dt, p.q_angle_deg2, p.q_bias_dps2)
@@ -171,7 +160,8 @@ def _core_blocks(method: str, p: FilterParams, sensor: SensorModel | None, dt: f
 
 
 def export_filter(paramset: ParamSet, method: str | None = None, single: bool = False,
-                  sample_rate_hz: float | None = None, now: _dt.datetime | None = None) -> ExportedFilter:
+                  sample_rate_hz: float | None = None, *, log=None, gyro_range_dps: float | None = None,
+                  prefix: str = DEFAULT_PREFIX) -> ExportedFilter:
     """Generate the C filter for ``method`` of ``paramset``.
 
     Parameters
@@ -183,28 +173,41 @@ def export_filter(paramset: ParamSet, method: str | None = None, single: bool = 
     single : bool
         ``float`` instead of ``double`` everywhere.
     sample_rate_hz : float or None
-        The base rate the firmware calls the filter at; default ``[identified] sample_rate_hz``.
-    now : datetime or None
-        The export date written in the header (default: now, UTC).
+        ``--rate``: the base rate the firmware calls the filter at (the constants are computed for
+        it); default the log's (``log``), else ``[identified] sample_rate_hz``.
+    log : Log or None
+        ``--log``: take this log's evidence exactly as ``fuse LOG --params`` does.
+    gyro_range_dps : float or None
+        ``--gyro-range``: the gyro's datasheet rail, deg/s (a flag: wins over the file and the log).
+    prefix : str
+        The symbols' prefix (two filters in one firmware: two prefixes).
 
     Raises
     ------
     ParamsError
-        ``tilt``, an unknown method, ``model`` without ``[identified]``, no sample rate.
+        ``tilt``, an unknown method, ``model`` without an identification, no sample rate, a bad prefix.
     """
     if method is None:
         method = paramset.recommended or "paper"
     if method not in EXPORTABLE:
         raise ParamsError(f"cannot export {method!r}; choose from {', '.join(EXPORTABLE)}"
                           + (" (tilt is the raw sensor: nothing to run)" if method == "tilt" else ""))
-    identified = paramset.identified
-    if method == "model" and identified is None:
+    if not _PREFIX.fullmatch(prefix or ""):
+        raise ParamsError(f"--prefix {prefix!r} is not a C identifier of 1-31 characters starting with a letter")
+    if method == "model" and paramset.identified is None and log is None:
         raise ParamsError("method 'model' needs the [identified] table (run `tiltlog identify LOG -o params.toml`)")
-    rate = _rate(paramset, sample_rate_hz)
+    if gyro_range_dps is not None and not (gyro_range_dps > 0):
+        raise ParamsError(f"--gyro-range must be a positive rate in deg/s, got {gyro_range_dps!r}")
+    # no absolute path in the C: the file and the log by name only
+    named = replace(paramset, source=os.path.basename(paramset.source) if paramset.source else "the params file")
+    ev = log_evidence(log, named, sample_rate_hz=sample_rate_hz)
+    resolved = resolve_filter(method, ev, named, {"gyro_range_dps": gyro_range_dps})
+    rate = resolved.sample_rate_hz
     dt = 1.0 / rate
-    p = resolve_params(method, _Grid(rate), identified, paramset)
-    sensor = identified.sensor if method == "model" else None
-    src = _sources(method, paramset, rate)
+    p = resolved.params
+    sensor = resolved.sensor if method == "model" else None
+    src = _sources(resolved)
+    warnings = () if math.isfinite(p.gyro_range_dps) else (NO_RAIL_WARNING,)
     blocks = [b for b in (inputs.clip_block(p.gyro_range_dps, dt, src["gyro_range_dps"], single),
                           inputs.gyro_lag_block(p.gyro_lag_s, dt, src["gyro_lag_s"])) if b is not None]
     b = inputs.gyro_scale_block(p.gyro_scale, src["gyro_scale"])
@@ -219,44 +222,58 @@ def export_filter(paramset: ParamSet, method: str | None = None, single: bool = 
     nbytes = state_bytes(fields, 4 if single else 8)
     ops = sum(b.ops for b in blocks) + 2
     notes = tuple(b.ops_note or f"{b.name} ~{b.ops}" for b in blocks)
-    header = _header(method, p, sensor, paramset, rate, real, blocks, fields, nbytes, ops, notes, src, now)
+    log_name = os.path.basename(str(getattr(log, "source", "") or "")) if log is not None else ""
+    header = _header(method, p, sensor, named, rate, real, blocks, fields, nbytes, ops, notes, src, resolved,
+                     log_name, warnings)
     source = _source(blocks, fields)
     if single:
         header, source = to_float(header), to_float(source)
-    header, source = render(header, real), render(source, real)
-    return ExportedFilter(method, header, source, real, nbytes, ops, notes, rate, p, sensor)
+    header, source = _prefixed(render(header, real), prefix), _prefixed(render(source, real), prefix)
+    return ExportedFilter(method, header, source, real, nbytes, ops, notes, rate, p, sensor, resolved, prefix,
+                          warnings)
 
 
-def _comment_lines(method, p, sensor, paramset, rate, real, nbytes, ops, notes, src, now) -> list[str]:
-    now = now or _dt.datetime.now(_dt.timezone.utc)
-    path = paramset.source or "(no file)"
-    try:
-        mtime = _dt.datetime.fromtimestamp(os.path.getmtime(path), _dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    except OSError:
-        mtime = "unknown"
-    figures = paramset.identified.figures if paramset.identified is not None else {}
-    log = figures.get("log") or figures.get("log_path") or "not recorded in the params file"
+def _prefixed(text: str, prefix: str) -> str:
+    """The symbols under ``prefix``: ``tiltlog_filter*`` -> ``PREFIX_filter*``, macros ``TL_`` / ``TILTLOG_`` ->
+    ``PREFIX_`` (upper case; the default keeps ``TL_``)."""
+    if prefix == DEFAULT_PREFIX:
+        return text
+    up = prefix.upper()
+    text = re.sub(r"\btiltlog_filter", f"{prefix}_filter", text)
+    text = re.sub(r"\bTILTLOG_", f"{up}_", text)
+    return re.sub(r"\bTL_", f"{up}_", text)
+
+
+def _comment_lines(method, p, sensor, paramset, rate, real, nbytes, ops, notes, src, resolved, log_name,
+                   warnings) -> list[str]:
+    path = paramset.source
     used = params_used(method)
-    lines = [f"tiltlog export: method '{method}' ({real}), generated {now.strftime('%Y-%m-%d %H:%M UTC')}",
-             f"params file: {path} (written {mtime}); log: {log}",
-             f"sample rate: {rate:g} Hz (Ts = {c_real(1.0 / rate)} s) -- call tiltlog_filter_step once per sample at this rate",
+    lines = [f"tiltlog export: method '{method}' ({real})",
+             f"params file: {path}" + (f"; log: {log_name} (its evidence taken as `tiltlog fuse` takes it)"
+                                       if log_name else ""),
+             f"sample rate: {rate:.9g} Hz (Ts = {c_real(1.0 / rate)} s) {src['sample_rate_hz']} -- call "
+             "tiltlog_filter_step once per sample at this rate",
              f"state: {nbytes} bytes (sizeof(tiltlog_filter)); about {ops} floating-point operations per step",
-             *[f"  {n}" for n in notes], "parameters:"]
+             *[f"  {n}" for n in notes], f"what runs: {resolved.ran.replace('_', ' ')} -- {resolved.reason}",
+             "parameters (default / identified / tuned / log / flag: where each came from):"]
     for k in used:
         v = getattr(p, k)
-        lines.append(f"  {k} = {v!r}  ({src[k]})")
+        lines.append(f"  {k} = {v!r}  {src[k]}")
     if sensor is not None:
-        lines.append(f"  sensor = {sensor.to_dict()}  (from [identified.model])")
+        lines.append(f"  sensor = {sensor.to_dict()}  {src['sensor']}")
+    lines += [f"WARNING: {w}" for w in warnings]
     lines += ["initial state: the first call's tilt sample as the angle, zero bias (as fuse: nothing else is",
               "taken from the data); the first call also starts every input correction at rest."]
-    lines += ["Equal to `tiltlog fuse LOG --method " + method + " --params " + os.path.basename(path) + "` on the",
-              "same samples (the tests check 1e-9 deg in double; see the README for float)."]
+    how = f"LOG = {log_name}" if log_name else "a log without an encoder (with one, fuse weighs the file on it: export --log LOG)"
+    lines += [f"Equal to `tiltlog fuse LOG --method {method} --params {path}` on the same samples, {how}",
+              "(the tests check 1e-9 deg in double; see the README for float)."]
     return lines
 
 
-def _header(method, p, sensor, paramset, rate, real, blocks, fields, nbytes, ops, notes, src, now) -> str:
+def _header(method, p, sensor, paramset, rate, real, blocks, fields, nbytes, ops, notes, src, resolved, log_name,
+            warnings) -> str:
     com = "\n".join((" * " + ln).rstrip() for ln in _comment_lines(method, p, sensor, paramset, rate, real, nbytes, ops,
-                                                                   notes, src, now))
+                                                                   notes, src, resolved, log_name, warnings))
     defines = [("TL_SAMPLE_RATE_HZ", c_real(rate), "the base rate the constants are baked for, Hz"),
                ("TL_DT_S", c_real(1.0 / rate), "sample period, s")]
     defines += [(n, str(v), c) for b in blocks for (n, v, c) in b.defines]
@@ -268,6 +285,10 @@ def _header(method, p, sensor, paramset, rate, real, blocks, fields, nbytes, ops
  */
 #ifndef TILTLOG_FILTER_H
 #define TILTLOG_FILTER_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
 
 #define TILTLOG_METHOD "{method}"
 {dtext}
@@ -283,6 +304,10 @@ void tiltlog_filter_init(tiltlog_filter *f);
 /* One base-rate sample: gyro in deg/s, tilt in deg, tilt_new = 1 when the tilt sample is fresh.
  * Returns the angle estimate for this sample, deg. */
 $T tiltlog_filter_step(tiltlog_filter *f, $T gyro_dps, $T tilt_deg, int tilt_new);
+
+#ifdef __cplusplus
+}}
+#endif
 
 #endif /* TILTLOG_FILTER_H */
 """
@@ -333,14 +358,14 @@ def _inputs_then_core(blocks) -> str:
 
 
 def write_export(exported: ExportedFilter, out_dir: str | os.PathLike) -> tuple[Path, Path]:
-    """Write ``tiltlog_filter.h`` and ``tiltlog_filter.c`` into ``out_dir`` (created), atomically."""
+    """Write ``PREFIX_filter.h`` and ``PREFIX_filter.c`` into ``out_dir`` (created), atomically."""
     from tiltlog.io.atomic import atomic_write
 
     d = Path(out_dir)
     if d.exists() and not d.is_dir():
         raise ParamsError(f"{d}: not a directory")
     d.mkdir(parents=True, exist_ok=True)
-    paths = (d / "tiltlog_filter.h", d / "tiltlog_filter.c")
+    paths = tuple(d / name for name in exported.file_names)
     for path, text in zip(paths, (exported.header, exported.source)):
         with atomic_write(path, "w") as f:
             f.write(text)

@@ -108,6 +108,30 @@ def _param_table(analysis) -> list[str]:
     return lines
 
 
+_PROVENANCE_COLUMNS = [("sample_rate_hz", "rate"), *[(k, t.split(" [")[0]) for k, t, _ in _PARAM_COLUMNS],
+                       ("gyro_scale", "gyro scale"), ("sensor", "sensor model")]
+
+
+def _provenance_table(analysis) -> list[str]:
+    """Where every value each method ran with came from (the one resolution's origins), and why that candidate."""
+    rows = [(m, r.resolved) for m, r in analysis.results.items() if getattr(r, "resolved", None) is not None]
+    if not rows:
+        return []
+    lines = ["Sources: default (tiltlog's), identified (an identification: the file's or this log's own), "
+             "tuned (the params file's method table), log (this log's evidence: its rate, its gyro's rail), "
+             "flag (given on the command line).", "",
+             "| method | ran | " + " | ".join(t for _, t in _PROVENANCE_COLUMNS) + " |",
+             "|---|---|" + "---|" * len(_PROVENANCE_COLUMNS)]
+    for m, rf in rows:
+        cells = [rf.origins[k].source if k in rf.origins else "-" for k, _ in _PROVENANCE_COLUMNS]
+        lines.append(f"| {m} | {rf.ran.replace('_', ' ')} | " + " | ".join(cells) + " |")
+    chosen = [(m, rf) for m, rf in rows if rf.candidates]
+    if chosen:
+        lines += ["", "Which values ran, decided on this log's encoder (none of the candidates was tuned on it):", ""]
+        lines += [f"- `{m}`: {rf.reason}." for m, rf in chosen]
+    return lines
+
+
 def _loaded(analysis) -> list[str]:
     log = analysis.log
     lines = [
@@ -269,6 +293,9 @@ def render_markdown(analyses: Sequence, labels: Sequence[str], figures: Sequence
         out += [f"## {lab}", "", "### What was loaded", "", *_loaded(a), "",
                 "### Identification", "", *_identification(a), ""]
         out += ["### Parameters used", "", *_param_table(a), ""]
+        prov = _provenance_table(a)
+        if prov:
+            out += ["### Where each value came from", "", *prov, ""]
         out += ["### Errors against the encoder (the paper's Tables II-IV)", ""]
         if a.log.has_encoder:
             out += _error_table(a)

@@ -14,7 +14,7 @@ from importlib import resources
 __all__ = ["SCHEMA_VERSION", "schema_text", "load_schema", "validate"]
 
 #: The ``schema_version`` this code writes into ``metrics.json``.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 _TYPES = {
     "object": lambda v: isinstance(v, dict),

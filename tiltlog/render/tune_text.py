@@ -40,6 +40,8 @@ def tuning_dict(result, log_labels: list[str], validate_labels: list[str]) -> di
             "held_out_rms_deg": [_n(v) for v in t.held_out_rms_deg],
             "at_bound": list(t.at_bound),
             "reason": t.reason,
+            "start_from": t.start_from,
+            "start_note": t.start_note,
             "evaluations": t.evaluations,
         }
     return {
@@ -100,11 +102,11 @@ def format_tuning(result, log_labels: list[str], validate_labels: list[str]) -> 
         lines.append(f"{m:<8} {t.rms_start_deg:>9.3f} {t.rms_tuned_deg:>9.3f} {t.held_out_start_deg:>10.3f} "
                      f"{t.held_out_tuned_deg:>10.3f}{val}  {kept}  {_shown(m, t.chosen)}{mark}")
     lines.append(_scale_line({m: float(t.chosen.get("gyro_scale", 1.0)) for m, t in result.methods.items()}))
-    notes = [(m, t) for m, t in result.methods.items() if t.reason]
+    notes = [(m, t) for m, t in result.methods.items() if t.reason or t.start_note]
     if notes:
         lines.append("")
         for m, t in notes:
-            lines.append(f"{m}: {t.reason}")
+            lines.append(f"{m}: " + "; ".join(x for x in (t.start_note, t.reason) if x))
     pd = result.paper_default_rms_deg
     held = (f", --validate {sum(result.paper_default_held_out_deg) / len(result.paper_default_held_out_deg):.3f}"
             if result.paper_default_held_out_deg else "")

@@ -21,6 +21,7 @@ from filters_sim import simulate
 from tiltlog.analysis import fuse_log
 from tiltlog.cli import cli
 from tiltlog.export import EXPORTABLE, export_filter, write_export
+from tiltlog.io import load_log
 from tiltlog.io.params_file import read_params
 from tiltlog.paramset import ParamSet
 from tiltlog.sysid.model import SensorModel
@@ -125,31 +126,33 @@ def test_cli_export_log_equals_fuse_inputs_on_the_sample_logs(log_name, fast_par
 
 @pytest.fixture(scope="module")
 def scaled_exports(fast_params, tmp_path_factory):
-    """The fast log's params file with ``gyro_scale = 0.9`` in [model] and [mkf], exported through the CLI."""
+    """The fast log's params file with ``gyro_scale = 0.9`` in [model] and [mkf], exported through the CLI with
+    ``--log`` a copy of the fast log without its encoder (a log from the field: the file runs as it is)."""
     d = tmp_path_factory.mktemp("scaled")
     p = d / "scaled.toml"
     p.write_text(fast_params.read_text() + "\n[model]\ngyro_scale = 0.9\n\n[mkf]\ngyro_scale = 0.9\n")
+    field = d / "field.csv"
+    pd.read_csv(ROOT / "sample_logs" / "fast.csv").drop(columns=["encoder_deg", "truth_deg"]).to_csv(field, index=False)
     jobs = {}
     for method, single in (("model", False), ("model", True), ("mkf", False)):
         out = d / f"{method}_{single}"
         res = CliRunner().invoke(cli, ["export", "--params", str(p), "--method", method, "-o", str(out),
-                                       "--log", str(ROOT / "sample_logs" / "fast.csv")]
-                                 + (["--float"] if single else []))
+                                       "--log", str(field)] + (["--float"] if single else []))
         assert res.exit_code == 0, res.output
         jobs[method, single] = (export_filter(ParamSet.from_tables(read_params(p), source=str(p)), method,
-                                              single=single, log=read_log_for_test()), out)
+                                              single=single, log=load_log(str(field))), out)
     exes = build_all(jobs)
-    return p, {k: (jobs[k][0], exes[k]) for k in jobs}
+    return p, field, {k: (jobs[k][0], exes[k]) for k in jobs}
 
 
 def test_a_gyro_scale_is_exported_and_equals_fuse(scaled_exports, tmp_path):
-    p, builds = scaled_exports
+    p, field, builds = scaled_exports
     for (method, single), (exported, exe) in builds.items():
         assert exported.params.gyro_scale == 0.9
         assert "static const double TL_GYRO_SCALE = 0.90000000000000002;" in exported.source or single
         assert f"gyro_scale = 0.9  (tuned: [{method}] of {p.name})" in exported.header
         est = tmp_path / f"{method}.csv"
-        res = CliRunner().invoke(cli, ["fuse", str(ROOT / "sample_logs" / "fast.csv"), "--params", str(p),
+        res = CliRunner().invoke(cli, ["fuse", str(field), "--params", str(p),
                                        "--method", method, "-o", str(est), "--inputs"])
         assert res.exit_code == 0, res.output
         df = pd.read_csv(est)
@@ -157,14 +160,12 @@ def test_a_gyro_scale_is_exported_and_equals_fuse(scaled_exports, tmp_path):
         err = np.max(np.abs(theta - df.theta_deg.to_numpy()))
         assert err <= (FLOAT_BOUND_DEG[method] if single else DOUBLE_TOL_DEG), f"{method} {exported.real}: {err:.3g}"
         # the scale matters here: the same filter without it is far off
-        unscaled = fuse_log(read_log_for_test(), method=method, paramset=ParamSet.from_tables(
+        unscaled = fuse_log(load_log(str(field)), method=method, paramset=ParamSet.from_tables(
             {**read_params(p), method: {}}, source="unscaled")).result.estimate.theta_deg
         assert np.max(np.abs(unscaled - df.theta_deg.to_numpy())) > 100 * DOUBLE_TOL_DEG
 
 
 def read_log_for_test(name: str = "fast.csv"):
-    from tiltlog.io import load_log
-
     return load_log(str(ROOT / "sample_logs" / name))
 
 

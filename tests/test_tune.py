@@ -103,3 +103,37 @@ def test_model_is_tuned_with_the_gyro_lag_it_runs_with():
     start = starting_params(log, ident)
     without = tune_method("model", log, ident, {**start.table, "gyro_lag_s": 0.0})
     assert res.methods["model"].rms_tuned_deg < 0.8 * without.rms_tuned_deg
+
+
+@pytest.mark.slow
+def test_tune_starts_from_the_cli_defaults_where_the_data_driven_start_is_worse(monkeypatch):
+    """Issue 21: the data-driven start must not be worse than the CLI defaults on the log it comes from."""
+    import sys
+
+    from tiltlog.tune import StartingValues, cli_default_start, identify_for_tuning, tune
+    from tiltlog.tune_score import mean_rms, whole_log
+
+    log = simulate(RigConfig(profile="swing", duration_s=30.0, seed=4)).to_log()
+    ident = identify_for_tuning([log])
+    tune_mod = sys.modules["tiltlog.tune"]          # the module (tiltlog.tune is the API function)
+    real = tune_mod.starting_params
+
+    def bad_start(logs, identified):
+        s = real(logs, identified)
+        return StartingValues({**s.table, "beta_rad_s": 0.05, "delay_s": 3.0}, {**s.sources, "beta_rad_s": "made bad"})
+
+    monkeypatch.setattr(tune_mod, "starting_params", bad_start)
+    result = tune([log], ident, methods=("cf",))
+    t = result.methods["cf"]
+    d = cli_default_start("cf", log, ident)
+    assert t.start_from == "defaults" and t.start["beta_rad_s"] == d["beta_rad_s"] == 1.0
+    assert "started from the CLI defaults" in t.start_note
+    assert "started from the CLI defaults" in result.paramset().notes["cf"]["note"]
+    # and the chosen values are no worse than the defaults on the tuning log
+    w = [whole_log(0, log, 2.0)]
+    assert mean_rms("cf", [log], w, t.chosen, ident) <= mean_rms("cf", [log], w, d, ident) * 1.02
+    # with the real start: from the data exactly when it is no worse than the defaults
+    monkeypatch.setattr(tune_mod, "starting_params", real)
+    s = tune_mod.method_start(real([log], ident), "cf", log, ident)
+    better = mean_rms("cf", [log], w, s, ident) <= mean_rms("cf", [log], w, d, ident)
+    assert tune([log], ident, methods=("cf",)).methods["cf"].start_from == ("data" if better else "defaults")

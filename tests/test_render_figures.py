@@ -31,36 +31,70 @@ def _labels(ax):
     return [l.get_label() for l in ax.lines if not l.get_label().startswith("_")]
 
 
-def test_comparison_draws_every_method_marks_the_zoom_and_clips_the_gyro(analysis):
+def test_comparison_draws_the_best_methods_apart_and_the_rest_in_small_panels(analysis):
+    from tiltlog.render.figure_data import best_methods
+    from tiltlog.render.words import RANK_STYLES
+
     fig = plot_comparison(analysis)
-    over, zoom = fig.axes
     fused = ["cf", "kf", "mkf", "paper", "horizon", "model"]
+    best = best_methods(analysis)
+    assert 2 <= len(best) <= 3 and best[0] == analysis.recommended
+    rms = {m: analysis.results[m].errors.rms_deg for m in fused}
+    assert all(rms[m] <= 3 * min(rms.values()) for m in best[2:])
+    over, zoom, *small = fig.axes
     for a in (over, zoom):
         labels = _labels(a)
-        assert [l for l in labels if l in fused] == fused
+        assert labels[:2] == ["encoder", "tilt"] and [l.split(" ")[0] for l in labels[2:]] == best
         assert a.get_xlabel() == "time [s]" and a.get_ylabel() == "angle [deg]"
-    # the zoom window is shaded on the overview and is the zoom panel's x range
+        # each best method: its own hue AND its own dash pattern (apart in grey-scale, for colour-blind readers)
+        drawn = [l for l in a.lines if l.get_label().split(" ")[0] in best]
+        assert len({l.get_linestyle() for l in drawn}) == len(best)
+        assert len({matplotlib.colors.to_hex(l.get_color()) for l in drawn}) == len(best)
+        assert [matplotlib.colors.to_hex(l.get_color()) for l in drawn] == [s.color.lower() for s in RANK_STYLES[:len(best)]]
+        assert not any("gyro" in l for l in labels)             # the drifting gyro has its own figure
+    # every other method: one small panel each, in the zoom, against the encoder
+    rest = [m for m in fused if m not in best]
+    assert [a.get_title().split(" ")[0] for a in small] == rest
     sl = zoom_window(analysis)
     t = analysis.log.t_s
+    for a in small:
+        assert a.get_xlim() == pytest.approx((t[sl.start], t[sl.stop - 1]))
+        assert len(a.lines) == 2
+    # the zoom window is shaded on the overview and is the zoom panel's x range
     spans = [p for p in over.patches]
     assert len(spans) == 1
     x0, x1 = spans[0].get_x(), spans[0].get_x() + spans[0].get_width()
     assert (x0, x1) == pytest.approx((t[sl.start], t[sl.stop - 1]))
     assert zoom.get_xlim() == pytest.approx((t[sl.start], t[sl.stop - 1]))
-    # the zoom is scaled to the encoder and the estimates; the drifting gyro leaves it (clipped)
     enc = analysis.log.encoder_deg[sl]
     lo, hi = zoom.get_ylim()
-    span = np.ptp(enc)
-    assert lo < enc.min() and hi > enc.max() and hi - lo < 2.0 * span
-    gyro = analysis.results["gyro"].estimate.theta_deg[sl]
-    assert gyro.max() > hi or gyro.min() < lo
-    assert any("clipped" in l for l in _labels(zoom))
+    assert lo < enc.min() and hi > enc.max() and hi - lo < 2.0 * np.ptp(enc)
+    assert not fig.texts                                        # no banner: the channel checks passed
 
 
 def test_comparison_honours_methods(analysis):
     fig = plot_comparison(analysis, methods=["paper"])
     labels = _labels(fig.axes[1])
-    assert "paper" in labels and "model" not in labels and "cf" not in labels
+    assert any(l.startswith("paper") for l in labels) and not any(l.startswith(("model", "cf")) for l in labels)
+    assert len(fig.axes) == 2
+
+
+def test_a_failed_channel_check_puts_a_banner_on_every_figure():
+    """A gyro read in rad/s as deg/s fails the unit check: every figure of the report says so across its top."""
+    from dataclasses import replace
+
+    from tiltlog.render.write import figure_makers
+
+    log = tiltlog.load(SWING)
+    bad = replace(log, gyro_dps=log.gyro_dps / 57.29578)
+    a = tiltlog.analyse(bad)
+    assert a.gyro_check.unit_problems
+    makers = figure_makers(a)
+    assert set(makers) >= {"delay", "gyro_drift", "comparison", "errors"}
+    for key, make in makers.items():
+        fig = make()
+        texts = [t.get_text() for t in fig.texts]
+        assert any(t.startswith("CHANNEL CHECK FAILED") for t in texts), key
 
 
 def test_report_methods_option_reaches_the_figures(tmp_path):
@@ -79,26 +113,61 @@ def test_report_methods_option_reaches_the_figures(tmp_path):
     assert validate(metrics) == []
 
 
-def test_errors_share_one_scale_and_labels_clear_the_warm_up(analysis):
+def test_errors_each_on_a_scale_that_shows_it_no_clipped_panels(analysis):
+    from tiltlog.render.figure_data import COMMON_SCALE_FACTOR
+
     fig = plot_errors(analysis)
     axes = fig.axes
-    assert len(axes) == len([m for m in analysis.results if m != "gyro"])
-    lims = {a.get_ylim() for a in axes}
-    assert len(lims) == 1                                      # one common scale
-    assert all(a.get_ylabel() == "error [deg]" for a in axes)
-    for a in axes:
+    methods = [m for m in analysis.results if m != "gyro"]
+    assert len(axes) == len(methods)
+    res = analysis.results
+    best = min(res[m].errors.rms_deg for m in methods)
+    common = [m for m in methods if res[m].errors.rms_deg <= COMMON_SCALE_FACTOR * best]
+    assert common and "tilt" not in common and len(common) < len(methods)
+    w = analysis.window
+    lims = {}
+    for a, m in zip(axes, methods):
         (text,) = a.texts
-        assert "RMS" in text.get_text() and text.get_ha() == "right"
+        assert text.get_text().startswith(f"{m}: RMS") and text.get_ha() == "right"
         x_axes = text.get_position()[0]
         x_data = a.get_xlim()[0] + x_axes * (a.get_xlim()[1] - a.get_xlim()[0])
-        assert x_data > analysis.window.start_s + 0.5 * (a.get_xlim()[1] - a.get_xlim()[0])  # right half
-    # the good methods set the scale: model's largest error fills a visible part of it
-    lim = axes[0].get_ylim()[1]
-    model = analysis.results["model"]
-    assert model.errors.max_deg < lim <= 5.5 * max(r.errors.max_deg for m, r in analysis.results.items()
-                                                  if m != "gyro" and r.errors.rms_deg <= 5 * model.errors.rms_deg)
-    tilt_text = [a.texts[0].get_text() for a in axes if a.texts[0].get_text().startswith("tilt")][0]
-    assert "clipped" in tilt_text
+        assert x_data > w.start_s + 0.5 * (a.get_xlim()[1] - a.get_xlim()[0])  # right half
+        lims[m] = a.get_ylim()[1]
+        # no clipped-bar panel: the evaluated error lies inside the axes, and fills a visible part of it
+        (line,) = a.lines[:1]
+        e = res[m].errors.max_deg
+        assert e <= lims[m] and e >= 0.3 * lims[m] if m not in common else e <= lims[m]
+        assert ("own scale" in text.get_text()) == (m not in common)
+        assert ("own scale" in a.get_ylabel()) == (m not in common)
+    assert len({lims[m] for m in common}) == 1                                  # one common scale
+    assert lims["tilt"] > lims[common[0]]
+    assert "clipped" not in " ".join(t.get_text() for a in axes for t in a.texts)
+
+
+def test_a_start_up_transient_is_shaded_and_named_in_the_report(analysis, tmp_path):
+    """An estimate that starts 20 deg off and decays over seconds: its first 10 % holds most of its error."""
+    from dataclasses import replace
+
+    from tiltlog.metrics import startup_transient
+    from tiltlog.render.markdown import render_markdown
+
+    log, w = analysis.log, analysis.window
+    r = analysis.results["model"]
+    t = log.t_s - w.start_s
+    theta = r.estimate.theta_deg + np.where(t > -10, 20.0 * np.exp(-np.clip(t, 0, None) / 1.0), 0.0)
+    hurt = replace(analysis, results={**analysis.results, "model": replace(r, estimate=replace(r.estimate, theta_deg=theta))})
+    tr = startup_transient(theta, log.encoder_deg, w, 1.0 / log.sample_rate_hz)
+    assert tr is not None and tr.fraction > 0.5 and tr.start_s == w.start_s
+    assert tr.end_s == pytest.approx(w.start_s + 0.1 * (w.end_s - w.start_s), abs=0.05)
+    assert startup_transient(r.estimate.theta_deg, log.encoder_deg, w, 1.0 / log.sample_rate_hz) is None
+    fig = plot_errors(hurt)
+    methods = [m for m in hurt.results if m != "gyro"]
+    ax = fig.axes[methods.index("model")]
+    assert "start-up transient" in ax.texts[0].get_text()
+    assert len(ax.patches) == 2                            # warm-up and the transient
+    md = render_markdown([hurt], ["x"], [{}])
+    assert "**start-up transient** in `model`" in md and "first 10 % of the evaluation window" in md
+    assert "start-up transient** in `paper`" not in md
 
 
 def test_gyro_bias_figure(analysis):
@@ -106,7 +175,8 @@ def test_gyro_bias_figure(analysis):
     (ax,) = fig.axes
     labels = _labels(ax)
     with_bias = [m for m, r in analysis.results.items() if r.estimate.bias_dps is not None]
-    assert [l for l in labels if l in with_bias] == with_bias and "cf" not in labels
+    assert [m for l in labels for m in l.split(" (")[0].split(" = ") if m in with_bias] == with_bias
+    assert "cf" not in labels
     ident = [l for l in ax.lines if l.get_label().startswith("identified bias")]
     assert len(ident) == 1
     assert ident[0].get_ydata()[0] == pytest.approx(analysis.identification.gyro.bias_dps)
@@ -188,3 +258,53 @@ def test_gyro_drift_legend_is_under_the_axes(analysis):
         "encoder", "integrated gyro - encoder (drift)", "integrated gyro"]
     renderer = FigureCanvasAgg(fig).get_renderer()
     assert fig.legends[0].get_window_extent(renderer).y1 < ax.get_tightbbox(renderer).y0
+
+
+def test_gyro_bias_draws_identical_estimates_once_labelled_together(analysis):
+    """At N = 0 mkf is kf: one curve, labelled "kf = mkf (identical)", not two lines one hidden under the other."""
+    from dataclasses import replace
+
+    r = analysis.results
+    same = replace(r["mkf"], estimate=replace(r["mkf"].estimate, bias_dps=r["kf"].estimate.bias_dps.copy()))
+    a = replace(analysis, results={**r, "mkf": same})
+    (ax,) = plot_gyro_bias(a).axes
+    labels = _labels(ax)
+    assert "kf = mkf (identical)" in labels and "mkf" not in labels and "kf" not in labels
+    styles = {(l.get_color(), l.get_linestyle()) for l in ax.lines if not l.get_label().startswith(("_", "identified"))}
+    assert len(styles) == len(labels) - 1                # each curve its own look
+
+
+def test_rates_in_words_and_in_the_delay_title():
+    from tiltlog.render.words import rate_text
+
+    assert rate_text(99.9989) == "100 Hz" and rate_text(2000 / 7) == "285.7 Hz" and rate_text(75.0) == "75 Hz"
+    assert rate_text(0.5) == "0.5 Hz"
+    from tiltlog.render.figure_data import delay_figure
+
+    a = tiltlog.analyse(tiltlog.load(SWING), methods=["kf"])
+    assert "samples at 100 Hz)" in delay_figure(a).panels[0].title
+
+
+def test_bandwidth_is_never_a_figure_from_beyond_the_excited_band():
+    """A crossing above the band the motion excites is no measurement: ">= band top" at most, and the headline follows."""
+    import math
+
+    from tiltlog.metrics import _crossing
+
+    f = np.linspace(0.1, 50, 500)
+    mag = np.where(f < 40, 1.0, 0.5)                        # tracks to 40 Hz (a coherent vibration, say)
+    coh = np.ones_like(f)
+    free = _crossing(f, mag, coh, 0.5)
+    assert not free.lower_bound and free.bandwidth_hz == pytest.approx(40, abs=0.2)
+    held = _crossing(f, mag, coh, 0.5, band_top_hz=1.7)
+    assert held.lower_bound and 1.7 <= held.bandwidth_hz <= 1.8 and held.band_top_hz == held.bandwidth_hz
+    inside = _crossing(f, np.where(f < 1.0, 1.0, 0.5), coh, 0.5, band_top_hz=1.7)
+    assert not inside.lower_bound and inside.bandwidth_hz < 1.0 + 0.1
+    # on the shipped logs: every reported bandwidth lies inside the identification's excited band
+    for name in ("swing.csv", "fast.csv"):
+        a = tiltlog.analyse(tiltlog.load(SWING.parent / name))
+        top = a.identification.excited_band_hz[1]
+        for m, r in a.results.items():
+            b = r.bandwidth
+            if b is not None and math.isfinite(b.bandwidth_hz):
+                assert b.bandwidth_hz <= top * 1.2, (name, m, b)      # within one Welch bin of the top

@@ -184,7 +184,9 @@ def run_resolved(resolved: ResolvedFilter, log: Log, window: Window | None = Non
         errors = error_metrics(est.theta_deg, log.encoder_deg, window)
         if with_bandwidth:
             if meter is None:
-                meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window)
+                ident = resolved.identified   # the band its identification's motion excites
+                band = ident.figures.get("excited_band_hz") if ident is not None else None
+                meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window, band_hz=band)
             bandwidth = meter.measure(est.theta_deg)
     return MethodResult(resolved.method, resolved.params, est, errors, bandwidth, resolved)
 
@@ -234,7 +236,11 @@ def analyse(
 
     results: dict[str, MethodResult] = {}
     defaults: dict[str, FilterParams] = {}
-    meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window) if log.has_encoder else None
+    # bandwidths only inside the band this log's motion excites (its own identification's, else the file's)
+    band = ident.excited_band_hz if ident is not None else (
+        identified.figures.get("excited_band_hz") if identified is not None else None)
+    meter = BandwidthMeter(log.encoder_deg, log.sample_rate_hz, window=window, band_hz=band) \
+        if log.has_encoder else None
     has_sensor = ev.own is not None or file_id is not None
     runnable = [m for m in methods if not (REGISTRY[m].needs_sensor and not has_sensor)]  # else reported unavailable
     early = on_references

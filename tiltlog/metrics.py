@@ -21,7 +21,7 @@ from tiltlog.timebase import to_samples
 
 __all__ = [
     "Window", "ErrorMetrics", "BandwidthEstimate", "BandwidthMeter", "evaluation_window", "error_metrics",
-    "estimate_bandwidth",
+    "estimate_bandwidth", "StartupTransient", "startup_transient",
 ]
 
 
@@ -58,11 +58,13 @@ class BandwidthEstimate:
     ----------
     bandwidth_hz : float
         The first frequency where ``|H|`` falls below ``1/sqrt(2)``; when it never does inside the
-        trusted band, the top of that band (and ``lower_bound`` is True).
+        trusted band, the top of that band (and ``lower_bound`` is True). Never a frequency above
+        the band the log's motion excites (the meter's ``band_hz``): a crossing beyond it is not
+        measured, so it reads ">= band top".
     lower_bound : bool
         True when the estimate still tracks at the top of the band the motion excites.
     band_top_hz : float
-        Highest frequency with coherence above the threshold.
+        Highest frequency with coherence above the threshold (inside the excited band, when given).
     """
 
     bandwidth_hz: float
@@ -141,9 +143,17 @@ class BandwidthMeter:
         Frequencies whose magnitude-squared coherence is below this are not trusted.
     segment_s : float
         Welch segment length in seconds (shortened for short logs).
+    band_hz : tuple of float, optional
+        The band the log's motion excites (the identification's ``excited_band_hz``): bins above
+        its top are not trusted, however coherent (a vibration both channels see, quantisation), so
+        no bandwidth beyond it is ever reported -- ">= its top" at most.
     """
 
-    def __init__(self, reference_deg, sample_rate_hz, *, window=None, coherence_min=0.5, segment_s=20.0):
+    def __init__(self, reference_deg, sample_rate_hz, *, window=None, coherence_min=0.5, segment_s=20.0,
+                 band_hz=None):
+        self.band_top_hz = math.inf
+        if band_hz is not None and len(band_hz) == 2 and math.isfinite(float(band_hz[1])) and float(band_hz[1]) > 0:
+            self.band_top_hz = float(band_hz[1])
         self._sl = window.slice if window is not None else slice(None)
         # Decimate for speed (block means, the same for every estimate, so their ratio is unbiased):
         # to ~50 Hz, which resolves -3 dB points up to ~20 Hz (the gyro's 16 Hz caps any estimate).
@@ -186,11 +196,14 @@ class BandwidthMeter:
         with np.errstate(divide="ignore", invalid="ignore"):
             mag = np.abs(pxy / pxx)
             coh = np.abs(pxy) ** 2 / (pxx * pyy)
-        return _crossing(f, mag, np.where(pxx >= 100.0 * self.floor, coh, 0.0), self.coherence_min)
+        return _crossing(f, mag, np.where(pxx >= 100.0 * self.floor, coh, 0.0), self.coherence_min, self.band_top_hz)
 
 
-def _crossing(f, mag, coh, coherence_min) -> BandwidthEstimate:
-    trusted = (coh >= coherence_min) & (f > 0) & np.isfinite(mag)
+def _crossing(f, mag, coh, coherence_min, band_top_hz: float = math.inf) -> BandwidthEstimate:
+    # A bin is trusted where it is coherent, and inside the band the motion excites: the spacing of
+    # Welch's bins may put the band's top between two of them, so the next bin above still counts.
+    top = f[min(int(np.searchsorted(f, band_top_hz)), f.size - 1)] if math.isfinite(band_top_hz) else math.inf
+    trusted = (coh >= coherence_min) & (f > 0) & np.isfinite(mag) & (f <= top)
     if not np.any(trusted):
         return BandwidthEstimate(math.nan, False, math.nan)
     idx = np.flatnonzero(trusted)
@@ -220,11 +233,62 @@ def estimate_bandwidth(
     window: Window | None = None,
     coherence_min: float = 0.5,
     segment_s: float = 20.0,
+    band_hz=None,
 ) -> BandwidthEstimate:
     """-3 dB point of the frequency response of ``theta_deg`` against ``reference_deg`` (Welch H1).
 
     One-shot form of :class:`BandwidthMeter` (use the meter to measure several estimates).
     """
     meter = BandwidthMeter(reference_deg, sample_rate_hz, window=window, coherence_min=coherence_min,
-                           segment_s=segment_s)
+                           segment_s=segment_s, band_hz=band_hz)
     return meter.measure(theta_deg)
+
+
+@dataclass(frozen=True)
+class StartupTransient:
+    """A start-up transient: the first ``head`` of the evaluation window holds most of a method's squared error.
+
+    Attributes
+    ----------
+    start_s, end_s : float
+        The head of the window (seconds): its first 10 % by default.
+    fraction : float
+        Its share of the window's squared error (0..1).
+    rms_after_deg : float
+        The RMS error over the rest of the window, degrees.
+    """
+
+    start_s: float
+    end_s: float
+    fraction: float
+    rms_after_deg: float
+
+
+def startup_transient(theta_deg: np.ndarray, reference_deg: np.ndarray, window: Window, dt_s: float,
+                      head: float = 0.1, share: float = 0.5) -> StartupTransient | None:
+    """The start-up transient of an estimate, or None: when the first ``head`` of ``window`` holds more
+    than ``share`` of its squared error against ``reference_deg`` (NaN samples left out).
+
+    In blocks of 65536 samples (no temporary of a log's length).
+    """
+    n = window.stop - window.start
+    k = int(math.ceil(head * n))
+    if n < 10 or k >= n:
+        return None
+
+    def sums(i0: int, i1: int) -> tuple[float, int]:
+        ss, cnt = 0.0, 0
+        for j in range(i0, i1, 1 << 16):
+            d = theta_deg[j : min(i1, j + (1 << 16))] - reference_deg[j : min(i1, j + (1 << 16))]
+            ok = np.isfinite(d)
+            ss += float(np.dot(d[ok], d[ok]))
+            cnt += int(ok.sum())
+        return ss, cnt
+
+    ss_head, _ = sums(window.start, window.start + k)
+    ss_rest, n_rest = sums(window.start + k, window.stop)
+    total = ss_head + ss_rest
+    if not total > 0 or ss_head <= share * total:
+        return None
+    return StartupTransient(start_s=window.start_s, end_s=window.start_s + k * dt_s, fraction=ss_head / total,
+                            rms_after_deg=math.sqrt(ss_rest / n_rest) if n_rest else math.nan)

@@ -11,6 +11,7 @@ import math
 from typing import Mapping, Sequence
 
 from tiltlog.methods import METHODS, REGISTRY, method
+from tiltlog.render.words import rate_text
 
 __all__ = ["metrics_dict", "log_metrics", "render_markdown", "METHOD_TITLES"]
 
@@ -67,6 +68,11 @@ def _error_table(analysis) -> list[str]:
         bw = "-" if b is None or not math.isfinite(b.bandwidth_hz) else ((">= " if b.lower_bound else "") + f"{b.bandwidth_hz:.2g}")
         name = f"**{m}**" if m == analysis.recommended else m
         lines.append(f"| {name} — {METHOD_TITLES[m]} | {e.rms_deg:.3f} | {e.max_deg:.3f} | {ratio} | {bw} |")
+    band = _excited_band(analysis)
+    if band is not None:
+        lines += ["", f"Bandwidths are measured inside the band this log's motion excites ({band[0]:.3g}-{band[1]:.3g} Hz): "
+                  "\">= top\" where an estimate still tracks there -- no figure from beyond it is a measurement."]
+    lines += _transients(analysis)
     if before is not None and analysis.recommended in res:
         after = res[analysis.recommended]
         lines += [
@@ -77,6 +83,32 @@ def _error_table(analysis) -> list[str]:
             f"bandwidth {_bw(bw_before)} Hz → {_bw(after.bandwidth)} Hz.",
         ]
     return lines
+
+
+def _excited_band(analysis):
+    ident = analysis.identification
+    band = getattr(ident, "excited_band_hz", None)
+    if band is None and analysis.identified is not None:
+        band = analysis.identified.figures.get("excited_band_hz")
+    return band
+
+
+def _transients(analysis) -> list[str]:
+    """A line per method whose first 10 % of the evaluation window holds more than half its squared error."""
+    from tiltlog.metrics import startup_transient
+
+    log = analysis.log
+    out = []
+    for m in METHODS:
+        r = analysis.results.get(m)
+        if r is None or r.errors is None or m == "gyro":
+            continue
+        tr = startup_transient(r.estimate.theta_deg, log.encoder_deg, analysis.window, 1.0 / log.sample_rate_hz)
+        if tr is not None:
+            out.append(f"- **start-up transient** in `{m}`: {100 * tr.fraction:.0f} % of its squared error lies in the "
+                       f"first 10 % of the evaluation window ({tr.start_s:.1f}-{tr.end_s:.1f} s); over the rest its "
+                       f"RMS is {tr.rms_after_deg:.2f}° (shaded orange in the errors figure)")
+    return ["", *out] if out else []
 
 
 def _bw(b) -> str:
@@ -135,7 +167,7 @@ def _provenance_table(analysis) -> list[str]:
 def _loaded(analysis) -> list[str]:
     log = analysis.log
     lines = [
-        f"- base rate {log.sample_rate_hz:g} Hz, {log.n_samples} samples, {log.duration_s:.1f} s; "
+        f"- base rate {rate_text(log.sample_rate_hz)} ({log.sample_rate_hz:.6g}), {log.n_samples} samples, {log.duration_s:.1f} s; "
         f"time source: {log.time_source or '-'}",
     ]
     for name, c in log.channels.items():
@@ -219,7 +251,9 @@ def _identification(analysis) -> list[str]:
         f"{_iv(d, 'delay_s', '.1f', 1e3, ' ms')} |",
         f"| group delay at low frequency | {1e3 * ident.group_delay_s:.1f} ms = {ident.group_delay_samples(fs)} samples "
         f"(what the delay-only filters compensate) | {_iv(d, 'group_delay_s', '.1f', 1e3, ' ms')} |",
-        f"| -3 dB bandwidth of the tilt sensor | {sm.bandwidth_hz:.3g} Hz | {_iv(d, 'bandwidth_hz', '.3g', 1.0, ' Hz')} |",
+        f"| -3 dB bandwidth of the tilt sensor | {sm.bandwidth_hz:.3g} Hz"
+        + (" (the model's, beyond the excited band: not measured)" if band and sm.bandwidth_hz > band[1] else "")
+        + f" | {_iv(d, 'bandwidth_hz', '.3g', 1.0, ' Hz')} |",
         "| dynamic acceleration | "
         + (f"accelerometer ~{100 * sm.lever_arm_m:.1f} cm from the pivot (r/g = {sm.accel_s2:.3g} s²); "
            "`model` takes it out with the gyro" if sm.accel_s2 > 0 else "not seen")
@@ -254,8 +288,8 @@ def _figure_links(figs: Mapping[str, str]) -> list[str]:
         "delay": "Delay: tilt sensor vs encoder (paper Fig. 3)",
         "gyro_drift": "Gyro drift (paper Fig. 4)",
         "bode": "Frequency characteristic of the tilt sensor, Bode fit (paper Fig. 8)",
-        "comparison": "Encoder, tilt, integrated gyro and estimates (paper Figs. 11-13)",
-        "errors": "Error over time per method, one common scale",
+        "comparison": "Encoder, tilt and the best estimates; the others in small panels (paper Figs. 11-13)",
+        "errors": "Error over time per method (a common scale for the best, the others on their own)",
         "gyro_bias": "Estimated gyro bias per method, with the identified bias",
     }
     out = []

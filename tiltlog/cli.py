@@ -189,10 +189,13 @@ def _print_schema(ctx, _param, value) -> None:
               help="Seconds of filter warm-up left out of every error figure.")
 @click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True,
               help="Figure file format.")
+@click.option("--html/--no-html", "html", default=True, show_default=True,
+              help="Also write report.html: the whole report as one self-contained page (opens offline) whose "
+                   "time series zoom and pan over the whole log, down to every sample.")
 @click.option("--schema", "schema", is_flag=True, is_eager=True, expose_value=False, callback=_print_schema,
               help="Print the JSON Schema of metrics.json and exit.")
-def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
-    """Identify each LOG, run every method, write report.md + metrics.json + figures into DIR.
+def report(log_paths, out_dir, params_path, methods, skip_s, fmt, html, load) -> None:
+    """Identify each LOG, run every method, write report.md, report.html, metrics.json + figures into DIR.
 
     The error tables have the form of the paper's Tables II-IV (RMS and max error against the
     encoder, before = raw tilt, after = each method), with the bandwidth before and after.
@@ -200,7 +203,7 @@ def report(log_paths, out_dir, params_path, methods, skip_s, fmt, load) -> None:
     from tiltlog.commands.report import report_command
 
     report_command(log_paths, load, out_dir, params_path=params_path, methods=parse_report_methods(methods),
-                   skip_s=skip_s, fmt=fmt)
+                   skip_s=skip_s, fmt=fmt, html=html)
 
 
 @cli.command()

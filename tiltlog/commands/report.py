@@ -139,6 +139,7 @@ def run_report(
     progress: Callable[[str], None] = lambda message: None,
     warn: Callable[[str], None] = lambda message: None,
     fmt: str = "png",
+    html: bool = True,
 ) -> dict:
     """Analyse every log of ``paths`` and write the report into ``out_dir``; the ``metrics.json`` object.
 
@@ -158,6 +159,8 @@ def run_report(
         Warm-up left out of the errors, seconds.
     fmt : {"png", "svg", "pdf"}
         The figures' format.
+    html : bool
+        Also write ``report.html`` (:mod:`tiltlog.render.html`).
     progress, warn : callable
         Receive progress lines and warnings (a log's own warnings, the identification's and the
         gyro checks', an identification failure, figures drawn here because no worker pool could
@@ -184,7 +187,7 @@ def run_report(
         figures.start()                      # before the analysis is imported and any log read
         from tiltlog.render.figure_data import EARLY_FIGURES, figure_keys, figure_specs  # numpy only
 
-        analyses, labels, failed = [], [], {}
+        analyses, labels, failed, packed = [], [], {}, []
         n = len(paths)
         for i, path in enumerate(paths):
             progress(f"[{i + 1}/{n}] loading {path}")
@@ -218,6 +221,11 @@ def run_report(
             for key in [k for k in figure_keys(analysis) if k not in figures.sent(i)]:
                 if figures.drawing:              # each as soon as its spec is built: the pool starts on it
                     figures.send(i, figure_specs(analysis, (key,)))
+            if html:                             # the page's series, packed here while the workers draw
+                from tiltlog.render.html import log_series  # numpy only
+                from tiltlog.render.html_data import BUDGET_BYTES
+
+                packed.append(log_series(analysis, budget_bytes=BUDGET_BYTES // n))  # the page's bound, shared
         if not analyses:
             raise TiltlogError(_name_once(*next(iter(failed.items()))) if len(failed) == 1 else
                                f"none of the {n} logs could be reported: "
@@ -226,13 +234,14 @@ def run_report(
         from tiltlog.render.write import write_report  # matplotlib only for a figure not drawn by the pool
 
         return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
-                            failed=failed, order=list(paths), fmt=fmt)
+                            failed=failed, order=list(paths), fmt=fmt, html=html, packed=packed if html else None)
     finally:
         figures.close()
 
 
 def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path: str | None = None,
-                   methods: Sequence[str] | None = None, skip_s: float = DEFAULT_SKIP_S, fmt: str = "png") -> None:
+                   methods: Sequence[str] | None = None, skip_s: float = DEFAULT_SKIP_S, fmt: str = "png",
+                   html: bool = True) -> None:
     """What the CLI calls: the outputs checked, :func:`run_report`, one line per log on stdout.
 
     Parameters
@@ -245,7 +254,7 @@ def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path:
         The report directory.
     params_path : str, optional
         A params file (default: identify each log, default parameters).
-    methods, skip_s, fmt
+    methods, skip_s, fmt, html
         As :func:`run_report`.
 
     Raises
@@ -265,7 +274,7 @@ def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path:
     check_outputs([*log_paths, params_path], output(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
     paramset = read_paramset(params_path)
     metrics = run_report(log_paths, functools.partial(load, quiet=True), out_dir, paramset=paramset, methods=methods,
-                         skip_s=skip_s, progress=progress, warn=warn, fmt=fmt)
+                         skip_s=skip_s, progress=progress, warn=warn, fmt=fmt, html=html)
     click.echo(format_report_summary(metrics, out_dir))
     failed = metrics.get("failed", [])
     if failed:

@@ -125,7 +125,7 @@ def draw_bode(spec: BodeSpec, ax=None) -> Figure:
             fig.colorbar(sc, cax=fig.add_axes([0.885, y0 + 0.05 * (y1 - y0), 0.022, 0.9 * (y1 - y0)]),
                          label="coherence")
         if s.banner:
-            from tiltlog.render.figures import banner
+            from tiltlog.render.banner import banner
 
             banner(fig, s.banner)
     else:

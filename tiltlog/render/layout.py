@@ -12,10 +12,13 @@ import re
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["FIGURE_FORMATS", "FIGURE_KEYS", "slug", "prefixes", "written_before", "report_members"]
+__all__ = ["FIGURE_FORMATS", "FIGURE_KEYS", "REPORT_FILES", "slug", "prefixes", "written_before", "report_members"]
 
 #: Figure file formats (``report --format``, ``identify --plot`` by extension).
 FIGURE_FORMATS = ("png", "svg", "pdf")
+
+#: The report's own files besides the figures.
+REPORT_FILES = ("report.md", "report.html", "metrics.json")
 
 #: Every figure a report can hold, in the order ``report.md`` shows them.
 FIGURE_KEYS = ("delay", "gyro_drift", "bode", "comparison", "errors", "gyro_bias")
@@ -62,7 +65,7 @@ def written_before(out: Path) -> set[str]:
         if labels:
             names = {f"{p}{k}.png" for p in prefixes(labels) for k in FIGURE_KEYS}
     exts = tuple(f".{f}" for f in FIGURE_FORMATS)
-    return {n for n in names if n == os.path.basename(n) and (n.endswith(exts) or n in ("report.md", "metrics.json"))}
+    return {n for n in names if n == os.path.basename(n) and (n.endswith(exts) or n in REPORT_FILES)}
 
 
 def report_members(out_dir: str | os.PathLike, labels: Sequence[str]) -> tuple[str, ...]:
@@ -70,7 +73,7 @@ def report_members(out_dir: str | os.PathLike, labels: Sequence[str]) -> tuple[s
 
     For the check that no input is among them (:func:`tiltlog.io.outputs.check_outputs`) before any work.
     """
-    mine = {"report.md", "metrics.json", *(f"{k}.{e}" for k in FIGURE_KEYS for e in FIGURE_FORMATS)}  # one log: no prefix
+    mine = {*REPORT_FILES, *(f"{k}.{e}" for k in FIGURE_KEYS for e in FIGURE_FORMATS)}  # one log: no prefix
     for lab in labels:  # several: slug_figure.png, or slug_2_figure.png for a repeated slug
         for j in ["", *(f"_{j}" for j in range(2, len(labels) + 1))]:
             mine |= {f"{slug(lab)}{j}_{k}.{e}" for k in FIGURE_KEYS for e in FIGURE_FORMATS}

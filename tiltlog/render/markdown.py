@@ -299,10 +299,15 @@ def _figure_links(figs: Mapping[str, str]) -> list[str]:
 
 
 def render_markdown(analyses: Sequence, labels: Sequence[str], figures: Sequence[Mapping[str, str]],
-                    failed: Mapping[str, str] | None = None, order: Sequence[str] | None = None) -> str:
-    """The whole ``report.md``; ``failed`` (label -> error) are logs that could not be reported."""
+                    failed: Mapping[str, str] | None = None, order: Sequence[str] | None = None,
+                    page: str | None = None) -> str:
+    """The whole ``report.md``; ``failed`` (label -> error) are logs that could not be reported; ``page``:
+    the name of the HTML page written beside it (said under the title)."""
     failed = dict(failed or {})
     out = ["# tiltlog report", ""]
+    if page:
+        out += [f"The same report as one page, with time series that zoom and pan over the whole log: `{page}` "
+                "(self-contained: open it from this directory in any browser, offline).", ""]
     if failed:
         out += [f"**{len(failed)} of {len(analyses) + len(failed)} logs could not be reported** "
                 "(see [Logs not reported](#logs-not-reported)).", ""]

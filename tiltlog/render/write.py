@@ -85,13 +85,18 @@ def render_spec(key: str, data, fmt: str = "png") -> bytes:
     return render_figure(_draw(key, data), fmt)
 
 
-def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, bytes], fmt: str) -> dict[str, str]:
+def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, bytes], fmt: str,
+                 written: dict[str, bytes] | None = None) -> dict[str, str]:
     out = {}
     for key, make in figure_makers(analysis).items():
         name = f"{prefix}{key}.{fmt}"
         data = rendered.get(key)
+        if data is None:
+            data = render_figure(make(), fmt)
         with atomic_write(out_dir / name, "wb") as f:
-            f.write(data if data is not None else render_figure(make(), fmt))
+            f.write(data)
+        if written is not None:
+            written[name] = data
         out[key] = name
     return out
 
@@ -116,6 +121,8 @@ def write_report(
     failed: Mapping[str, str] | None = None,
     order: Sequence[str] | None = None,
     fmt: str = "png",
+    html: bool = True,
+    packed: Sequence | None = None,
 ) -> dict:
     """Write the report of ``analyses`` (one per log, labelled by ``labels``) into ``out_dir``.
 
@@ -127,7 +134,10 @@ def write_report(
     (``order``: every label in command-line order, for the summary). Every file is written
     atomically, ``report.md`` last; then the files an earlier report wrote here and this one did not
     (listed in the old ``metrics.json``) are removed -- nothing else in the directory is touched.
-    ``fmt`` is the figures' format (:data:`FIGURE_FORMATS`).
+    ``fmt`` is the figures' format (:data:`FIGURE_FORMATS`). ``html``: also ``report.html``, the whole
+    report as one self-contained page with zoomable time series (:mod:`tiltlog.render.html`), written
+    just before ``report.md``; ``packed``: its series, one :class:`~tiltlog.render.html_data.PackedLog`
+    per analysis, when already packed (:func:`tiltlog.render.html.log_series`; else packed here).
     """
     if fmt not in FIGURE_FORMATS:
         raise ValueError(f"figure format {fmt!r}: choose {', '.join(FIGURE_FORMATS)}")
@@ -136,18 +146,32 @@ def write_report(
     before = _written_before(out)
     failed = dict(failed or {})
     figures = []
+    figure_bytes: dict[str, bytes] | None = {} if html else None
     rendered = list(rendered) if rendered is not None else [{} for _ in analyses]
     for a, lab, pngs, prefix in zip(analyses, labels, rendered, _prefixes(labels)):
         if progress:
             progress(f"drawing figures for {lab}")
-        figures.append(_figures_for(a, out, prefix, pngs, fmt))
+        figures.append(_figures_for(a, out, prefix, pngs, fmt, figure_bytes))
     metrics = metrics_dict(analyses, labels)
     if failed:
         metrics["failed"] = [{"log": lab, "error": msg} for lab, msg in failed.items()]
-    written = sorted({name for figs in figures for name in figs.values()} | {"metrics.json", "report.md"})
+    own = {"metrics.json", "report.md"} | ({"report.html"} if html else set())
+    written = sorted({name for figs in figures for name in figs.values()} | own)
     metrics["files"] = written
     write_json(metrics, out / "metrics.json")
+    text = render_markdown(analyses, labels, figures, failed=failed, order=order,
+                           page="report.html" if html else None)
+    if html:
+        from tiltlog.render.html import log_series, render_html
+
+        if progress:
+            progress("writing report.html")
+        if packed is None:
+            packed = [log_series(a) for a in analyses]
+        page = render_html(text, figures, figure_bytes or {}, packed, labels)
+        with atomic_write(out / "report.html") as f:
+            f.write(page)
     with atomic_write(out / "report.md") as f:
-        f.write(render_markdown(analyses, labels, figures, failed=failed, order=order))
+        f.write(text)
     _remove_stale(out, before, set(written))
     return metrics

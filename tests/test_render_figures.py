@@ -32,8 +32,7 @@ def _labels(ax):
 
 
 def test_comparison_draws_the_best_methods_apart_and_the_rest_in_small_panels(analysis):
-    from tiltlog.render.figure_data import best_methods
-    from tiltlog.render.words import RANK_STYLES
+    from tiltlog.render.figure_data import best_methods, line_styles
 
     fig = plot_comparison(analysis)
     fused = ["cf", "kf", "mkf", "paper", "horizon", "model"]
@@ -48,10 +47,18 @@ def test_comparison_draws_the_best_methods_apart_and_the_rest_in_small_panels(an
         assert a.get_xlabel() == "time [s]" and a.get_ylabel() == "angle [deg]"
         # each best method: its own hue AND its own dash pattern (apart in grey-scale, for colour-blind readers)
         drawn = [l for l in a.lines if l.get_label().split(" ")[0] in best]
-        assert len({l.get_linestyle() for l in drawn}) == len(best)
         assert len({matplotlib.colors.to_hex(l.get_color()) for l in drawn}) == len(best)
-        assert [matplotlib.colors.to_hex(l.get_color()) for l in drawn] == [s.color.lower() for s in RANK_STYLES[:len(best)]]
         assert not any("gyro" in l for l in labels)             # the drifting gyro has its own figure
+    from tiltlog.render.figure_data import comparison_figure
+
+    for panel in comparison_figure(analysis).panels:
+        assert len({str(l.ls) for l in panel.lines if l.label.split(" ")[0] in best}) == len(best)
+    # every method has a hue and a dash pattern of its own, the same in every figure: any two stay apart
+    styles = line_styles(analysis)
+    looks = [styles[m] for m in fused]
+    assert len({matplotlib.colors.to_hex(s.color) for s in looks}) == len(fused)
+    assert len({str(s.ls) for s in looks}) == len(fused)
+    assert all(styles[m].lw > styles[o].lw for m in best for o in fused if o not in best)
     # every other method: one small panel each, in the zoom, against the encoder
     rest = [m for m in fused if m not in best]
     assert [a.get_title().split(" ")[0] for a in small] == rest
@@ -138,7 +145,6 @@ def test_errors_each_on_a_scale_that_shows_it_no_clipped_panels(analysis):
         e = res[m].errors.max_deg
         assert e <= lims[m] and e >= 0.3 * lims[m] if m not in common else e <= lims[m]
         assert ("own scale" in text.get_text()) == (m not in common)
-        assert ("own scale" in a.get_ylabel()) == (m not in common)
     assert len({lims[m] for m in common}) == 1                                  # one common scale
     assert lims["tilt"] > lims[common[0]]
     assert "clipped" not in " ".join(t.get_text() for a in axes for t in a.texts)

@@ -105,7 +105,7 @@ def test_moving_average_phase_breaks_at_its_zeros_and_low_bins_get_a_note():
     assert (~ok).any()                                             # broken somewhere
     jumps = np.abs(np.diff(ph))
     assert np.nanmax(jumps) < 90                                   # no drawn stroke across a step
-    assert any("changes sign at its zeros" in n for n in spec.notes)
+    assert any("response changes sign at" in n and "not a wrap" in n for n in spec.notes)
     # the low-bin note: the lowest coherent bins 3-4 dB under the fit
     f = np.array([0.1, 0.2, 0.3, 0.4])
     note = low_bin_note(f, np.array([-3.5, -4.0, -0.5, -1.0]), np.zeros(4), np.array([0.95, 0.97, 0.99, 0.9]),

@@ -71,7 +71,8 @@ class Method:
     needs_sensor : bool
         Needs the identified :class:`SensorModel` (``model``).
     colour : str
-        Its line colour in the figures (a matplotlib colour name).
+        Its line colour in the figures (a matplotlib colour; the shipped methods have Okabe-Ito hues, told
+        apart by colour-blind readers, each with its own dash pattern too: ``tiltlog.render.words``).
     exportable : bool
         ``tiltlog export`` can write it as C.
     fused : bool
@@ -147,20 +148,20 @@ def _model(x: Inputs, p: FilterParams):
 
 
 _ALL = (
-    Method("tilt", "raw tilt sensor (before)", _tilt, (), colour="tab:red", exportable=False, fused=False),
-    Method("gyro", "integrated gyro", _gyro, _GYRO, colour="tab:orange", fused=False),
+    Method("tilt", "raw tilt sensor (before)", _tilt, (), colour="#8c8c8c", exportable=False, fused=False),
+    Method("gyro", "integrated gyro", _gyro, _GYRO, colour="#a08c00", fused=False),
     Method("cf", "complementary filter (eq. 34-35), still delayed", _cf, ("beta_rad_s", "delay_samples") + _GYRO,
-           searched=("beta_rad_s",), compensates_delay=True, colour="tab:olive"),
-    Method("kf", "standard Kalman filter, delay ignored", _kf, _KF, searched=_Q, colour="tab:pink"),
+           searched=("beta_rad_s",), compensates_delay=True, colour="#E69F00"),
+    Method("kf", "standard Kalman filter, delay ignored", _kf, _KF, searched=_Q, colour="#56B4E9"),
     Method("mkf", "modified Kalman filter (eq. 30-33) on the raw tilt", _mkf, _KF + ("A2_deg2", "delay_samples"),
-           searched=_Q, compensates_delay=True, colour="tab:purple"),
+           searched=_Q, compensates_delay=True, colour="#CC79A7"),
     Method("paper", "paper's scheme: CF pre-filter + modified KF (Fig. 9)", _paper,
            ("beta_rad_s",) + _KF + ("A2_deg2", "delay_samples"), searched=("beta_rad_s",) + _Q,
-           compensates_delay=True, colour="tab:blue"),
+           compensates_delay=True, colour="#D55E00"),
     Method("horizon", "delayed-horizon Kalman filter + output predictor", _horizon, _KF + ("delay_samples",),
-           searched=_Q, compensates_delay=True, colour="tab:cyan"),
+           searched=_Q, compensates_delay=True, colour="#009E73"),
     Method("model", "Kalman filter with the identified sensor lag + delay", _model, _KF, searched=_Q,
-           needs_sensor=True, colour="tab:green"),
+           needs_sensor=True, colour="#0072B2"),
 )
 
 #: Every method by name, in the order tables and figures show them.

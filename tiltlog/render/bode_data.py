@@ -183,8 +183,9 @@ def bode_spec(ident, banner: str | None = None) -> BodeSpec:
     notes = []
     if steps.size and model.kind == "moving_average":
         at_hz = ", ".join(f"{fm[i]:.3g}" for i in steps[:3])
-        notes.append(f"The moving average's response changes sign at its zeros (k / {1e3 * model.window_s:.0f} ms: "
-                     f"{at_hz} Hz): its phase steps by 180 deg there -- not a wrap.")
+        notes.append(f"The model's response changes sign at {at_hz} Hz (a moving average over "
+                     f"{1e3 * model.window_s:.0f} ms is zero at multiples of {1.0 / model.window_s:.3g} Hz): its phase "
+                     "steps by 180 deg there -- not a wrap.")
     elif steps.size:
         notes.append("The lag's response changes sign where its phase line breaks: a 180 deg step, not a wrap.")
     low = low_bin_note(f, mag_meas, 20 * np.log10(np.maximum(np.abs(Hm_at), 1e-12)), coh, inside)

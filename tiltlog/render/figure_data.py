@@ -18,7 +18,7 @@ from tiltlog.methods import REGISTRY
 from tiltlog.metrics import startup_transient
 from tiltlog.render.bode_data import bode_spec
 from tiltlog.render.envelope import envelope, largest_change_start, largest_range_start, spread_percentiles
-from tiltlog.render.words import ENCODER_STYLE, RANK_STYLES, TILT_STYLE, rate_text
+from tiltlog.render.words import ENCODER_STYLE, TILT_STYLE, method_style, rate_text
 
 __all__ = ["Line", "Span", "HLine", "Panel", "FigureSpec", "delay_figure", "gyro_drift_figure",
            "comparison_figure", "errors_figure", "gyro_bias_figure", "figure_keys", "figure_specs", "zoom_window",
@@ -166,15 +166,13 @@ def best_methods(analysis, methods=None, k: int = 3) -> list[str]:
 
 def line_styles(analysis, methods=None) -> dict[str, object]:
     """Each drawn series' :class:`~tiltlog.render.words.Style` in this analysis's figures: the encoder, the
-    tilt, the best methods (:func:`best_methods`) in the rank styles, the others their registry colour."""
-    from tiltlog.render.words import Style
-
+    tilt, every method in its own hue and dash pattern (:func:`~tiltlog.render.words.method_style`; the
+    same in every figure and every log), the best ones (:func:`best_methods`) wider."""
+    best = set(best_methods(analysis, methods))
     out = {"encoder": ENCODER_STYLE, "tilt": TILT_STYLE}
     for name, m in REGISTRY.items():
         if name not in out:
-            out[name] = Style(m.colour, "-", 1.1)
-    for m, st in zip(best_methods(analysis, methods), RANK_STYLES):
-        out[m] = st
+            out[name] = method_style(name, m.colour, name in best)
     return out
 
 
@@ -295,8 +293,8 @@ def _limits(curves, pad: float = 0.08) -> tuple[float, float]:
 def comparison_figure(analysis, methods=None) -> FigureSpec:
     """Paper Figs. 11-13: encoder, raw tilt and the best two or three methods; whole log, a zoom, the rest apart.
 
-    The best methods (:func:`best_methods`) are drawn in the rank styles (a hue and a dash pattern
-    each: apart in grey-scale and for colour-blind readers) over the whole log and in a zoom where
+    The best methods (:func:`best_methods`) are drawn each in its own hue and dash pattern (apart in
+    grey-scale and for colour-blind readers) over the whole log and in a zoom where
     the motion is fastest (shaded on the overview); every other method that ran (``methods`` to
     choose) gets a small panel of its own in the same zoom, against the encoder. The panels are
     scaled to the encoder, the tilt sensor and the estimates they draw. The integrated gyro has its
@@ -395,11 +393,10 @@ def errors_figure(analysis, methods=None) -> FigureSpec:
         panels.append(Panel(
             (_line(log.t_s, analysis.results[m].estimate.theta_deg, m, minus=log.encoder_deg,
                    style=None if st is None else type(st)(st.color, "-", 0.9)),),
-            ("Error against the encoder: one common scale for the methods within "
-             f"{COMMON_SCALE_FACTOR:g}x the lowest RMS, the others each on their own\n"
-             "(grey: warm-up, not evaluated; orange: start-up transient)") if i == 0 else None,
+            (f"Error against the encoder: one scale for the methods within {COMMON_SCALE_FACTOR:g}x the lowest RMS, "
+             "the others their own\n(grey: warm-up, not evaluated; orange: start-up transient)") if i == 0 else None,
             xlabel="time [s]" if i == len(methods) - 1 else None,
-            ylabel="error [deg]\n(own scale)" if own else "error [deg]", xlim=xlim, ylim=(-lim, lim),
+            ylabel="error [deg]", xlim=xlim, ylim=(-lim, lim),
             spans=tuple(spans), hlines=(HLine(0.0, "0.5", 0.5),), note=note))
     return FigureSpec(tuple(panels), panel_height_in=1.5, legend="none", banner=check_banner(analysis),
                       top_in=0.6)

@@ -78,14 +78,14 @@ def _with_small(spec: FigureSpec) -> tuple[Figure, list, list]:
     rows = -(-len(spec.small) // spec.small_cols)
     top_in, bottom_in, gap_in = 0.4, 0.5, spec.hspace_in if spec.hspace_in is not None else 0.55
     main_h = spec.panel_height_in * len(spec.panels) + gap_in * (len(spec.panels) - 1)
-    small_h = spec.small_height_in * rows + 0.45 * (rows - 1)
+    small_h = spec.small_height_in * rows + 0.75 * (rows - 1)
     total = top_in + main_h + 0.75 + small_h + bottom_in
     fig = Figure(figsize=(10, total))
     right = 0.8 if spec.legend == "right" else 0.985
     gs_main = fig.add_gridspec(len(spec.panels), 1, left=0.075, right=right, top=1 - top_in / total,
                                bottom=(bottom_in + small_h + 0.75) / total, hspace=gap_in / spec.panel_height_in)
     gs_small = fig.add_gridspec(rows, spec.small_cols, left=0.075, right=right, top=(bottom_in + small_h) / total,
-                                bottom=bottom_in / total, hspace=0.45 / spec.small_height_in, wspace=0.3)
+                                bottom=bottom_in / total, hspace=0.75 / spec.small_height_in, wspace=0.3)
     axes = [fig.add_subplot(gs_main[i, 0]) for i in range(len(spec.panels))]
     small = [fig.add_subplot(gs_small[i // spec.small_cols, i % spec.small_cols]) for i in range(len(spec.small))]
     return fig, axes, small

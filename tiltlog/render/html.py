@@ -36,8 +36,15 @@ _TAB = {"tab:blue": "#1f77b4", "tab:orange": "#ff7f0e", "tab:green": "#2ca02c", 
 _DASH = {"-": (), "--": (7.0, 4.0), "-.": (7.0, 3.0, 1.5, 3.0), ":": (1.5, 2.5)}
 
 
+def _dash(ls, lw: float) -> tuple[float, ...]:
+    """A matplotlib line style as a canvas dash list (pixels; matplotlib's tuples count in line widths)."""
+    if isinstance(ls, tuple):
+        return tuple(round(float(x) * max(lw, 1.0), 2) for x in ls[1])
+    return _DASH.get(ls, ())
+
+
 def _look(style, label: str, panel: str, shown: bool, **extra) -> dict:
-    return {"label": label, "color": _TAB.get(style.color, style.color), "dash": _DASH.get(style.ls, ()),
+    return {"label": label, "color": _TAB.get(style.color, style.color), "dash": _dash(style.ls, style.lw),
             "width": float(style.lw), "panel": panel, "shown": shown, **extra}
 
 

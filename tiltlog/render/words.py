@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["rate_text", "RANK_STYLES", "ENCODER_STYLE", "TILT_STYLE", "Style"]
+__all__ = ["rate_text", "METHOD_DASHES", "method_style", "ENCODER_STYLE", "TILT_STYLE", "Style", "BEST_WIDTH",
+           "OTHER_WIDTH"]
 
 
 def rate_text(hz: float) -> str:
@@ -49,10 +50,26 @@ class Style(tuple):
 ENCODER_STYLE = Style("black", "-", 2.0)
 #: The raw tilt sensor: mid grey, thin solid (it is noisy and stepped: a dash pattern on it reads as noise).
 TILT_STYLE = Style("#8c8c8c", "-", 1.0)
-#: The best methods, in rank order: Okabe-Ito hues (told apart by colour-blind readers) of different
-#: lightness (apart in grey-scale), each with its own dash pattern (apart with no colour at all).
-RANK_STYLES = (
-    Style("#0072B2", "--", 1.7),    # blue, dashed
-    Style("#D55E00", "-.", 1.6),    # vermillion, dash-dot
-    Style("#CC79A7", ":", 2.0),     # reddish purple, dotted
-)
+
+#: Each shipped method's dash pattern (its hue is the registry's, ``Method.colour``: Okabe-Ito): any two
+#: methods differ in hue *and* in dash, so they stay apart in grey-scale and for colour-blind readers. A
+#: method not listed is drawn solid.
+METHOD_DASHES = {
+    "model": "--",
+    "paper": "-.",
+    "horizon": ":",
+    "mkf": (0, (5, 1.5, 1, 1.5, 1, 1.5)),       # dash-dot-dot
+    "kf": (0, (9, 2.5)),                         # long dashes
+    "cf": "-",
+    "gyro": (0, (2, 1.5)),                       # dense dots
+}
+#: The width of a highlighted (best) method's line, and of the others'.
+BEST_WIDTH, OTHER_WIDTH = 1.9, 1.2
+
+
+def method_style(name: str, colour: str, best: bool = False) -> Style:
+    """A method's look: its registry colour, its dash pattern (:data:`METHOD_DASHES`), wider when it is a best one."""
+    lw = BEST_WIDTH if best else OTHER_WIDTH
+    if METHOD_DASHES.get(name) == ":":
+        lw += 0.4                                # dots need the width to show their hue
+    return Style(colour, METHOD_DASHES.get(name, "-"), lw)

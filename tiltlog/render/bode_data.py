@@ -90,9 +90,9 @@ class BodeSpec:
 
 
 def low_bin_note(f_hz, mag_meas_db, mag_fit_db, coherence, inside, level: float = 0.9) -> str | None:
-    """A note when the lowest bins of the excited band lie off the fit although the coherence is high.
+    """A note when the lowest bins lie off the fit although the coherence is high.
 
-    The run of the lowest in-band bins with coherence >= ``level`` that all differ from the fit by more
+    The run of the lowest bins of ``inside`` (those up to the excited band's top) with coherence >= ``level`` that all differ from the fit by more
     than :data:`LOW_BIN_DB` in the same direction (None when there is none).
     """
     idx = np.flatnonzero(np.asarray(inside, bool) & (np.asarray(coherence) >= level))
@@ -110,7 +110,7 @@ def low_bin_note(f_hz, mag_meas_db, mag_fit_db, coherence, inside, level: float 
     bins = "the lowest bin" if run == 1 else f"the lowest {run} bins"
     return (f"Note: {bins} ({float(f_hz[idx[0]]):.3g}"
             + ("" if run == 1 else f"-{float(f_hz[idx[run - 1]]):.3g}")
-            + f" Hz) lie {amount} dB {where} the fit at coherence >= {level:g}. The fit is the time-domain one over "
+            + f" Hz) {'lies' if run == 1 else 'lie'} {amount} dB {where} the fit at coherence >= {level:g}. The fit is the time-domain one over "
             "the whole log, where the slowest motion is a small part; what the model leaves out acts there "
             "(a gain that changes with the motion, a slow offset or axis drift).")
 
@@ -144,7 +144,8 @@ def bode_spec(ident, banner: str | None = None) -> BodeSpec:
     f, H, coh = resp.f_hz, resp.H, resp.coherence
     band = getattr(ident, "excited_band_hz", None)
     lo, hi = (float(band[0]), float(band[1])) if band is not None else coherent_band(f, coh)
-    x_lo, x_hi = 0.8 * min(lo, fit.band_hz[0]), 2.0 * hi
+    # from below the band too: a coherent bin under it is shown (faint), not dropped
+    x_lo, x_hi = 0.8 * min(lo, fit.band_hz[0], coherent_band(f, coh)[0]), 2.0 * hi
     shown = (f >= x_lo) & (f <= x_hi)
     f, H, coh = f[shown], H[shown], coh[shown]
     if f.size > 300:  # a long log has thousands of bins, crowded at the top of a log axis: thin them there
@@ -188,7 +189,7 @@ def bode_spec(ident, banner: str | None = None) -> BodeSpec:
                      "steps by 180 deg there -- not a wrap.")
     elif steps.size:
         notes.append("The lag's response changes sign where its phase line breaks: a 180 deg step, not a wrap.")
-    low = low_bin_note(f, mag_meas, 20 * np.log10(np.maximum(np.abs(Hm_at), 1e-12)), coh, inside)
+    low = low_bin_note(f, mag_meas, 20 * np.log10(np.maximum(np.abs(Hm_at), 1e-12)), coh, f <= hi * (1 + 1e-9))
     if low:
         notes.append(low)
     return BodeSpec(

@@ -14,6 +14,9 @@ those exist, drawn while the fused methods run here; the others once the log's a
 drawn while the next log is read and analysed. Only the figures' bytes come back; this process
 writes every file (atomically, :func:`tiltlog.render.write.write_report`).
 
+``report.html``'s series (:func:`tiltlog.render.html.log_series`: numpy only) are packed here right after
+a log's figure specs are sent, so the packing runs while the workers draw.
+
 Without a pool (one CPU, no ``fork``: said on stderr; ``TILTLOG_SERIAL=1``: silently) or when a
 worker dies (said on stderr), the figures are drawn here instead. The files are the same either way.
 A log that cannot be read or analysed does not stop the batch (see :func:`run_report`).

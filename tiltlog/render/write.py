@@ -168,7 +168,9 @@ def write_report(
             progress("writing report.html")
         if packed is None:
             packed = [log_series(a) for a in analyses]
-        page = render_html(text, figures, figure_bytes or {}, packed, labels)
+        # the page holds report.md's content without report.md's pointer to the page
+        page = render_html(render_markdown(analyses, labels, figures, failed=failed, order=order), figures,
+                           figure_bytes or {}, packed, labels)
         with atomic_write(out / "report.html") as f:
             f.write(page)
     with atomic_write(out / "report.md") as f:

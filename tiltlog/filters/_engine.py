@@ -46,7 +46,7 @@ def prior_at(F: np.ndarray, Q: np.ndarray, P0: np.ndarray, k: int) -> np.ndarray
 
 
 def kalman_updates(d: np.ndarray, F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: float,
-                   P_first: np.ndarray, gaps: np.ndarray, C: np.ndarray) -> np.ndarray:
+                   P_first: np.ndarray, gaps: np.ndarray | int, C: np.ndarray) -> np.ndarray:
     """Chosen combinations ``C e+_j`` of the posterior error state at every update.
 
     Parameters
@@ -83,16 +83,16 @@ def kalman_updates(d: np.ndarray, F: np.ndarray, Q: np.ndarray, H: np.ndarray, R
         if g < 1:
             raise ValueError(f"update gaps must be >= 1, got {g}")
         pat, j0 = np.array([g], dtype=np.int64), 0
-        gaps = np.full(U - 1, g, dtype=np.int64) if U < 2 * pat.size else None
+        gap_arr = np.zeros(0, dtype=np.int64)  # U == 1 has no gaps; U >= 2 runs the periodic path, which reads none
     else:
-        gaps = np.asarray(gaps, dtype=np.int64)
-        pat, j0 = _repeating_tail(gaps) if gaps.size else (np.array([1]), 0)
+        gap_arr = np.asarray(gaps, dtype=np.int64)
+        pat, j0 = _repeating_tail(gap_arr) if gap_arr.size else (np.array([1]), 0)
     if pat is None or j0 > _PREFIX_MAX or U - j0 < 2 * pat.size:
-        return skinny_matmul(C, irregular_updates(d, F, Q, H, R, P_first, gaps).T)
+        return skinny_matmul(C, irregular_updates(d, F, Q, H, R, P_first, gap_arr).T)
     if not j0:
         return periodic_updates(d, F, Q, H, R, P_first, np.zeros(dim), pat, C)
     out = np.empty((C.shape[0], U))
-    e_pre, P, e_init = _exact_loop(d[:j0], F, Q, H, R, P_first, gaps[:j0])
+    e_pre, P, e_init = _exact_loop(d[:j0], F, Q, H, R, P_first, gap_arr[:j0])
     out[:, :j0] = C @ e_pre.T
     out[:, j0:] = periodic_updates(d[j0:], F, Q, H, R, P, e_init, pat, C)
     return out

@@ -112,6 +112,6 @@ class ModalRun:
                     else:
                         np.multiply(src, a, out=out[r])
                         started[r] = True
-        for r in np.flatnonzero(np.logical_not(started)):
-            out[r] = 0.0
+        for r_unset in np.flatnonzero(np.logical_not(started)):
+            out[r_unset] = 0.0
         return out

@@ -62,8 +62,9 @@ def horizon_core(theta_ol: np.ndarray, hx_ol: np.ndarray, y: np.ndarray, new: np
     if N >= n:
         return theta, bias
     m = n - N
-    every = bool(new.all())
-    if every:                           # constant spacing, known without a pass over the mask
+    s_idx: np.ndarray | None            # the updates' samples (from N on); None: every sample
+    gaps: np.ndarray | int
+    if new.all():                       # constant spacing, known without a pass over the mask
         s_idx, gaps, first = None, 1, 0
         d = y[N:] - hx_ol[:m]
     else:
@@ -81,14 +82,14 @@ def horizon_core(theta_ol: np.ndarray, hx_ol: np.ndarray, y: np.ndarray, new: np
         C = np.zeros((2, dim))
         C[0], C[1, 1] = FN[0], 1.0
         alpha, beta = kalman_updates(d, F, Q, H, R, P_first, gaps, C)
-        if every:
+        if s_idx is None:
             theta[N:] += alpha
             bias[N:] = beta
         else:
             add_linear(theta[N:], bias[N:], alpha, beta, s_idx, f01)
         return theta, bias
     C = np.eye(dim)[:2]
-    if every:
+    if s_idx is None:
         s_idx = np.arange(m)
     e_post = np.zeros((s_idx.size, dim))
     e_post[:, :2] = kalman_updates(d, F, Q, H, R, P_first, gaps, C).T

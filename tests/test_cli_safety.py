@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 
 from tiltlog.messages import clean_message, name_once
-from tiltlog.io.outputs import Output, OutputError, check_outputs, same_file
+from tiltlog.io.outputs import Output, OutputError, check_outputs, input_files, same_file
 from tiltlog.expected import compare, read_expected
 from cli_run import run
 
@@ -103,6 +103,72 @@ def test_fuse_over_its_input_leaves_it_untouched(logs, tmp_path):
     res = run("fuse", log, "--method", "cf", "-o", log, ok=False)
     assert res.exit_code == 2 and "refusing to write over an input" in res.stderr
     assert log.read_bytes() == before and sorted(os.listdir(tmp_path)) == ["run.csv"]
+
+
+BAG_META = "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n    - run_0.mcap\n"
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory):
+    """A rosbag2 directory: metadata.yaml and one ROS 2 MCAP storage file, as ``ros2 bag record -s mcap`` writes."""
+    d = tmp_path_factory.mktemp("bagdir") / "bag"
+    d.mkdir()
+    run("simulate", "swing", "--duration-s", "20", "--seed", "3", "--ros2", "-o", d / "run_0.mcap")
+    (d / "metadata.yaml").write_text(BAG_META)
+    return d
+
+
+def _tree(d: Path) -> dict:
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def test_input_files_of_a_file_a_bag_and_an_sqlite_bag(tmp_path):
+    log = tmp_path / "a.db3"
+    log.write_bytes(b"x")
+    (tmp_path / "a.db3-wal").write_bytes(b"w")
+    assert input_files(log).files == (str(log), f"{log}-wal") and input_files(log).directory is None
+    d = tmp_path / "sq"
+    d.mkdir()  # an sqlite3 bag tiltlog cannot read: its files are protected all the same
+    (d / "metadata.yaml").write_text(BAG_META.replace("mcap\n  rel", "sqlite3\n  rel").replace("run_0.mcap", "r_0.db3"))
+    (d / "r_0.db3").write_bytes(b"db")
+    (d / "notes.txt").write_text("n")
+    got = input_files(d)
+    assert got.directory == str(d) and set(got.files) == {str(d / n) for n in ("metadata.yaml", "r_0.db3", "notes.txt")}
+    assert input_files(tmp_path / "missing.csv").files == (str(tmp_path / "missing.csv"),)
+
+
+@pytest.mark.parametrize("args", [
+    ["fuse", "{bag}", "--method", "paper", "-o", "{bag}/run_0.mcap"],     # issue 27: this replaced the recording
+    ["fuse", "{bag}", "--method", "cf", "-o", "{bag}/fused.mcap"],        # a new .mcap would join the recording
+    ["fuse", "{bag}", "--method", "cf", "--append", "-o", "{bag}/run_0.mcap"],
+    ["identify", "{bag}", "-o", "{bag}/metadata.yaml"],
+    ["identify", "{bag}", "--plot", "{bag}/run_0.mcap"],
+    ["identify", "{bag}", "-o", "{out}/link.mcap"],                        # a symlink to the storage file
+    ["fuse", "{bag}", "--method", "cf", "-o", "{out}/hard.mcap"],          # a hard link to it
+    ["report", "{bag}", "-o", "{bag}"],
+    ["report", "{bag}", "-o", "{bag}/rep"],
+    ["report", "{bag}", "-o", "{out}/rep"],                                # rep/report.md links to metadata.yaml
+    ["tune", "{bag}", "--methods", "cf", "-o", "{bag}/params.toml"],
+    ["check", "{bag}", "--update", "--expected", "{bag}/expected.json"],
+])
+def test_no_output_touches_a_file_of_a_bag_directory(bag, tmp_path, args):
+    (tmp_path / "rep").mkdir()
+    os.symlink(bag / "metadata.yaml", tmp_path / "rep" / "report.md")
+    os.symlink(bag / "run_0.mcap", tmp_path / "link.mcap")
+    os.link(bag / "run_0.mcap", tmp_path / "hard.mcap")
+    before = _tree(bag)
+    res = run(*[a.format(bag=bag, out=tmp_path) for a in args], ok=False)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.exit_code == 2 and len(lines) == 1, res.stderr
+    assert "refusing to write" in lines[0] or "which is" in lines[0], lines[0]
+    assert "loading" not in res.stderr and "identif" not in res.stdout   # refused before any work
+    assert _tree(bag) == before
+
+
+def test_an_output_beside_a_bag_is_written(bag, tmp_path):
+    before = _tree(bag)
+    run("fuse", bag, "--method", "cf", "--delay", "30", "-o", tmp_path / "fused.csv")
+    assert (tmp_path / "fused.csv").stat().st_size > 0 and _tree(bag) == before
 
 
 # --------------------------------------------------------------------------------------- numeric options

@@ -53,12 +53,12 @@ def fuse_command(log_path: str, load: Loader, *, method: str | None = None, para
         raise click.BadParameter("--inputs writes CSV or JSON MCAP columns, not ROS 2 topics", param_hint="--inputs")
     if (ros2 or append) and not (out_path and out_path.lower().endswith(".mcap")):
         raise click.BadParameter("--ros2 and --append need -o FILE.mcap", param_hint="--ros2/--append")
+    check_outputs([log_path, params_path], output(out_path))
     if append:
         from tiltlog.io.mcap import is_mcap
 
         if not is_mcap(log_path):
             raise click.BadParameter("--append copies the source MCAP; LOG is not an MCAP", param_hint="--append")
-    check_outputs([log_path, params_path], output(out_path))
     paramset = read_paramset(params_path)
     log = load(log_path)
     check_against_log(log, log_path, delay=delay, skip_s=skip_s, gyro_lag_s=(overrides or {}).get("gyro_lag_s"))

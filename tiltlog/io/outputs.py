@@ -4,8 +4,12 @@ Every command that writes (``fuse -o``, ``identify -o/--plot``, ``tune -o``, ``r
 ``simulate -o``, ``check --update``) calls :func:`check_outputs` with its inputs and outputs
 before it reads or computes anything, so a bad path costs nothing and changes nothing.
 
-An output *is* an input when the two names resolve to the same file (``..``, symlinks:
-:func:`os.path.realpath`) or name the same inode (hard links: :func:`os.path.samefile`). Writability
+An input is every file it consists of (:func:`input_files`): a log file (and an sqlite database's
+``-wal`` / ``-shm`` / ``-journal`` beside it); a rosbag2 directory's ``metadata.yaml``, each storage
+file it lists and every other file in it -- and an output anywhere inside an input directory is refused
+as well (a new ``.mcap`` there would join the recording). An output *is* an input file when the two
+names resolve to the same file (``..``, symlinks: :func:`os.path.realpath`) or name the same inode
+(hard links: :func:`os.path.samefile`). Writability
 is probed, not guessed from mode bits: a temporary file is created (and removed at once) in the
 directory that will receive the output, so a read-only file system, an ACL or a missing execute bit
 all show -- and so does the fact that root may write where the mode bits say no.
@@ -22,7 +26,7 @@ from typing import Iterable, Sequence
 
 from tiltlog.errors import TiltlogError
 
-__all__ = ["OutputError", "Output", "check_outputs", "same_file"]
+__all__ = ["OutputError", "Output", "InputFiles", "check_outputs", "input_files", "same_file"]
 
 
 class OutputError(TiltlogError):
@@ -61,6 +65,70 @@ def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
     return False
 
 
+@dataclass(frozen=True)
+class InputFiles:
+    """The files one input consists of, which no output may replace.
+
+    Attributes
+    ----------
+    path : str
+        The input as the user gave it.
+    files : tuple of str
+        Every file it is read from or that belongs to it (existing ones only).
+    directory : str or None
+        For a directory input (a rosbag2): the directory; nothing may be written anywhere inside it.
+    """
+
+    path: str
+    files: tuple[str, ...]
+    directory: str | None = None
+
+
+_SIDECARS = ("-wal", "-shm", "-journal")  # sqlite3 (a rosbag2 .db3) writes these beside the database
+
+
+def input_files(path: str | os.PathLike) -> InputFiles:
+    """The files of the input ``path``: what an output must never replace (never raises).
+
+    A file: itself, and the sqlite sidecars beside it that exist. A directory (a rosbag2): its
+    ``metadata.yaml``, each file the metadata lists (``relative_file_paths``, whatever the storage:
+    ``.mcap``, ``.db3``), and every other file directly in it, so that the answer does not depend on the
+    directory being a bag tiltlog can read. A path that does not exist: itself (the read will fail).
+    """
+    p = Path(path)
+    if not p.is_dir():
+        return InputFiles(str(path), (str(p), *(str(s) for s in (Path(f"{p}{x}") for x in _SIDECARS) if s.exists())))
+    from tiltlog.io.rosbag2 import listed_files
+
+    names: list[str] = []
+    meta = p / "metadata.yaml"
+    if meta.is_file():
+        names.append(str(meta))
+        names += [str(p / f) for f in listed_files(meta)]
+    with contextlib.suppress(OSError), os.scandir(p) as entries:
+        names += [e.path for e in entries if not e.is_dir()]
+    return InputFiles(str(path), tuple(dict.fromkeys(n for n in names if os.path.lexists(n))), str(p))
+
+
+def _inside(path: str | os.PathLike, directory: str) -> bool:
+    """True when ``path`` is ``directory`` or below it (both resolved: symlinks, ``..``)."""
+    d = os.path.realpath(directory)
+    real = os.path.realpath(path)
+    return real == d or real.startswith(d.rstrip(os.sep) + os.sep)
+
+
+def _refuse_input(label: str, path: str | os.PathLike, inputs: Sequence[InputFiles]) -> None:
+    """An :class:`OutputError` when ``path`` is one of the inputs' files or lies inside an input directory."""
+    for inp in inputs:
+        for f in inp.files:
+            if same_file(path, f):
+                what = f"the input {inp.path}" if f == inp.path else f"{f}, a file of the input {inp.path}"
+                raise OutputError(f"{label} is {what}: refusing to write over an input (choose another path)")
+        if inp.directory is not None and _inside(path, inp.directory):
+            raise OutputError(f"{label} is inside the input directory {inp.path}: refusing to write into an "
+                              "input (choose a path outside it)")
+
+
 def _probe(directory: Path, label: str) -> None:
     """Create and remove a temp file in ``directory``; an :class:`OutputError` if that fails."""
     try:
@@ -82,7 +150,7 @@ def _existing_ancestor(p: Path) -> Path:
     return q
 
 
-def _check_file(out: Output, inputs: Sequence[str]) -> None:
+def _check_file(out: Output, inputs: Sequence[InputFiles]) -> None:
     p = Path(out.path)
     label = f"{out.option} {out.path}"
     if p.is_dir():
@@ -92,19 +160,18 @@ def _check_file(out: Output, inputs: Sequence[str]) -> None:
         raise OutputError(f"{label}: directory {parent}/ does not exist (create it first)")
     if not parent.is_dir():
         raise OutputError(f"{label}: {parent} is not a directory")
-    for inp in inputs:
-        if same_file(out.path, inp):
-            raise OutputError(f"{label} is the input {inp}: refusing to write over an input (choose another path)")
+    _refuse_input(label, out.path, inputs)
     if p.exists() and not os.access(p, os.W_OK):
         raise OutputError(f"{label} exists and is read-only; not replacing it")
     _probe(parent, label)
 
 
-def _check_dir(out: Output, inputs: Sequence[str]) -> None:
+def _check_dir(out: Output, inputs: Sequence[InputFiles]) -> None:
     d = Path(out.path)
     label = f"{out.option} {out.path}"
     if d.exists() and not d.is_dir():
         raise OutputError(f"{label} is a file, not a directory")
+    _refuse_input(label, d, inputs)
     if not d.exists():
         anc = _existing_ancestor(d.parent if str(d.parent) else Path("."))
         if not anc.is_dir():
@@ -114,9 +181,11 @@ def _check_dir(out: Output, inputs: Sequence[str]) -> None:
     for name in out.members:
         member = d / name
         for inp in inputs:
-            if member.exists() and same_file(member, inp):
-                raise OutputError(f"{label}: it would replace {name}, which is the input {inp}; "
-                                  "choose another directory")
+            for f in inp.files:
+                if os.path.lexists(member) and same_file(member, f):
+                    shown = f"the input {inp.path}" if f == inp.path else f"{f}, a file of the input {inp.path}"
+                    raise OutputError(f"{label}: it would replace {name}, which is {shown}; "
+                                      "choose another directory")
     _probe(d, label)
 
 
@@ -126,18 +195,19 @@ def check_outputs(inputs: Iterable[str | os.PathLike | None], outputs: Iterable[
     Parameters
     ----------
     inputs : iterable of path or None
-        Every file the command reads (logs, params files, the expected file); None entries are skipped.
+        Every input the command reads (logs -- files or rosbag2 directories --, params files, the
+        expected file); None entries are skipped. Each stands for all of its files (:func:`input_files`).
     outputs : iterable of Output
         Every file or directory it writes (None-path outputs are not allowed: leave them out).
 
     Raises
     ------
     OutputError
-        One line naming the option, the path and the problem: an output that resolves to an input
-        (symlink, ``..``, hard link), two outputs that are one file, a missing or non-directory
+        One line naming the option, the path and the problem: an output that resolves to a file of an
+        input (symlink, ``..``, hard link) or lies inside an input directory, two outputs that are one file, a missing or non-directory
         parent, an existing read-only file, or a directory where nothing can be created.
     """
-    ins = [str(i) for i in inputs if i is not None]
+    ins = [input_files(i) for i in inputs if i is not None]
     outs = list(outputs)
     for i, a in enumerate(outs):
         for b in outs[i + 1:]:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from tiltlog.errors import LogFormatError
 
-__all__ = ["bag_files", "is_bag_dir"]
+__all__ = ["bag_files", "is_bag_dir", "listed_files"]
 
 
 def is_bag_dir(path: str | os.PathLike) -> bool:
@@ -46,6 +46,14 @@ def _listed(text: str) -> tuple[list[str], str | None]:
                     continue
                 files.append(item.group(1).strip("'\""))
     return files, storage.group(1) if storage else None
+
+
+def listed_files(metadata: str | os.PathLike) -> list[str]:
+    """The ``relative_file_paths`` of a rosbag2 ``metadata.yaml`` (any storage); [] when unreadable."""
+    try:
+        return _listed(Path(metadata).read_text(encoding="utf-8", errors="replace"))[0]
+    except OSError:
+        return []
 
 
 def bag_files(path: str | os.PathLike) -> list[Path]:

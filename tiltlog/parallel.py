@@ -9,6 +9,12 @@ Each worker first limits the BLAS / OpenMP thread pools it inherited to one thre
 (:func:`limit_blas_threads`): a forked child keeps the parent's thread-pool size, and on two cores
 two children with two BLAS threads each oversubscribe the machine.
 
+A worker never outlives its parent: on Linux it asks the kernel for ``SIGKILL`` when the parent
+dies (``prctl(PR_SET_PDEATHSIG)``), and on every system a watchdog thread in it sees the parent go
+(its parent pid changes when it is re-parented) and ends it -- so a ``report`` killed by ``kill
+-9``, ``SIGTERM`` or ``SIGINT`` leaves no figure worker behind. Workers ignore ``SIGINT`` (a Ctrl-C
+reaches the whole process group): the parent decides, and its pool shuts them down.
+
 The pool is used on Linux-like systems with at least two usable CPUs (the affinity mask, capped by a
 cgroup CPU quota). Elsewhere (macOS: ``fork`` without ``exec`` is unsafe there; Windows: no
 ``fork``; one CPU) :func:`worker_pool` says why it is not, and the caller runs the calls itself.
@@ -19,11 +25,15 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Callable
 
-__all__ = ["worker_pool", "parallel_unavailable", "limit_blas_threads", "limit_command_blas", "usable_cpus"]
+__all__ = ["worker_pool", "parallel_unavailable", "limit_blas_threads", "limit_command_blas", "usable_cpus",
+           "die_with_parent", "terminate_pool"]
 
 _BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
 
@@ -107,7 +117,73 @@ def limit_command_blas() -> bool:
     return True
 
 
-def _init_worker(nice: int, prepare: Callable[[], None] | None) -> None:
+_PR_SET_PDEATHSIG = 1
+WATCHDOG_PERIOD_S = 0.25
+
+
+def _pdeathsig() -> bool:
+    """Linux: SIGKILL this process when its parent dies (``prctl(PR_SET_PDEATHSIG)``); False elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch(parent_pid: int, period_s: float) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(period_s)
+    os._exit(1)  # re-parented: the parent is gone (no cleanup to do in a figure worker)
+
+
+def die_with_parent(parent_pid: int, period_s: float = WATCHDOG_PERIOD_S) -> str:
+    """Make this (forked) process end when ``parent_pid`` does; says how.
+
+    ``PR_SET_PDEATHSIG`` on Linux (at once, whatever killed the parent), and a daemon thread that
+    watches the parent pid every ``period_s`` seconds everywhere (it also covers the instant
+    between the fork and the ``prctl``: a parent already gone ends this process at once).
+    """
+    how = "pdeathsig+watchdog" if _pdeathsig() else "watchdog"
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=_watch, args=(parent_pid, period_s), name="tiltlog-parent-watchdog", daemon=True).start()
+    return how
+
+
+def terminate_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop ``pool`` now: pending calls cancelled, running ones killed with their workers (an interrupt).
+
+    :meth:`~concurrent.futures.Executor.shutdown` waits for the running calls; on Ctrl-C the user
+    should not wait for a figure. Python 3.14's ``kill_workers`` where there is one, else the
+    executor's own process table (a private attribute, read only here).
+    """
+    kill = getattr(pool, "kill_workers", None)
+    if kill is not None:
+        kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        return
+    procs = list((getattr(pool, "_processes", None) or {}).values())   # shutdown() forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        try:
+            proc.kill()
+        except (OSError, ValueError, AttributeError):
+            pass
+    for proc in procs:
+        try:
+            proc.join(timeout=5)
+        except (OSError, ValueError, AttributeError, AssertionError):
+            pass
+
+
+def _init_worker(parent_pid: int, nice: int, prepare: Callable[[], None] | None) -> None:
+    die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the parent shuts the pool
     if nice:            # first: the rest (imports) already yields to the parent
         os.nice(nice)
     limit_blas_threads(1)
@@ -118,7 +194,7 @@ def _init_worker(nice: int, prepare: Callable[[], None] | None) -> None:
 def worker_pool(max_workers: int, nice: int = 0,
                 prepare: Callable[[], None] | None = None) -> tuple[ProcessPoolExecutor | None, str | None]:
     """``(pool, None)``: a fork-context pool of at most ``max_workers`` (capped at the usable CPUs)
-    whose workers limit BLAS to one thread, add ``nice`` to their niceness and call ``prepare()``
+    whose workers die with this process (:func:`die_with_parent`), ignore SIGINT, limit BLAS to one thread, add ``nice`` to their niceness and call ``prepare()``
     (imports, say) as they start; or ``(None, why)``.
 
     ``why`` is None when ``TILTLOG_SERIAL=1`` asked for no pool, else the reason to tell the user.
@@ -130,7 +206,7 @@ def worker_pool(max_workers: int, nice: int = 0,
     workers = max(1, min(int(max_workers), usable_cpus()))
     try:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
-                                   initializer=_init_worker, initargs=(nice, prepare))
+                                   initializer=_init_worker, initargs=(os.getpid(), nice, prepare))
     except (OSError, ValueError) as exc:
         return None, f"no worker pool ({exc})"
     return pool, None

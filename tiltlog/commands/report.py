@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from tiltlog.defaults import DEFAULT_SKIP_S
 from tiltlog.messages import name_once as _name_once, without_name as _without_name
-from tiltlog.parallel import worker_pool
+from tiltlog.parallel import terminate_pool, worker_pool
 from tiltlog.render.layout import FIGURE_KEYS
 
 if TYPE_CHECKING:
@@ -128,6 +128,13 @@ class _Figures:
 
     def close(self) -> None:
         self._close_pool()
+        self._futures.clear()
+
+    def abort(self) -> None:
+        """An interrupt or an error: the workers stopped now, their figures dropped."""
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            terminate_pool(pool)
         self._futures.clear()
 
 
@@ -237,7 +244,11 @@ def run_report(
         from tiltlog.render.write import write_report  # matplotlib only for a figure not drawn by the pool
 
         return write_report(analyses, [p for _, p in labels], out_dir, progress=progress, rendered=rendered,
-                            failed=failed, order=list(paths), fmt=fmt, html=html, packed=packed if html else None)
+                            failed=failed, order=list(paths), fmt=fmt, html=html, packed=packed if html else None,
+                            warn=warn)
+    except BaseException:
+        figures.abort()
+        raise
     finally:
         figures.close()
 
@@ -271,13 +282,15 @@ def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path:
 
     from tiltlog.commands.session import check_outputs, output, progress, read_paramset, warn
     from tiltlog.errors import TiltlogError
+    from tiltlog.io.swapdir import directory_lock
     from tiltlog.render.report_text import format_report_summary
     from tiltlog.render.layout import report_members
 
     check_outputs([*log_paths, params_path], output(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
-    paramset = read_paramset(params_path)
-    metrics = run_report(log_paths, functools.partial(load, quiet=True), out_dir, paramset=paramset, methods=methods,
-                         skip_s=skip_s, progress=progress, warn=warn, fmt=fmt, html=html)
+    with directory_lock(out_dir):    # a second run into out_dir refuses now, before any work
+        paramset = read_paramset(params_path)
+        metrics = run_report(log_paths, functools.partial(load, quiet=True), out_dir, paramset=paramset,
+                             methods=methods, skip_s=skip_s, progress=progress, warn=warn, fmt=fmt, html=html)
     click.echo(format_report_summary(metrics, out_dir))
     failed = metrics.get("failed", [])
     if failed:

@@ -1,4 +1,8 @@
-"""Write a report directory: ``report.md``, ``metrics.json`` and the PNG figures, each atomically.
+"""Write a report directory: ``report.md``, ``metrics.json`` and the PNG figures, all at once.
+
+The files are written into a staging directory that then replaces the report directory in one
+rename (:func:`tiltlog.io.swapdir.replace_directory`, under the directory's lock): a run that fails
+or is killed leaves the old report complete, two runs never mix.
 
 matplotlib is imported only to draw a figure that was not drawn elsewhere (the report's figure
 workers hand their bytes in): writing a report of figures already drawn does not need it.
@@ -13,6 +17,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from tiltlog.io.atomic import atomic_write
+from tiltlog.io.swapdir import replace_directory
 from tiltlog.render.layout import FIGURE_FORMATS, FIGURE_KEYS, prefixes as _prefixes, report_members, slug
 from tiltlog.render.layout import written_before as _written_before
 from tiltlog.render.figure_data import figure_keys, figure_specs
@@ -101,17 +106,6 @@ def _figures_for(analysis, out_dir: Path, prefix: str, rendered: Mapping[str, by
     return out
 
 
-def _remove_stale(out: Path, before: set[str], now: set[str]) -> None:
-    """Remove what an earlier report wrote and this one did not (only plain files; nothing else is touched)."""
-    for name in sorted(before - now):
-        p = out / name
-        if p.is_symlink() or p.is_file():
-            try:
-                p.unlink()
-            except FileNotFoundError:
-                pass
-
-
 def write_report(
     analyses: Sequence,
     labels: Sequence[str],
@@ -123,6 +117,7 @@ def write_report(
     fmt: str = "png",
     html: bool = True,
     packed: Sequence | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> dict:
     """Write the report of ``analyses`` (one per log, labelled by ``labels``) into ``out_dir``.
 
@@ -131,49 +126,59 @@ def write_report(
     figure key -> PNG bytes, see :func:`render_spec`) holds figures already drawn elsewhere;
     the others are drawn here. ``failed`` (label -> one-line error) are the logs that could not be
     reported: they get their error in ``report.md`` and in ``metrics.json``'s ``failed`` list
-    (``order``: every label in command-line order, for the summary). Every file is written
-    atomically, ``report.md`` last; then the files an earlier report wrote here and this one did not
-    (listed in the old ``metrics.json``) are removed -- nothing else in the directory is touched.
-    ``fmt`` is the figures' format (:data:`FIGURE_FORMATS`). ``html``: also ``report.html``, the whole
-    report as one self-contained page with zoomable time series (:mod:`tiltlog.render.html`), written
-    just before ``report.md``; ``packed``: its series, one :class:`~tiltlog.render.html_data.PackedLog`
-    per analysis, when already packed (:func:`tiltlog.render.html.log_series`; else packed here).
+    (``order``: every label in command-line order, for the summary). ``fmt`` is the figures' format
+    (:data:`FIGURE_FORMATS`). ``html``: also ``report.html``, the whole report as one self-contained
+    page with zoomable time series (:mod:`tiltlog.render.html`), written just before ``report.md``;
+    ``packed``: its series, one :class:`~tiltlog.render.html_data.PackedLog` per analysis, when already
+    packed (:func:`tiltlog.render.html.log_series`; else packed here).
+
+    The directory changes all at once (:func:`tiltlog.io.swapdir.replace_directory`): the files an
+    earlier report wrote here (listed in its ``metrics.json``) are replaced, or gone when this one
+    does not write them; every other file in the directory is kept as it is. Where the directory
+    cannot be swapped (a mount point, the current directory, one holding a subdirectory of yours),
+    the files are renamed in one after the other, ``report.md`` last, and ``warn`` is told why.
+
+    Raises
+    ------
+    tiltlog.io.swapdir.DirectoryBusy
+        Another run is writing the directory (its lock is held).
     """
     if fmt not in FIGURE_FORMATS:
         raise ValueError(f"figure format {fmt!r}: choose {', '.join(FIGURE_FORMATS)}")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    before = _written_before(out)
     failed = dict(failed or {})
-    figures = []
-    figure_bytes: dict[str, bytes] | None = {} if html else None
     rendered = list(rendered) if rendered is not None else [{} for _ in analyses]
-    for a, lab, pngs, prefix in zip(analyses, labels, rendered, _prefixes(labels)):
-        if progress:
-            progress(f"drawing figures for {lab}")
-        figures.append(_figures_for(a, out, prefix, pngs, fmt, figure_bytes))
-    metrics = metrics_dict(analyses, labels)
-    if failed:
-        metrics["failed"] = [{"log": lab, "error": msg} for lab, msg in failed.items()]
-    own = {"metrics.json", "report.md"} | ({"report.html"} if html else set())
-    written = sorted({name for figs in figures for name in figs.values()} | own)
-    metrics["files"] = written
-    write_json(metrics, out / "metrics.json")
-    text = render_markdown(analyses, labels, figures, failed=failed, order=order,
-                           page="report.html" if html else None)
-    if html:
-        from tiltlog.render.html import log_series, render_html
+    with replace_directory(out, owned=_written_before(out), last=["report.html", "report.md"]) as staged:
+        if staged.in_place and warn is not None:
+            warn(f"{out_dir}: the report's files are renamed in one at a time, not swapped in at once "
+                 f"({staged.in_place})")
+        stage = staged.path
+        figures = []
+        figure_bytes: dict[str, bytes] | None = {} if html else None
+        for a, lab, pngs, prefix in zip(analyses, labels, rendered, _prefixes(labels)):
+            if progress:
+                progress(f"drawing figures for {lab}")
+            figures.append(_figures_for(a, stage, prefix, pngs, fmt, figure_bytes))
+        metrics = metrics_dict(analyses, labels)
+        if failed:
+            metrics["failed"] = [{"log": lab, "error": msg} for lab, msg in failed.items()]
+        own = {"metrics.json", "report.md"} | ({"report.html"} if html else set())
+        metrics["files"] = sorted({name for figs in figures for name in figs.values()} | own)
+        write_json(metrics, stage / "metrics.json")
+        text = render_markdown(analyses, labels, figures, failed=failed, order=order,
+                               page="report.html" if html else None)
+        if html:
+            from tiltlog.render.html import log_series, render_html
 
-        if progress:
-            progress("writing report.html")
-        if packed is None:
-            packed = [log_series(a) for a in analyses]
-        # the page holds report.md's content without report.md's pointer to the page
-        page = render_html(render_markdown(analyses, labels, figures, failed=failed, order=order), figures,
-                           figure_bytes or {}, packed, labels)
-        with atomic_write(out / "report.html") as f:
-            f.write(page)
-    with atomic_write(out / "report.md") as f:
-        f.write(text)
-    _remove_stale(out, before, set(written))
+            if progress:
+                progress("writing report.html")
+            if packed is None:
+                packed = [log_series(a) for a in analyses]
+            # the page holds report.md's content without report.md's pointer to the page
+            page = render_html(render_markdown(analyses, labels, figures, failed=failed, order=order), figures,
+                               figure_bytes or {}, packed, labels)
+            with atomic_write(stage / "report.html") as f:
+                f.write(page)
+        with atomic_write(stage / "report.md") as f:
+            f.write(text)
     return metrics

@@ -71,9 +71,10 @@ def fuse_command(log_path: str, load: Loader, *, method: str | None = None, para
 
         est = result.result.estimate
         inputs = {"gyro_dps": log.gyro_dps, "tilt_deg": log.tilt_deg, "tilt_new": log.tilt_new} if with_inputs else None
-        write_estimate_file(out_path, est.method, est.t_s, est.quantities(), t_ns=result.t_ns, ros2=ros2,
-                            append_to=log_path if append else None, time_column=csv_time_column(log.time_source),
-                            inputs=inputs)
+        for w in write_estimate_file(out_path, est.method, est.t_s, est.quantities(), t_ns=result.t_ns, ros2=ros2,
+                                     append_to=log_path if append else None,
+                                     time_column=csv_time_column(log.time_source), inputs=inputs):
+            warn(name_once(log_path, w))
     summary = result.to_dict(log_path)
     if as_json:
         print_json(summary)

@@ -24,6 +24,9 @@ mcap (ROS 2, ``ros2=True``)
 append
     A copy of the source MCAP (its header profile, schemas, channels, messages, attachments and
     metadata) with the estimate topics above merged in log-time order. The source is only read.
+    A source that its index cannot read through (a corrupt chunk, a truncated file) is copied as a
+    stream instead: every chunk that reads is copied, each one that does not is left out and named
+    (with the log-time span it held) in the warning :func:`write_estimate_file` returns.
 """
 
 from __future__ import annotations
@@ -163,74 +166,186 @@ def _register(writer, method, names, ros2: bool) -> int:
                                   json.dumps(estimate_json_schema(method, names)).encode())
 
 
-def _write_mcap(path, method, ns, cols, ros2: bool, append_to) -> None:
+def _write_mcap(path, method, ns, cols, ros2: bool, append_to) -> list[str]:
     from mcap.writer import Writer
 
     if ns.size and ns.min() < 0:
         raise ValueError("MCAP times must not be negative")
     chans = _messages(method, ns, cols, ros2)
-    with atomic_write(path, "wb") as f:
-        w = Writer(f, chunk_size=CHUNK_BYTES)
-        if append_to is None:
+    if append_to is None:
+        with atomic_write(path, "wb") as f:
+            w = Writer(f, chunk_size=CHUNK_BYTES)
             w.start(profile="ros2" if ros2 else "", library="tiltlog")
             schema = _register(w, method, list(cols), ros2)
             for topic, enc, _, msgs in chans:
                 cid = w.register_channel(topic, enc, schema)
                 for t_ns, data in msgs:
                     w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
-        else:
-            _copy_with(w, append_to, method, list(cols), chans, ros2)
+            w.finish()
+        return []
+    try:
+        with atomic_write(path, "wb") as f:
+            w = Writer(f, chunk_size=CHUNK_BYTES)
+            with open(append_to, "rb") as src:
+                _copy_with(w, _indexed(src), method, list(cols), chans, ros2, append_to)
+            w.finish()
+        return []
+    except _Unindexed:                   # a corrupt chunk or a cut file: copy what reads, as a stream
+        pass
+    lost: list = []
+    with atomic_write(path, "wb") as f:
+        w = Writer(f, chunk_size=CHUNK_BYTES)
+        with open(append_to, "rb") as src:
+            _copy_with(w, _streamed(src, lost), method, list(cols), chans, ros2, append_to)
         w.finish()
+    if not lost:
+        return []
+    return [f"{append_to}: not in the copy: {'; '.join(lost)}; the rest is copied"]
 
 
-def _copy_with(w, source, method, names, chans, ros2: bool) -> None:
-    """Copy ``source`` into writer ``w`` (started here) with the estimate channels merged in by log time."""
-    from mcap.exceptions import McapError
+class _Unindexed(Exception):
+    """The source cannot be read through its index (mcap's reader, a decompressor, a CRC failed)."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _why(exc: BaseException) -> str:
+    """An exception in words, never empty (mcap's ``EndOfFile()`` has no message)."""
+    from mcap.exceptions import EndOfFile
+
+    text = str(exc).strip()
+    if isinstance(exc, (EndOfFile, EOFError)) and not text:
+        return "the file ends early"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _indexed(src):
+    """The source through mcap's public reader: (header, messages in log-time order, attachments, metadata)."""
     from mcap.reader import make_reader
 
-    with open(source, "rb") as src:
+    try:
+        reader = make_reader(src, validate_crcs=True)   # a flipped bit is an error, not copied garbage
+        header = reader.get_header()
+    except Exception as exc:
+        raise _Unindexed(_why(exc)) from None
+
+    def guarded(it):
         try:
-            reader = make_reader(src)
-            header = reader.get_header()
-            w.start(profile=header.profile, library=f"tiltlog (copy of {header.library or 'an MCAP'})")
-            schemas, channels = {}, {}
-            est = []
-            schema = _register(w, method, names, ros2)
-            taken = set()
-            for topic, enc, _, msgs in chans:
-                est.append((w.register_channel(topic, enc, schema), msgs))
-                taken.add(topic)
-            est_msgs = sorted(((t, cid, d) for cid, msgs in est for t, d in msgs), key=lambda x: x[0])
-            k = 0
-            for sch, ch, msg in reader.iter_messages(log_time_order=True):
-                if ch.topic in taken:
-                    raise TiltlogError(f"{source}: already has topic {ch.topic}; write the estimate to a new file")
-                if sch is not None and sch.id not in schemas:
-                    schemas[sch.id] = w.register_schema(sch.name, sch.encoding, sch.data)
-                if ch.id not in channels:
-                    channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
-                                                         schemas.get(ch.schema_id, 0), dict(ch.metadata))
-                while k < len(est_msgs) and est_msgs[k][0] <= msg.log_time:
-                    t_ns, cid, data = est_msgs[k]
-                    w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
-                    k += 1
-                w.add_message(channels[ch.id], log_time=msg.log_time, data=msg.data,
-                              publish_time=msg.publish_time, sequence=msg.sequence)
-            for t_ns, cid, data in est_msgs[k:]:
-                w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
-            for a in reader.iter_attachments():
-                w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
-            for m in reader.iter_metadata():
-                w.add_metadata(m.name, dict(m.metadata))
-        except (McapError, struct.error, ValueError, EOFError) as exc:
-            raise LogFormatError(f"{source}: cannot copy this MCAP to append the estimate ({exc})") from None
+            yield from it()
+        except Exception as exc:         # zstandard.ZstdError, lz4's RuntimeError, mcap's errors, struct.error
+            raise _Unindexed(_why(exc)) from None
+
+    return (header, guarded(lambda: reader.iter_messages(log_time_order=True)),
+            guarded(reader.iter_attachments), guarded(reader.iter_metadata))
+
+
+def _streamed(src, lost: list):
+    """The source read as a stream of records, each chunk on its own: one that cannot be read is left out
+    (appended to ``lost`` in words); a record whose framing is broken ends the copy (said in ``lost``)."""
+    from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    reader = StreamReader(src, emit_chunks=True)
+    schemas: dict = {}
+    channels: dict = {}
+    attachments: list = []
+    metadata: list = []
+    seen = [None]
+    records = iter(reader.records)
+    header = None
+    try:
+        header = next(records)
+    except Exception as exc:
+        raise LogFormatError(f"cannot read its header ({_why(exc)})") from None
+    if not isinstance(header, Header):
+        raise LogFormatError("its first record is not an MCAP header")
+
+    def span(a: int, b: int) -> str:
+        t0 = seen[0] if seen[0] is not None else a
+        return f"{(a - t0) / 1e9:.3f} s to {(b - t0) / 1e9:.3f} s"
+
+    def messages():
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                return
+            except Exception as exc:
+                lost.append(f"what follows byte {src.tell()}, where the file breaks off ({_why(exc)})")
+                return
+            for r in _chunk_records(rec, breakup_chunk, lost, span, src) if isinstance(rec, Chunk) else [rec]:
+                if isinstance(r, Schema):
+                    schemas[r.id] = r
+                elif isinstance(r, Channel):
+                    channels.setdefault(r.id, r)
+                elif isinstance(r, Message) and r.channel_id in channels:
+                    if seen[0] is None:
+                        seen[0] = r.log_time
+                    ch = channels[r.channel_id]
+                    yield schemas.get(ch.schema_id), ch, r
+                elif isinstance(r, Attachment):
+                    attachments.append(r)
+                elif isinstance(r, Metadata):
+                    metadata.append(r)
+
+    return header, messages(), iter(attachments), iter(metadata)
+
+
+def _chunk_records(chunk, breakup_chunk, lost: list, span, src) -> list:
+    """A chunk's records (its CRC checked), or none: then why, and the log-time span lost, go to ``lost``."""
+    try:
+        return breakup_chunk(chunk, validate_crc=True)
+    except Exception as exc:
+        from tiltlog.io.mcap_scan import chunk_record_size
+
+        lost.append(f"the chunk at byte {src.tell() - chunk_record_size(chunk)}, corrupt ({_why(exc)}), with its messages from "
+                    f"{span(chunk.message_start_time, chunk.message_end_time)}")
+        return []
+
+
+def _copy_with(w, source, method, names, chans, ros2: bool, path) -> None:
+    """Copy ``source`` (header, messages, attachments, metadata) into writer ``w`` (started here) with the
+    estimate channels merged in by log time."""
+    header, messages, attachments, metadata = source
+    w.start(profile=header.profile, library=f"tiltlog (copy of {header.library or 'an MCAP'})")
+    schemas, channels = {}, {}
+    est = []
+    schema = _register(w, method, names, ros2)
+    taken = set()
+    for topic, enc, _, msgs in chans:
+        est.append((w.register_channel(topic, enc, schema), msgs))
+        taken.add(topic)
+    est_msgs = sorted(((t, cid, d) for cid, msgs in est for t, d in msgs), key=lambda x: x[0])
+    k = 0
+    for sch, ch, msg in messages:
+        if ch.topic in taken:
+            raise TiltlogError(f"{path}: already has topic {ch.topic}; write the estimate to a new file")
+        if sch is not None and sch.id not in schemas:
+            schemas[sch.id] = w.register_schema(sch.name, sch.encoding, sch.data)
+        if ch.id not in channels:
+            channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
+                                                 schemas.get(ch.schema_id, 0), dict(ch.metadata))
+        while k < len(est_msgs) and est_msgs[k][0] <= msg.log_time:
+            t_ns, cid, data = est_msgs[k]
+            w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
+            k += 1
+        w.add_message(channels[ch.id], log_time=msg.log_time, data=msg.data,
+                      publish_time=msg.publish_time, sequence=msg.sequence)
+    for t_ns, cid, data in est_msgs[k:]:
+        w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
+    for a in attachments:
+        w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+    for m in metadata:
+        w.add_metadata(m.name, dict(m.metadata))
 
 
 def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, quantities: Mapping[str, np.ndarray],
                         *, t0_ns: int | None = None, ros2: bool = False, append_to: str | os.PathLike | None = None,
                         time_column: tuple[str, str] = ("time_s", "s"),
-                        inputs: Mapping[str, np.ndarray] | None = None, t_ns: np.ndarray | None = None) -> None:
-    """Write one method's estimate, format by extension, atomically (see the module docstring).
+                        inputs: Mapping[str, np.ndarray] | None = None, t_ns: np.ndarray | None = None) -> list[str]:
+    """Write one method's estimate, format by extension, atomically (see the module docstring); its warnings.
 
     Parameters
     ----------
@@ -257,10 +372,16 @@ def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, q
         Shape (n,): each estimate's time on the source's clock (``Log.t_ns``, ``FuseResult.t_ns``),
         written as it is; default ``t0_ns + round(t_s * 1e9)``.
 
+    Returns
+    -------
+    list of str
+        Warnings: with ``append_to``, what of the source could not be read and is not in the copy.
+
     Raises
     ------
     TiltlogError
-        Unknown extension, options that do not fit it, ``append_to`` being ``path`` itself.
+        Unknown extension, options that do not fit it, ``append_to`` being ``path`` itself, a
+        source whose header cannot be read.
     """
     t, cols = _check(t_s, quantities)
     if inputs:
@@ -284,11 +405,15 @@ def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, q
         if ros2 or append_to is not None:
             raise TiltlogError(f"{path}: --ros2 and --append need an .mcap output")
         _write_csv(path, ns, cols, time_column)
+        return []
     elif ext == ".mcap":
         if append_to is not None:
             if Path(path).exists() and os.path.samefile(path, append_to):
                 raise TiltlogError(f"{path}: --append writes a copy; -o must not be the source log")
-        _write_mcap(path, method, ns, cols, ros2, append_to)
+        try:
+            return _write_mcap(path, method, ns, cols, ros2, append_to)
+        except LogFormatError as exc:
+            raise LogFormatError(f"{append_to}: cannot copy this MCAP to append the estimate ({exc})") from None
     else:
         raise LogFormatError(f"{path}: cannot write an estimate as {ext or 'a file without extension'!r}; "
                              "use .csv or .mcap")

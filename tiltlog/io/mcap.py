@@ -214,6 +214,23 @@ def _extract_json(topic: _Topic, tokens: list, time_source, order: np.ndarray):
     return t.astype(np.int64), vals, kind
 
 
+def _damage_text(damage, topics, path: str = "") -> str:
+    """The chunks a scan skipped, in words: where each is and the log-time span lost (s from the first message)."""
+    firsts = [int(t.messages.log_time.min()) for t in topics.values() if t.messages is not None and len(t.messages)]
+    firsts += [c.start_ns for c in damage.lost]
+    t0 = min(firsts) if firsts else 0
+    parts = []
+    for c in damage.lost:
+        a, b = (c.start_ns - t0) / 1e9, (c.end_ns - t0) / 1e9
+        parts.append(f"the chunk at byte {c.offset}{f' of {os.path.basename(c.file)}' if c.file != path else ''} "
+                     f"is corrupt ({c.reason}): its messages from {a:.3f} s to {b:.3f} s are lost "
+                     f"({max(b - a, 0.0):.3f} s)")
+    if not parts:
+        return damage.truncated or "no readable message"
+    n = len(parts)
+    return (f"{n} corrupt chunk{'s' if n > 1 else ''} skipped: " if n > 1 else "") + "; ".join(parts)
+
+
 def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, truncated: bool, warnings: list):
     tokens = parse_source(path_text)
     decode = topic.decoder(factory)
@@ -311,13 +328,16 @@ def read_mcap_channels(
     for f in files:
         if not is_mcap(f):
             raise LogFormatError(f"{f}: not an MCAP file (bad magic)")
-    topics, truncated, count = _scan_files(files)
+    topics, damage, count = _scan_files(files)
+    truncated = damage.truncated if damage is not None else None
     warnings: list[str] = []
-    if truncated and count == 0:
-        raise LogFormatError(f"{path}: MCAP magic but no readable message ({truncated})")
+    if damage is not None and count == 0:
+        raise LogFormatError(f"{path}: MCAP magic but no readable message ({_damage_text(damage, topics, str(path))})")
     if truncated:
         warnings.append(f"{path}: truncated MCAP ({truncated}); read as far as it goes: {count} message(s) "
                         f"recovered on {sum(1 for t in topics.values() if t.messages)} topic(s)")
+    if damage is not None and damage.lost:
+        warnings.append(f"{path}: {_damage_text(damage, topics, str(path))}; the rest was read")
     factory = DecoderFactory()
     channels: dict[str, RawChannel] = {}
     stamps: dict[str, np.ndarray] = {}

@@ -6,13 +6,20 @@ numpy; message-index records are skipped (read and checked as mcap's ``MessageIn
 :class:`tiltlog.io.mcap_private.SkippingStreamReader`, the one place private APIs are used);
 a malformed chunk goes through mcap's own ``breakup_chunk``, so what is recovered and the reason
 given stay mcap's.
+
+A chunk that cannot be read -- it does not decompress, its CRC does not match what it decompresses
+to (a flipped bit that zstd or an uncompressed chunk would pass on silently), its records do not
+parse -- is skipped and recorded (:class:`LostChunk`: where it is and the log-time span it held), and
+the records after it are read: one bad chunk costs its own messages, not the rest of the file. A
+broken record *framing* (a length that runs off the file) still ends the readable part.
 """
 
 from __future__ import annotations
 
 import json
 import struct
-from dataclasses import dataclass
+import zlib
+from dataclasses import dataclass, field
 from io import BytesIO
 
 import numpy as np
@@ -26,7 +33,7 @@ from tiltlog.errors import LogFormatError
 from tiltlog.io import cdr
 from tiltlog.io.mcap_private import stream_reader
 
-__all__ = ["MCAP_MAGIC"]  # _Topic, _Messages and _scan are for tiltlog.io.mcap only
+__all__ = ["MCAP_MAGIC", "LostChunk", "Damage", "chunk_record_size"]  # _Topic, _Messages and _scan are for tiltlog.io.mcap only
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -86,20 +93,70 @@ class _Topic:
         return self._layout
 
 
+@dataclass(frozen=True)
+class LostChunk:
+    """A chunk skipped because it cannot be read.
+
+    Attributes
+    ----------
+    file : str
+        The file it is in.
+    offset : int
+        Its record's first byte in the file.
+    start_ns, end_ns : int
+        The log times of its first and last message, as its header states them (ns).
+    reason : str
+        Why it cannot be read (the decompressor's or mcap's words, or the CRC mismatch).
+    """
+
+    file: str
+    offset: int
+    start_ns: int
+    end_ns: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class Damage:
+    """What a scan could not read: the reason the readable part ended early (or None), and the chunks skipped."""
+
+    truncated: str | None = None
+    lost: tuple[LostChunk, ...] = field(default_factory=tuple)
+
+
+class _Corrupt(Exception):
+    """A chunk whose content cannot be trusted (it does not decompress, or its CRC does not match)."""
+
+
 _REC = struct.Struct("<BQ")
 _MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
 _OP_MESSAGE, _OP_SCHEMA, _OP_CHANNEL = int(Opcode.MESSAGE), int(Opcode.SCHEMA), int(Opcode.CHANNEL)
 
 
 def _decompress(chunk: Chunk) -> bytes:
-    """A chunk's records, as :func:`mcap.stream_reader.breakup_chunk` reads them."""
-    if chunk.compression == "zstd":
-        import zstandard
-        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    if chunk.compression == "lz4":
-        import lz4.frame
-        return lz4.frame.decompress(chunk.data)
-    return chunk.data
+    """A chunk's records, as :func:`mcap.stream_reader.breakup_chunk` reads them, checked against its CRC.
+
+    Raises
+    ------
+    _Corrupt
+        It does not decompress (to its stated size), or its CRC (when written: non-zero) does not match.
+    """
+    try:
+        if chunk.compression == "zstd":
+            import zstandard
+            data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+        elif chunk.compression == "lz4":
+            import lz4.frame
+            data = lz4.frame.decompress(chunk.data)
+        else:
+            data = chunk.data
+    except Exception as exc:  # zstandard.ZstdError, lz4's RuntimeError, a size it cannot allocate
+        raise _Corrupt(f"{chunk.compression} cannot decompress it: {type(exc).__name__} {exc}".strip()) from None
+    if len(data) != chunk.uncompressed_size:
+        raise _Corrupt(f"it decompresses to {len(data)} bytes, not the {chunk.uncompressed_size} it states")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise _Corrupt("its CRC does not match its content")
+    return data
 
 
 def _split_chunk(chunk: Chunk):
@@ -108,9 +165,10 @@ def _split_chunk(chunk: Chunk):
     Well-formed: every record lies inside the chunk, a message record is at least 22
     bytes, a schema or channel record parses to exactly its length. A chunk that is not
     is left to :func:`~mcap.stream_reader.breakup_chunk`, whose reading (or error) counts.
+    A chunk whose content cannot be trusted raises :class:`_Corrupt`.
     """
+    data = _decompress(chunk)
     try:
-        data = _decompress(chunk)
         n, pos = len(data), 0
         msgs, other = [], []
         unpack = _REC.unpack_from
@@ -200,26 +258,41 @@ class _Collector:
         return {t.channel.topic: t for t in self.by_id.values()}, count
 
 
-def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
-    """Read every record as a stream. Returns topics, the reason the file is truncated (or None), #messages.
+def chunk_record_size(chunk: Chunk) -> int:
+    """The size of a chunk's whole record (opcode, length and fields), to find its first byte."""
+    return 9 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression.encode()) + 8 + len(chunk.data)
+
+
+def _scan(path) -> tuple[dict[str, _Topic], Damage | None, int]:
+    """Read every record as a stream. Returns topics, what could not be read (or None), #messages.
 
     Chunks are split here (one pass over record headers, message fields then read
     with numpy); a chunk that is not well formed goes through mcap's own
     ``breakup_chunk``, so what is read from a damaged file, and the reason given, are
-    mcap's.
+    mcap's. A chunk that cannot be read is skipped (:class:`LostChunk`) and the scan goes on.
     """
     col = _Collector()
     reason = "the file ends before its footer"
+    lost: list[LostChunk] = []
     with open(path, "rb") as f:
         reader = stream_reader(f, emit_chunks=True, record_size_limit=1 << 30)
         try:
             for rec in reader.records:
                 if isinstance(rec, Chunk):
-                    split = _split_chunk(rec)
-                    if split is None:
-                        col.records(breakup_chunk(rec))
-                    else:
-                        col.chunk(*split)
+                    got: list = []               # the records mcap reads before a malformed one count
+                    try:
+                        split = _split_chunk(rec)
+                        if split is None:
+                            got.extend(breakup_chunk(rec))
+                        else:
+                            col.chunk(*split)
+                    except Exception as exc:  # _Corrupt, or mcap's error on records that do not parse
+                        why = str(exc) if isinstance(exc, _Corrupt) else f"{type(exc).__name__} {exc}".strip()
+                        times = [r.log_time for r in got if isinstance(r, Message)]
+                        lost.append(LostChunk(str(path), f.tell() - chunk_record_size(rec),
+                                              int(max(times, default=rec.message_start_time)),
+                                              int(rec.message_end_time), why))
+                    col.records(got)
                 elif isinstance(rec, (Message, Schema, Channel)):
                     col.records([rec])
                 elif isinstance(rec, Footer):
@@ -230,20 +303,23 @@ def _scan(path) -> tuple[dict[str, _Topic], str | None, int]:
             reason = f"{type(exc).__name__} {exc}".strip()
             reason = f"a broken record near byte {f.tell()} ({reason})"
     topics, count = col.finish()
-    return topics, reason, count
+    damage = Damage(reason, tuple(lost)) if reason is not None or lost else None
+    return topics, damage, count
 
 
-def _scan_files(paths) -> tuple[dict[str, _Topic], str | None, int]:
+def _scan_files(paths) -> tuple[dict[str, _Topic], Damage | None, int]:
     """:func:`_scan` over several files read as one recording (a split rosbag2), in the order given.
 
     Topics are matched by name (their schema must agree); each file's buffer is joined once and the
-    message offsets shifted, so the result looks like one scan. A truncated file is named in the reason.
+    message offsets shifted, so the result looks like one scan. A truncated file is named in the reason;
+    the chunks lost in each file are all listed.
     """
     paths = list(paths)
     if len(paths) == 1:
         return _scan(paths[0])
     scans = [(p, *_scan(p)) for p in paths]
-    reasons = [f"{getattr(p, 'name', p)}: {r}" for p, _, r, _ in scans if r]
+    reasons = [f"{getattr(p, 'name', p)}: {d.truncated}" for p, _, d, _ in scans if d is not None and d.truncated]
+    lost = tuple(c for _, _, d, _ in scans if d is not None for c in d.lost)
     bufs, offsets, size = [], [], 0
     for _, topics, _, _ in scans:
         buf = next((t.messages.buf for t in topics.values() if t.messages is not None), b"")
@@ -265,4 +341,5 @@ def _scan_files(paths) -> tuple[dict[str, _Topic], str | None, int]:
     for name, t in first.items():
         cols = list(zip(*parts[name]))
         t.messages = _Messages(joined, u8, *(np.concatenate(c) for c in cols))
-    return first, "; ".join(reasons) or None, sum(c for _, _, _, c in scans)
+    damage = Damage("; ".join(reasons) or None, lost) if reasons or lost else None
+    return first, damage, sum(c for _, _, _, c in scans)

@@ -329,3 +329,44 @@ def test_check_update_will_not_write_the_expected_file_over_a_log(logs, tmp_path
     exp = tmp_path / "swing.csv"
     res = run("check", tmp_path / "swing.csv", "--expected", exp, "--update", ok=False)
     assert res.exit_code == 2 and (tmp_path / "swing.csv").read_bytes() == before
+
+
+# --------------------------------------------------------------------------------------- issue 27: small things
+def test_a_doubled_sign_is_no_unit(logs):
+    res = run("info", logs / "swing.csv", "--unit", "gyro=--deg/s", ok=False)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.exit_code == 2 and len(lines) == 1 and "unknown unit '--deg/s'" in lines[0]
+
+
+def _full_disk(monkeypatch):
+    """Every fsync fails as on a full disk (ENOSPC, no file named: what the kernel gives)."""
+    import errno
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+
+
+def test_a_full_disk_names_the_file_and_export_leaves_no_directory(tmp_path, monkeypatch):
+    run("identify", SAMPLES / "swing.csv", "-o", tmp_path / "p.toml")
+    _full_disk(monkeypatch)
+    res = run("export", "--params", tmp_path / "p.toml", "-o", tmp_path / "new" / "c", ok=False)
+    assert res.exit_code == 2 and f"{tmp_path / 'new' / 'c' / 'tiltlog_filter.h'}: no space left on device" in res.stderr
+    assert sorted(os.listdir(tmp_path)) == ["p.toml"]
+    res = run("fuse", SAMPLES / "swing.csv", "--method", "cf", "--delay", "30", "-o", tmp_path / "f.csv", ok=False)
+    assert res.exit_code == 2 and f"{tmp_path / 'f.csv'}: no space left on device" in res.stderr
+    assert sorted(os.listdir(tmp_path)) == ["p.toml"]
+
+
+@pytest.mark.slow
+def test_a_full_disk_mid_report_names_the_report_file_and_changes_nothing(logs, tmp_path, monkeypatch):
+    out = tmp_path / "rep"
+    run("report", logs / "swing.csv", "-o", out)
+    before = _hashes(out)
+    monkeypatch.setenv("TILTLOG_SERIAL", "1")
+    _full_disk(monkeypatch)
+    res = run("report", logs / "swing.csv", "-o", out, ok=False)
+    assert res.exit_code == 2 and f"{out}/" in res.stderr and "no space left on device" in res.stderr
+    assert ".tiltlog-new" not in res.stderr
+    assert _hashes(out) == before and sorted(os.listdir(tmp_path)) == ["rep"]

@@ -358,15 +358,18 @@ def _inputs_then_core(blocks) -> str:
 
 
 def write_export(exported: ExportedFilter, out_dir: str | os.PathLike) -> tuple[Path, Path]:
-    """Write ``PREFIX_filter.h`` and ``PREFIX_filter.c`` into ``out_dir`` (created), atomically."""
-    from tiltlog.io.atomic import atomic_write
+    """Write ``PREFIX_filter.h`` and ``PREFIX_filter.c`` into ``out_dir`` (created), atomically.
+
+    A failure (a full disk) leaves no directory this call created and no half-written file.
+    """
+    from tiltlog.io.atomic import atomic_write, made_dirs
 
     d = Path(out_dir)
     if d.exists() and not d.is_dir():
         raise ParamsError(f"{d}: not a directory")
-    d.mkdir(parents=True, exist_ok=True)
     paths = tuple(d / name for name in exported.file_names)
-    for path, text in zip(paths, (exported.header, exported.source)):
-        with atomic_write(path, "w") as f:
-            f.write(text)
+    with made_dirs(d):
+        for path, text in zip(paths, (exported.header, exported.source)):
+            with atomic_write(path, "w") as f:
+                f.write(text)
     return paths

@@ -8,7 +8,7 @@ import tempfile
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["atomic_write"]
+__all__ = ["atomic_write", "made_dirs"]
 
 
 @contextlib.contextmanager
@@ -35,7 +35,8 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs) -> Ite
     If the body raises, the temp file is removed and ``path`` is untouched (an
     existing file keeps its old content); nothing half-written is ever visible
     under ``path``. The new file gets the usual permissions (0666 & ~umask), not
-    ``mkstemp``'s 0600.
+    ``mkstemp``'s 0600. An ``OSError`` that names no file (a full disk: ``ENOSPC`` on a write)
+    is raised again naming ``path``.
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_write mode must be 'w' or 'wb', not {mode!r}")
@@ -54,7 +55,32 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs) -> Ite
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, target)
+    except OSError as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(target)) from exc
+        raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        raise
+
+
+@contextlib.contextmanager
+def made_dirs(path: str | os.PathLike) -> Iterator[Path]:
+    """Create directory ``path`` (parents included) for the body; if the body raises, remove what was created.
+
+    Only the directories this call made, and only while empty: a failed command (a full disk, a
+    bad value found late) leaves no empty directory behind.
+    """
+    d = Path(path)
+    created = [q for q in (d, *d.parents) if not q.exists()]
+    d.mkdir(parents=True, exist_ok=True)
+    try:
+        yield d
+    except BaseException:
+        for q in created:             # deepest first
+            with contextlib.suppress(OSError):
+                q.rmdir()
         raise

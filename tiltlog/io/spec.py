@@ -125,7 +125,7 @@ def parse_unit(text: str, channel: str | None = None) -> tuple[str, float]:
     """
     raw = text.strip()
     sign = -1.0 if raw.startswith("-") else 1.0
-    base = raw.lstrip("+-").strip().lower()
+    base = (raw[1:] if raw[:1] in ("+", "-") else raw).strip().lower()   # one sign at most: "--deg/s" is no unit
     base = _ALIASES.get(base, base)
     if base not in _UNITS:
         raise UnitError(f"unknown unit {text!r}; units are {', '.join(_UNITS)} (leading '-' flips the sign)")

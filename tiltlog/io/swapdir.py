@@ -82,7 +82,8 @@ def directory_lock(target: str | os.PathLike) -> Iterator[Path]:
     """Hold the lock of directory ``target`` (reentrant in one process); yields the lock file.
 
     ``target``'s missing parents are created; when the lock is let go and ``target`` was never
-    created, they are removed again (a run that wrote nothing leaves nothing).
+    created, they are removed again (a run that wrote nothing leaves nothing). Once the lock is
+    held, what a dead run left beside ``target`` is cleaned up (see the module docstring).
 
     Raises
     ------
@@ -108,6 +109,7 @@ def directory_lock(target: str | os.PathLike) -> Iterator[Path]:
         raise
     _HELD[key] = [fd, 1]
     try:
+        _clean_stale(real)               # first thing under the lock: what a dead run left
         yield path
     finally:
         del _HELD[key]
@@ -348,7 +350,6 @@ def replace_directory(target: str | os.PathLike, owned: Iterable[str] = (),
     real = Path(os.path.realpath(target))
     owned = {n for n in owned if n == os.path.basename(n)}
     with directory_lock(real):
-        _clean_stale(real)
         why = _in_place_reason(real, owned)
         if why is None:
             stage = Path(tempfile.mkdtemp(prefix=f".{real.name}.{_NEW}{os.getpid()}-", dir=real.parent))

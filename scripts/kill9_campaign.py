@@ -1,7 +1,9 @@
 """Kill ``tiltlog report`` at random moments and count mixed report directories and orphaned workers.
 
 Issue 27 items 2 and 3, measured: a report directory holds the complete report of log A; a report
-of log B into it is started and killed (SIGKILL, SIGTERM or SIGINT) at a random moment of its run.
+of log B into it is started and killed (SIGKILL, SIGTERM or SIGINT) at a random moment of its run
+-- every other run at a random moment of its *writing* (a random 0-0.5 s after its staging
+directory appears), where a directory written file by file would be left mixed.
 Afterwards the directory must be *exactly* A's report or *exactly* B's (every file's bytes one
 run's, nothing else but the user's file), and none of the killed run's figure workers may be left
 alive. Every few runs a second report is started into the same directory while the first runs: it
@@ -97,7 +99,8 @@ def main() -> int:
             t_run.append(time.monotonic() - t)
             assert p.returncode == 0, name
             refs[name] = snapshot(ref)
-        print(f"reference reports: {len(refs['A'])} and {len(refs['B'])} files, {t_run[0]:.1f} / {t_run[1]:.1f} s")
+        print(f"reference reports: {len(refs['A'])} and {len(refs['B'])} files, {t_run[0]:.1f} / {t_run[1]:.1f} s",
+              flush=True)
         mixed = orphans = left = 0
         refusals = refusal_runs = 0
         target = work / "rep"
@@ -111,9 +114,14 @@ def main() -> int:
             delay = rng.uniform(0.2, max(0.3, t_run[1] * 1.05))
             proc = tiltlog("report", str(logs["B"]), "-o", str(target))
             workers: set[int] = set()
-            end = time.monotonic() + delay
+            at_write = run % 2 == 1
+            if at_write:
+                delay = rng.uniform(0.0, 0.5)
+            end = time.monotonic() + (3600 if at_write else delay)
             second = None
             while time.monotonic() < end and proc.poll() is None:
+                if at_write and end > time.monotonic() + 1800 and any(work.glob(".rep.tiltlog-new-*")):
+                    end = time.monotonic() + delay      # the writing has begun
                 workers |= children(proc.pid)
                 lock = work / ".rep.tiltlog-lock"   # the second run starts once the first holds the lock
                 if second is None and run % 3 == 2 and lock.exists() and lock.read_text().strip() == str(proc.pid):
@@ -148,10 +156,11 @@ def main() -> int:
             ok_next = nxt.returncode == 0 and snapshot(target).keys() - {"notes.txt"} == refs["B"].keys()
             if after_next or not ok_next:
                 left += 1
-            print(f"run {run + 1:2d}: {signal.Signals(sig).name if not finished else 'finished'} at {delay:5.2f} s -> "
+            when = f"{delay:5.2f} s into writing" if at_write else f"{delay:5.2f} s"
+            print(f"run {run + 1:2d}: {signal.Signals(sig).name if not finished else 'finished'} at {when} -> "
                   f"{which}{'' if notes_ok else ' (notes.txt lost!)'}, workers seen {len(workers)}, alive after "
                   f"{len(left_alive)}, left by the kill {len(before_next)}, after the next run {len(after_next)}"
-                  f"{refused}")
+                  f"{refused}", flush=True)
         print(f"summary: runs {a.runs}, mixed directories {mixed}, orphaned workers {orphans}, "
               f"leftovers after the next run {left}, concurrent second runs refused {refusals} of {refusal_runs}")
         return 0 if mixed == orphans == left == 0 and refusals == refusal_runs else 1

@@ -11,8 +11,8 @@ import struct
 
 import numpy as np
 import pytest
-from mcap.records import Channel, Footer, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Footer, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
@@ -300,20 +300,31 @@ def test_hand_built_files_take_the_fast_path(hand_built, monkeypatch):
 
 
 def old_scan(path):
-    """What the reader kept before it split chunks itself: mcap's stream reader, record by record."""
-    known, kept, reason = {}, [], "the file ends before its footer"
+    """What the reader must keep: mcap's stream reader, record by record, where a chunk that cannot be read
+    (``breakup_chunk`` with its CRC checked raises) is skipped and the reading goes on (issue 27); the first
+    broken record outside a chunk ends it. Returns the messages kept, the reason it ended early, the chunks skipped."""
+    known, kept, reason, skipped = {}, [], "the file ends before its footer", 0
     with open(path, "rb") as f:
         try:
-            for rec in StreamReader(f, record_size_limit=1 << 30).records:
-                if isinstance(rec, Channel):
-                    known.setdefault(rec.id, rec.topic)
-                elif isinstance(rec, Message) and rec.channel_id in known:
-                    kept.append((known[rec.channel_id], rec.log_time, rec.publish_time, rec.data))
-                elif isinstance(rec, Footer):
-                    reason = None
+            for rec in StreamReader(f, emit_chunks=True, record_size_limit=1 << 30).records:
+                if isinstance(rec, Chunk):
+                    try:
+                        inner = breakup_chunk(rec, validate_crc=True)
+                    except Exception:
+                        skipped += 1
+                        continue
+                else:
+                    inner = [rec]
+                for r in inner:
+                    if isinstance(r, Channel):
+                        known.setdefault(r.id, r.topic)
+                    elif isinstance(r, Message) and r.channel_id in known:
+                        kept.append((known[r.channel_id], r.log_time, r.publish_time, r.data))
+                    elif isinstance(r, Footer):
+                        reason = None
         except Exception as exc:
             reason = f"a broken record near byte {f.tell()} ({f'{type(exc).__name__} {exc}'.strip()})"
-    return kept, reason
+    return kept, reason, skipped
 
 
 def index_ends(data: bytes) -> list[int]:
@@ -343,13 +354,14 @@ def test_scan_keeps_what_the_stream_reader_yields(hand_built, tmp_path, which):
         cases.append(bytes(d))
     for case in cases:
         p.write_bytes(case)
-        want, reason = old_scan(p)
+        want, reason, skipped = old_scan(p)
         try:
-            topics, got_reason, count = mcap_scan._scan(p)
+            topics, damage, count = mcap_scan._scan(p)
         except TiltlogError:
             assert not want
             continue
         got = sorted((name, lt, pt, t.messages.data(i)) for name, t in topics.items()
                      for i, (lt, pt) in enumerate(zip(t.messages.log_time.tolist(), t.messages.publish_time.tolist())))
         assert count == len(want) and got == sorted(want)
-        assert got_reason == reason
+        assert (damage.truncated if damage else None) == reason
+        assert len(damage.lost if damage else ()) == skipped

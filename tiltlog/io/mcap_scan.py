@@ -139,7 +139,7 @@ def _decompress(chunk: Chunk) -> bytes:
     Raises
     ------
     _Corrupt
-        It does not decompress (to its stated size), or its CRC (when written: non-zero) does not match.
+        It does not decompress, or its CRC (when written: non-zero) does not match.
     """
     try:
         if chunk.compression == "zstd":
@@ -152,8 +152,6 @@ def _decompress(chunk: Chunk) -> bytes:
             data = chunk.data
     except Exception as exc:  # zstandard.ZstdError, lz4's RuntimeError, a size it cannot allocate
         raise _Corrupt(f"{chunk.compression} cannot decompress it: {type(exc).__name__} {exc}".strip()) from None
-    if len(data) != chunk.uncompressed_size:
-        raise _Corrupt(f"it decompresses to {len(data)} bytes, not the {chunk.uncompressed_size} it states")
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
         raise _Corrupt("its CRC does not match its content")
     return data

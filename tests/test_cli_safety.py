@@ -192,9 +192,14 @@ def test_inf_is_accepted_where_it_means_something(logs):
 
 
 # --------------------------------------------------------------------------------------- warnings
-def test_fuse_prints_the_gyro_unit_warning_once(logs):
+def test_fuse_refuses_a_failed_gyro_unit_check_naming_the_fix_and_force_runs_it(logs, tmp_path):
     for extra in (["--delay", "30", "--method", "cf"], ["--method", "paper"]):  # without and with identification
-        res = run("fuse", logs / "rad.csv", *extra)
+        res = run("fuse", logs / "rad.csv", *extra, "-o", tmp_path / "est.csv", ok=False)
+        assert res.exit_code == 2 and not (tmp_path / "est.csv").exists()
+        line, = res.stderr.splitlines()
+        assert line.startswith("tiltlog: error: ") and "--unit gyro=rad/s" in line and "--force" in line
+        assert line.count("rad.csv") == 1 and "Traceback" not in res.output
+        res = run("fuse", logs / "rad.csv", *extra, "--force")
         hits = [ln for ln in res.stderr.splitlines() if "--unit gyro=rad/s" in ln]
         assert len(hits) == 1 and hits[0].startswith("tiltlog: warning: ") and hits[0].count("rad.csv") == 1
 

@@ -56,4 +56,4 @@ def test_sign_and_unit_mistakes_warn_with_the_fix(sign, scale, fix):
 def test_unit_warning_thresholds():
     assert unit_warning(1.02, True, "encoder") is None
     assert "scale factor" in unit_warning(0.5, True, "encoder")
-    assert "57x less" in unit_warning(1 / 57.3, True, "encoder")
+    assert "57.3x less" in unit_warning(1 / 57.3, True, "encoder")

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from tiltlog.errors import ParamsError
+from tiltlog.findings import Finding, blocking, findings_dicts
 from tiltlog.filters import DELAY_METHODS, FUSED_METHODS, METHODS, REGISTRY, Estimate, FilterParams, run_method
 from tiltlog.log import Log
 from tiltlog.metrics import (
@@ -94,6 +95,13 @@ class LogAnalysis:
             return tuple(self.identification.warnings)
         return tuple(self.gyro_check.warnings) if self.gyro_check is not None else ()
 
+    @property
+    def findings(self) -> tuple[Finding, ...]:
+        """What the checks found (typed): the identification's, else the gyro check's."""
+        if self.identification is not None:
+            return tuple(self.identification.findings)
+        return tuple(self.gyro_check.findings) if self.gyro_check is not None else ()
+
     def identify_dict(self) -> dict:
         """The identification as ``identify --json`` prints it (or the params file's ``[identified]``)."""
         if self.identification is not None and not self.from_params:
@@ -117,6 +125,7 @@ class LogAnalysis:
             "methods": {m: r.to_dict() for m, r in self.results.items()},
             "recommended": self.recommended,
             "recommended_reason": self.reason,
+            "findings": findings_dicts(self.findings),
         }
         if self.sensor_choice is not None:
             out["sensor_choice"] = self.sensor_choice.to_dict()
@@ -284,18 +293,19 @@ def gyro_check(log: Log, identification=None):
         return identification.gyro
     if not log.has_encoder:
         return None
-    from tiltlog.sysid.gyro import check_gyro
+    from tiltlog.sysid.gyro import check_gyro, gyro_unit
+    from tiltlog.sysid.gyro_scale import estimate_gyro_scale
     from tiltlog.sysid.signals import prepare
 
-    return check_gyro(prepare(log))
+    return check_gyro(prepare(log), scale=estimate_gyro_scale(log), unit=gyro_unit(log))
 
 
 def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet | None,
                gyro=None) -> tuple[str, str]:
     fused = [m for m in FUSED_METHODS if m in results]
-    problems = gyro.unit_problems if gyro is not None else ()
+    problems = blocking(gyro.findings) if gyro is not None else ()
     if fused and problems:
-        return "", ("the gyro unit check fails (" + "; ".join(problems)
+        return "", ("the gyro unit check fails (" + "; ".join(f.text for f in problems)
                     + "): every fused method would be wrong until the gyro is read in its unit")
     file_rec = paramset.recommended if paramset is not None and paramset.recommended in results else None
     if log.encoder_deg is not None and fused:
@@ -335,6 +345,12 @@ class FuseResult:
     warnings: tuple[str, ...] = ()
     t0_ns: int | None = None
     t_ns: np.ndarray | None = None
+    findings: tuple[Finding, ...] = ()
+
+    @property
+    def blocking(self) -> tuple[Finding, ...]:
+        """The findings that make this result untrustworthy (a gyro in the wrong unit or sign)."""
+        return blocking(self.findings)
 
     def to_frame(self):
         """The estimate over time: ``time_s`` (from the log's start), ``log_time_ns`` (the source's
@@ -363,6 +379,7 @@ class FuseResult:
             "bandwidth_hz": r["bandwidth_hz"],
             "bandwidth_lower_bound": r["bandwidth_lower_bound"],
             **({"filter": r["filter"]} if "filter" in r else {}),
+            "findings": findings_dicts(self.findings),
         }
 
 
@@ -417,10 +434,12 @@ def fuse_log(
     ident = ev.identification
     gyro = gyro_check(log, ident) if method != "tilt" else None
     warnings = tuple(ident.warnings) if ident is not None else (tuple(gyro.warnings) if gyro is not None else ())
+    findings = tuple(ident.findings) if ident is not None else (tuple(gyro.findings) if gyro is not None else ())
     from tiltlog.resolve import rate_mismatch
 
     mismatch = rate_mismatch(paramset, log.sample_rate_hz)
     if mismatch:
         warnings += (mismatch,)
     result = run_resolved(resolved, log, window)
-    return FuseResult(result, window, resolved.identified, source, warnings, t0_ns=log.t0_ns, t_ns=log.t_ns)
+    return FuseResult(result, window, resolved.identified, source, warnings, t0_ns=log.t0_ns, t_ns=log.t_ns,
+                      findings=findings)

@@ -157,15 +157,18 @@ _FUSE_HELP = ("Replay one fusion filter on LOG, causally, as it would have run l
 @click.option("--inputs", "with_inputs", is_flag=True,
               help="With -o: also write the filter's exact inputs on the base-rate grid (gyro_dps, tilt_deg, tilt_new), "
                    "to replay in a firmware test bench against `tiltlog export`.")
+@click.option("--force", "force", is_flag=True,
+              help="Run and write the estimate even when the gyro's sign or unit check fails (else: exit 2, naming the fix).")
 def fuse(log_path, method, beta_rad_s, A1_deg2, A2_deg2, q_angle_deg2, q_bias_dps2, gyro_lag_s, gyro_range_dps,
-         gyro_scale, delay, params_path, out_path, ros2, append, skip_s, as_json, with_inputs, load) -> None:
+         gyro_scale, delay, params_path, out_path, ros2, append, skip_s, as_json, with_inputs, force, load) -> None:
     from tiltlog.commands.fuse import fuse_command
 
     overrides = {"beta_rad_s": beta_rad_s, "A1_deg2": A1_deg2, "A2_deg2": A2_deg2,
                  "q_angle_deg2": q_angle_deg2, "q_bias_dps2": q_bias_dps2, "gyro_lag_s": gyro_lag_s,
                  "gyro_range_dps": gyro_range_dps, "gyro_scale": gyro_scale}
     fuse_command(log_path, load, method=method, params_path=params_path, out_path=out_path, ros2=ros2, append=append,
-                 with_inputs=with_inputs, as_json=as_json, skip_s=skip_s, delay=parse_delay(delay), overrides=overrides)
+                 with_inputs=with_inputs, as_json=as_json, skip_s=skip_s, delay=parse_delay(delay), overrides=overrides,
+                 force=force)
 
 
 def _print_schema(ctx, _param, value) -> None:

@@ -77,7 +77,7 @@ def channel_problems(analysis: LogAnalysis) -> tuple[str, ...]:
     log = analysis.log
     out = list(sanity.channel_problems(log).values())  # one place decides what carries no signal
     if analysis.gyro_check is not None:
-        out.extend(analysis.gyro_check.unit_problems)
+        out.extend(f.text for f in analysis.gyro_check.unit_problems)
     if analysis.identified is None and analysis.identify_error:
         out.append(f"not identified: {analysis.identify_error}")
     fused = [analysis.results[m].errors.rms_deg for m in FUSED_METHODS

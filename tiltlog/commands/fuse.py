@@ -19,7 +19,7 @@ __all__ = ["fuse_command"]
 def fuse_command(log_path: str, load: Loader, *, method: str | None = None, params_path: str | None = None,
              out_path: str | None = None, ros2: bool = False, append: bool = False, with_inputs: bool = False,
              as_json: bool = False, skip_s: float | None = None, delay: int | str | None = "auto",
-             overrides: Mapping[str, float | None] | None = None) -> None:
+             overrides: Mapping[str, float | None] | None = None, force: bool = False) -> None:
     """Run one fusion method over ``log_path`` as the live filter would have.
 
     Parameters
@@ -42,6 +42,9 @@ def fuse_command(log_path: str, load: Loader, *, method: str | None = None, para
         The delay N in samples, or the identified one.
     overrides : Mapping, optional
         :class:`~tiltlog.filters.base.FilterParams` fields from the flags (None: not given).
+    force : bool
+        Run and write even when a blocking finding (the gyro's sign or unit) says the result is wrong;
+        without it such a log is refused (:class:`~tiltlog.errors.UnitError`, exit 2) with the fix.
     """
     from tiltlog import api
 
@@ -64,6 +67,12 @@ def fuse_command(log_path: str, load: Loader, *, method: str | None = None, para
     check_against_log(log, log_path, delay=delay, skip_s=skip_s, gyro_lag_s=(overrides or {}).get("gyro_lag_s"))
     flags = {**(overrides or {}), "delay_samples": None if delay == "auto" else delay}
     result = api.fuse(log, method, paramset, skip_s=skip_s, **flags)
+    stop = result.blocking
+    if stop and not force:
+        from tiltlog.errors import UnitError
+
+        raise UnitError(name_once(log_path, "; ".join(f.text for f in stop)
+                                  + " -- every estimate would be wrong, so nothing was run (--force runs it anyway)"))
     for w in result.warnings:
         warn(name_once(log_path, w))
     if out_path:

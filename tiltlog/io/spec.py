@@ -8,8 +8,10 @@ a unit suffix (``time_ms``, ``t_us``, ``gyro_dps``, ``gyro_rad_s``, ``enc_deg``,
 ``tilt_rad`` ...), the suffix giving the unit.
 
 Units a user may name: ``deg``, ``rad`` (angles), ``deg/s``, ``rad/s`` (rates),
-``s``, ``ms``, ``us``, ``ns`` (time). A leading ``-`` flips the sign
-(``gyro=-rad/s``). Internal units are s, deg and deg/s.
+``s``, ``ms``, ``us``, ``ns`` (time), and raw sensor counts with their sensitivity:
+``lsb:S`` for a rate read as counts, S LSB per deg/s (``gyro=lsb:131``: an MPU-6050 at +-250 deg/s),
+``counts:N`` for an angle read as counts, N counts per turn (``encoder=counts:4096``). A leading ``-``
+flips the sign (``gyro=-rad/s``, ``gyro=-lsb:131``). Internal units are s, deg and deg/s.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ __all__ = [
     "parse_spec",
     "parse_unit",
     "unit_factor",
+    "unit_kind",
     "to_internal",
     "unit_from_name",
     "match_channel",
@@ -52,6 +55,9 @@ _UNITS = {
 }
 _ALIASES = {"µs": "us", "dps": "deg/s", "degps": "deg/s", "deg_s": "deg/s", "rad_s": "rad/s",
             "rads": "rad/s", "radps": "rad/s", "sec": "s", "°": "deg", "°/s": "deg/s"}
+#: Raw counts with a sensitivity: ``lsb:S`` (S LSB per deg/s, a rate), ``counts:N`` (N counts per turn, an angle).
+_COUNTS = {"lsb": ("rate", lambda s: 1.0 / s), "counts": ("angle", lambda n: 360.0 / n)}
+_COUNT_RE = re.compile(r"^(lsb|counts)\s*:\s*([0-9]*\.?[0-9]+(?:e[+-]?[0-9]+)?)$")
 _KIND = {"time": "time", "tilt": "angle", "gyro": "rate", "encoder": "angle", "truth": "angle"}
 _DEFAULT_UNIT = {"tilt": "deg", "gyro": "deg/s", "encoder": "deg", "truth": "deg"}
 
@@ -127,15 +133,32 @@ def parse_unit(text: str, channel: str | None = None) -> tuple[str, float]:
     sign = -1.0 if raw.startswith("-") else 1.0
     base = (raw[1:] if raw[:1] in ("+", "-") else raw).strip().lower()   # one sign at most: "--deg/s" is no unit
     base = _ALIASES.get(base, base)
-    if base not in _UNITS:
-        raise UnitError(f"unknown unit {text!r}; units are {', '.join(_UNITS)} (leading '-' flips the sign)")
-    kind, factor = _UNITS[base]
+    counts = _COUNT_RE.match(base)
+    if counts is not None:
+        value = float(counts.group(2))
+        if not (math.isfinite(value) and value > 0):
+            raise UnitError(f"unit {text!r}: the sensitivity after ':' must be a positive number")
+        kind, to_factor = _COUNTS[counts.group(1)]
+        base, factor = f"{counts.group(1)}:{value:g}", to_factor(value)
+    elif base not in _UNITS:
+        raise UnitError(f"unknown unit {text!r}; units are {', '.join(_UNITS)}, lsb:S (S LSB per deg/s) and "
+                        f"counts:N (N per turn) (leading '-' flips the sign)")
+    else:
+        kind, factor = _UNITS[base]
     if channel is not None and _KIND[channel] != kind:
         allowed = [u for u, (k, _) in _UNITS.items() if k == _KIND[channel]]
+        allowed += [f"{c}:{'S' if c == 'lsb' else 'N'}" for c, (k, _) in _COUNTS.items() if k == _KIND[channel]]
         raise UnitError(f"unit {text!r} does not fit channel {channel!r}; use one of {', '.join(allowed)}")
     if kind == "time" and sign < 0:
         raise UnitError(f"unit {text!r}: time cannot have its sign flipped")
     return ("-" if sign < 0 else "") + base, sign * factor
+
+
+def unit_kind(unit: str) -> str:
+    """``"angle"``, ``"rate"`` or ``"time"``: what a (canonical) unit measures."""
+    base = unit.lstrip("+-")
+    m = _COUNT_RE.match(base)
+    return _COUNTS[m.group(1)][0] if m is not None else _UNITS[base][0]
 
 
 def unit_factor(unit: str) -> float:
@@ -270,7 +293,7 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec,
             unit = parse_unit(spec.units[channel], channel)[0]
         elif stated and col in stated:
             row = stated[col]
-            if _UNITS[row.lstrip("-")][0] != _KIND[channel]:
+            if unit_kind(row) != _KIND[channel]:
                 raise UnitError(f"the unit row says {row!r} for column {col!r}, which is the {channel} channel; "
                                 f"say its unit with --unit {channel}=UNIT")
             if unit is not None and unit != row:

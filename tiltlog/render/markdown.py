@@ -216,11 +216,9 @@ def _family(d: dict, kind: str) -> str:
 
 
 def _delay_lag_warning(d: dict) -> str | None:
-    from tiltlog.sysid.band import SEPARATION_WARNING_START
-
     if d.get("delay_lag_warning"):
         return d["delay_lag_warning"]
-    return next((w for w in d.get("warnings") or [] if w.startswith(SEPARATION_WARNING_START)), None)
+    return next((f["text"] for f in d.get("findings") or [] if f.get("code") == "sysid.delay_lag_split"), None)
 
 
 def _identification(analysis) -> list[str]:

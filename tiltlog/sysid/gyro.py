@@ -1,7 +1,14 @@
-"""Gyro sanity: bias (rest segments, whole log), saturation, sign and unit checks.
+"""Gyro sanity: bias (rest segments, whole log), saturation, sign and unit checks, as typed findings.
 
-Everything here *warns*; nothing corrects the gyro silently. A warning names the
-``--unit`` option that would fix the reading (e.g. ``--unit gyro=rad/s``).
+Nothing here corrects the gyro silently. What the checks find is typed (``gyro.sign``,
+``gyro.unit``, ``gyro.scale``, ``gyro.saturation``, ``gyro.bias_unknown``), and the severity matches
+the evidence: only a flipped sign or a *unit-like* ratio to the reference blocks a recommendation
+(``"block"``) -- pi/180 or 180/pi (rad/s and deg/s confused), or an LSB sensitivity of the common MEMS
+gyros (:data:`LSB_PER_DPS`: a raw count read as deg/s, or as rad/s) -- and its finding names the one
+``--unit`` that fixes it, computed from the unit the gyro was read in (:func:`unit_fix`), the sign
+included (never two fixes at once). A scale within 0.5-2 that is no unit's is a real scale factor
+(a real MPU6050 reads 0.89-0.92): it warns when its 90 % interval excludes 1 by a margin, and
+``model`` divides it out (:attr:`~tiltlog.sysid.gyro_scale.GyroScale.correction`).
 
 Bias convention: the bias is what the *logged* gyro reads on top of the true rate,
 ``gyro = rate + bias`` (paper eq. 1), in the log's deg/s.
@@ -15,12 +22,25 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from tiltlog.findings import Finding, blocking, texts
+from tiltlog.sysid.gyro_scale import GyroScale
 from tiltlog.sysid.signals import Prepared, central_rate
 
-__all__ = ["GyroCheck", "check_gyro", "find_rest", "unit_warning"]
+__all__ = ["GyroCheck", "check_gyro", "find_rest", "unit_warning", "unit_findings", "unit_fix", "LSB_PER_DPS",
+           "SCALE_MARGIN", "gyro_unit"]
 
 _RAD = 180.0 / math.pi
 _REST_BLOCK_S = 1.0
+#: Sensitivities (LSB per deg/s) of the common MEMS gyros' ranges: MPU-6050 / MPU-9250 / ICM-20948
+#: at +-250, 500, 1000, 2000 deg/s, and the ITG-3200's 14.375.
+LSB_PER_DPS = (131.0, 65.5, 32.8, 16.4, 14.375)
+#: A ratio outside 0.5-2 is a unit's, not a scale factor's: the nearest unit's ratio within this factor is named
+#: (a sensitivity's tolerance and a real scale error of ~10 % fit; 65.5 and 57.3 LSB-like ratios stay apart).
+_UNIT_MATCH = 1.12
+#: The gyro-scale warning needs the 90 % interval to exclude 1 by this much (a scale off by under 2 % is no news).
+SCALE_MARGIN = 0.02
+#: Without an interval (no encoder: the ratio from the tilt's fitted gain), a ratio in here is not said.
+_NO_INTERVAL_OK = (0.8, 1.25)
 
 
 @dataclass(frozen=True)
@@ -45,10 +65,12 @@ class GyroCheck:
         False when the gyro is anti-correlated with the reference rate.
     unit_ratio : float
         |gyro| / |reference rate| (1 for a consistent log; ~1/57.3 for rad/s read as deg/s).
-    warnings : tuple of str
-        One sentence each.
+    findings : tuple of Finding
+        What the checks found (codes ``gyro.*``).
     bias_source : str
         ``"encoder"``, ``"rest"``, ``"tilt"`` or ``"none"``.
+    scale : GyroScale or None
+        The scale against the encoder the ratio came from (integrated increments, with its interval).
     """
 
     bias_dps: float
@@ -58,21 +80,25 @@ class GyroCheck:
     saturation_dps: float | None
     sign_ok: bool
     unit_ratio: float
-    warnings: tuple[str, ...] = ()
+    findings: tuple[Finding, ...] = ()
     bias_source: str = "none"
+    scale: GyroScale | None = None
 
     @property
-    def unit_problems(self) -> tuple[str, ...]:
-        """The sign / unit / scale warnings: while any holds, no fused result can be trusted."""
-        reference = "encoder" if self.bias_source == "encoder" else "tilt"
-        out = []
-        if not self.sign_ok:
-            out.append(f"gyro is anti-correlated with d({reference})/dt: its sign looks flipped; "
-                       f"read it with --unit gyro=-deg/s (or -rad/s)")
-        w = unit_warning(self.unit_ratio, self.sign_ok, reference)
-        if w:
-            out.append(w)
-        return tuple(out)
+    def warnings(self) -> tuple[str, ...]:
+        """The findings' sentences."""
+        return texts(self.findings)
+
+    @property
+    def unit_problems(self) -> tuple[Finding, ...]:
+        """The findings that block every fused result (a flipped sign, a unit-like ratio)."""
+        return blocking(self.findings)
+
+
+def gyro_unit(log) -> str | None:
+    """The unit the gyro of ``log`` (a :class:`~tiltlog.log.Log`) was read in; None when the log does not say."""
+    info = getattr(log, "channels", {}).get("gyro")
+    return (getattr(info, "unit", "") or "deg/s") if info is not None else None
 
 
 def find_rest(prep: Prepared) -> np.ndarray:
@@ -105,24 +131,108 @@ def find_rest(prep: Prepared) -> np.ndarray:
     return inner
 
 
-def unit_warning(ratio: float, sign_ok: bool, reference: str) -> str | None:
-    """The warning for a gyro whose scale against the reference is ``ratio`` (None if fine)."""
-    minus = "" if sign_ok else "-"
-    if not np.isfinite(ratio) or ratio <= 0:
+def _flip(unit: str) -> str:
+    return unit[1:] if unit.startswith("-") else "-" + unit
+
+
+def _unit_factor(unit: str) -> float:
+    """deg/s per unit of a gyro unit (``deg/s`` 1, ``rad/s`` 57.3, ``lsb:S`` 1/S), its sign left out."""
+    base = unit.lstrip("+-")
+    if base == "rad/s":
+        return _RAD
+    if base.startswith("lsb:"):
+        try:
+            return 1.0 / float(base[4:])
+        except ValueError:
+            return 1.0
+    return 1.0
+
+
+def _candidates(unit: str | None):
+    """``(unit, the ratio to the reference it explains)`` for a gyro read in ``unit`` (None: not known)."""
+    here = _unit_factor(unit or "deg/s")
+    named = [("deg/s", 1.0), ("rad/s", _RAD)] + [(f"lsb:{s:g}", 1.0 / s) for s in LSB_PER_DPS]
+    out = [(name, here / f) for name, f in named if name != (unit or "deg/s").lstrip("+-")]
+    if unit is None:  # read in an unknown unit: 57.3x is deg/s read as rad/s
+        out.append(("deg/s", _RAD))
+    return out
+
+
+def unit_fix(ratio: float, sign_ok: bool, unit: str | None = "deg/s") -> str | None:
+    """The gyro unit that makes a gyro read in ``unit`` agree with its reference (None: no unit does).
+
+    ``ratio`` is |gyro| / |reference rate| as read. The unit named is the one whose conversion
+    explains that ratio (within :data:`_UNIT_MATCH`, the nearest), with the sign flipped when
+    ``sign_ok`` is False: ``unit_fix(131, True)`` is ``"lsb:131"``, ``unit_fix(1/57.3, False)`` is
+    ``"-rad/s"``, ``unit_fix(57.3, True, "rad/s")`` is ``"deg/s"``. ``unit`` None (a log without
+    channel information) is taken as deg/s that may have been read as rad/s.
+    """
+    if not (np.isfinite(ratio) and ratio > 0):
         return None
-    if 1 / (3 * _RAD) < ratio < 3 / _RAD:
-        return (
-            f"gyro reads about {1 / ratio:.0f}x less than d({reference})/dt: it is probably in rad/s "
-            f"read as deg/s; read it with --unit gyro={minus}rad/s"
-        )
-    if _RAD / 3 < ratio < 3 * _RAD:
-        return (
-            f"gyro reads about {ratio:.0f}x more than d({reference})/dt: it is probably in deg/s "
-            f"read as rad/s; read it with --unit gyro={minus}deg/s"
-        )
-    if not 0.8 <= ratio <= 1.25:
-        return f"gyro scale is {ratio:.2f}x d({reference})/dt: check the gyro's scale factor or unit"
-    return None
+    name, r = min(_candidates(unit), key=lambda c: abs(math.log(c[1] / ratio)))
+    if abs(math.log(r / ratio)) > math.log(_UNIT_MATCH):
+        return None
+    negative = (unit or "").startswith("-") != (not sign_ok)
+    return ("-" if negative else "") + name
+
+
+def unit_findings(ratio: float, sign_ok: bool, reference: str, unit: str | None = "deg/s",
+                  scale: GyroScale | None = None) -> tuple[Finding, ...]:
+    """The sign / unit / scale findings for a gyro read in ``unit`` whose ratio to the reference is ``ratio``.
+
+    One blocking finding at most, naming one fix: a unit-like ratio (outside 0.5-2) with the sign
+    folded into its fix, else a flipped sign alone. A ratio within 0.5-2 is a scale factor: a
+    ``gyro.scale`` warning when ``scale``'s interval (or, without one, the ratio) is off by more than
+    :data:`SCALE_MARGIN`.
+    """
+    rate = f"d({reference})/dt"
+    if np.isfinite(ratio) and ratio > 0 and not 0.5 <= ratio <= 2.0:
+        fix = unit_fix(ratio, sign_ok, unit)
+        how = f"{ratio:.3g}x more than" if ratio >= 1 else f"{1 / ratio:.3g}x less than"
+        flip = "" if sign_ok else ", and turns the other way"
+        if fix is None:
+            return (Finding("gyro.unit", "block", "gyro",
+                            f"gyro reads {how} {rate}{flip}: no unit explains that ratio; check the gyro's scale "
+                            f"factor or unit (--unit gyro=lsb:S for a raw count, S in LSB per deg/s)"),)
+        base = fix.lstrip("-")
+        if base.startswith("lsb:"):
+            why = f"a raw count of {base[4:]} LSB per deg/s"
+        elif base == "rad/s":
+            why = "in rad/s"
+        else:
+            why = "in deg/s"
+        return (Finding("gyro.unit", "block", "gyro",
+                        f"gyro reads {how} {rate}{flip}: it is {why}{'' if unit is None else ', not ' + unit}; "
+                        f"read it with --unit gyro={fix}",
+                        f"--unit gyro={fix}"),)
+    out = []
+    if not sign_ok:
+        fix = _flip(unit or "deg/s")
+        out.append(Finding("gyro.sign", "block", "gyro",
+                           f"gyro is anti-correlated with {rate}: its sign is flipped; read it with --unit gyro={fix}",
+                           f"--unit gyro={fix}"))
+    if scale is not None:
+        off = scale.excludes(1.0 - SCALE_MARGIN, 1.0 + SCALE_MARGIN)
+        lo, hi = scale.interval
+        value = f"{abs(scale.scale):.3f}x {rate} (90 %: {abs(lo) if sign_ok else abs(hi):.3f}-{abs(hi) if sign_ok else abs(lo):.3f})"
+    else:
+        off = bool(np.isfinite(ratio) and not _NO_INTERVAL_OK[0] <= ratio <= _NO_INTERVAL_OK[1])
+        value = f"{ratio:.2f}x {rate}"
+    if off:
+        applied = ("`model` divides it out" if scale is not None and scale.significant
+                   else "not applied (no interval)")
+        out.append(Finding("gyro.scale", "warn", "gyro",
+                           f"gyro scale is {value}: check the gyro's scale factor; {applied}"))
+    return tuple(out)
+
+
+def unit_warning(ratio: float, sign_ok: bool, reference: str, unit: str | None = None) -> str | None:
+    """The unit or scale sentence for a gyro whose scale against the reference is ``ratio`` (None if fine).
+
+    The text of :func:`unit_findings`'s ``gyro.unit`` / ``gyro.scale`` finding (a flipped sign alone is
+    not said here).
+    """
+    return next((f.text for f in unit_findings(ratio, sign_ok, reference, unit) if f.code != "gyro.sign"), None)
 
 
 def _regress_on_encoder(prep: Prepared) -> tuple[float, float]:
@@ -138,7 +248,8 @@ def _regress_on_encoder(prep: Prepared) -> tuple[float, float]:
     return float(a), float(b)
 
 
-def check_gyro(prep: Prepared, tilt_gain: float | None = None, tilt_sign: int = 1) -> GyroCheck:
+def check_gyro(prep: Prepared, tilt_gain: float | None = None, tilt_sign: int = 1, *,
+               scale: GyroScale | None = None, unit: str | None = None) -> GyroCheck:
     """Bias, saturation, sign and unit of the gyro.
 
     Parameters
@@ -150,12 +261,19 @@ def check_gyro(prep: Prepared, tilt_gain: float | None = None, tilt_sign: int = 
         (sign and ratio come from it); None to use ``tilt_sign`` only.
     tilt_sign : int
         Without an encoder and without a fit: the sign of the tilt-gyro correlation.
+    scale : GyroScale or None
+        With an encoder: the scale from integrated increments
+        (:func:`tiltlog.sysid.gyro_scale.estimate_gyro_scale`); sign and ratio come from it (a
+        stepped or held reference does not bias it). None: a regression on the encoder's rate.
+    unit : str or None
+        The unit the gyro was read in (:func:`gyro_unit`), for the fix; None: not known (deg/s, perhaps
+        read as rad/s).
 
     Returns
     -------
     GyroCheck
     """
-    warnings = []
+    findings: list[Finding] = []
     rest = find_rest(prep)
     nb = max(1, int(round(_REST_BLOCK_S * prep.rate_hz)))
     bias_rest = None
@@ -167,11 +285,14 @@ def check_gyro(prep: Prepared, tilt_gain: float | None = None, tilt_sign: int = 
     if prep.encoder_deg is not None:
         reference = "encoder"
         a, b = _regress_on_encoder(prep)
+        if scale is not None and np.isfinite(scale.scale):
+            a = scale.scale
         sign_ok = bool(not np.isfinite(a) or a > 0)
         ratio = abs(a)
         bias, source = b, "encoder"
     else:
         reference = "tilt"
+        scale = None
         if tilt_gain is not None and np.isfinite(tilt_gain) and tilt_gain != 0:
             sign_ok, ratio = tilt_gain > 0, 1.0 / abs(tilt_gain)
         else:
@@ -184,22 +305,16 @@ def check_gyro(prep: Prepared, tilt_gain: float | None = None, tilt_sign: int = 
             source = "tilt"
         else:
             bias, source = float("nan"), "none"
-            warnings.append("gyro bias unknown: no encoder, no rest segment and a saturated gyro")
+            findings.append(Finding("gyro.bias_unknown", "warn", "gyro",
+                                    "gyro bias unknown: no encoder, no rest segment and a saturated gyro"))
 
-    if not sign_ok:
-        warnings.append(
-            f"gyro is anti-correlated with d({reference})/dt: its sign looks flipped; "
-            f"read it with --unit gyro=-deg/s (or -rad/s)"
-        )
-    w = unit_warning(ratio, sign_ok, reference)
-    if w:
-        warnings.append(w)
+    findings.extend(unit_findings(ratio, sign_ok, reference, unit, scale))
     if prep.saturation_fraction > 0:
         level = "its clipping level" if prep.saturation_dps is None else f"{prep.saturation_dps:.4g} deg/s"
-        warnings.append(
+        findings.append(Finding(
+            "gyro.saturation", "info", "gyro",
             f"gyro saturates at {level} in {100 * prep.saturation_fraction:.2g} % "
-            f"of the samples; identification leaves those stretches out (`model` rebuilds them when it fuses)"
-        )
+            f"of the samples; identification leaves those stretches out (`model` rebuilds them when it fuses)"))
     return GyroCheck(
         bias_dps=float(bias),
         bias_rest_dps=bias_rest,
@@ -208,6 +323,7 @@ def check_gyro(prep: Prepared, tilt_gain: float | None = None, tilt_sign: int = 
         saturation_dps=prep.saturation_dps,
         sign_ok=bool(sign_ok),
         unit_ratio=float(ratio),
-        warnings=tuple(warnings),
+        findings=tuple(findings),
         bias_source=source,
+        scale=scale,
     )

@@ -18,7 +18,7 @@ from typing import Mapping
 import numpy as np
 
 from tiltlog.errors import ParamsError
-from tiltlog.sysid.band import SEPARATION_WARNING_START
+from tiltlog.findings import Finding, findings_dicts, with_code
 from tiltlog.sysid.delay import DelayEstimate
 from tiltlog.sysid.fit import BodeFit
 from tiltlog.sysid.frequency import FrequencyResponse
@@ -216,7 +216,7 @@ class Identification(_Figures):
         gyro (then the model is a pure delay equal to the correlation delay, with a warning).
     gyro : GyroCheck
     warnings : tuple of str
-        Identification and gyro warnings, one sentence each.
+        Identification and gyro warnings, one sentence each (the findings' sentences among them).
     reference : str
         ``"encoder"`` or ``"gyro"``.
     gyro_lag : GyroLag or None
@@ -244,6 +244,7 @@ class Identification(_Figures):
     gyro_scale: GyroScale | None = None
     excited_band_hz: tuple[float, float] | None = None
     n_logs: int = 1
+    findings: tuple[Finding, ...] = ()  # the typed ones among the warnings (the gyro's, the delay/lag split)
 
     @property
     def intervals(self) -> dict:
@@ -292,7 +293,8 @@ class Identification(_Figures):
     @property
     def delay_lag_warning(self) -> str | None:
         """The warning that the excited band does not split pure delay from lag (None when it does)."""
-        return next((w for w in self.warnings if w.startswith(SEPARATION_WARNING_START)), None)
+        f = with_code(self.findings, "sysid.delay_lag_split")
+        return None if f is None else f.text
 
     def summary(self) -> Identified:
         """The figures a parameter file keeps."""
@@ -319,6 +321,7 @@ class Identification(_Figures):
             "gyro_scale_high": _finite_or_none(interval[1]),
             "gyro_scale_correction": float(GyroScale(scale, interval).correction),
             "warnings": list(self.warnings),
+            "findings": findings_dicts(self.findings),
         }
         fit = self.fit
         d.update(

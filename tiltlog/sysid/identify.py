@@ -41,12 +41,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from tiltlog.errors import NotIdentifiable
+from tiltlog.findings import Finding, texts
 from tiltlog.log import Log
 from tiltlog.sysid.band import excited_band, separation_warning
 from tiltlog.sysid.delay import DelayEstimate, estimate_delay
 from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band, significant_coherence
 from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measure_response
-from tiltlog.sysid.gyro import GyroCheck, check_gyro
+from tiltlog.sysid.gyro import GyroCheck, check_gyro, gyro_unit
 from tiltlog.sysid.gyro_lag import estimate_gyro_lag
 from tiltlog.sysid.gyro_scale import estimate_gyro_scale
 from tiltlog.sysid.identification import Identification, Identified
@@ -236,24 +237,27 @@ def identify(logs: Log | Sequence[Log], segment_s: float | None = None) -> Ident
         if primary.narrow is not None:
             warnings.append(f"{primary.narrow}: the Bode fit gave start values only; the time-domain fit against "
                             f"the encoder decided (see the intervals)")
+    found: list[Finding] = []
     if refined is not None:
         w = separation_warning(refined, band)
         if w:
-            warnings.append(w)
-    gyro = check_gyro(
-        first.prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=first.delay.sign
-    )
+            found.append(Finding("sysid.delay_lag_split", "warn", "tilt", w))
     gyro_lag = scale = None
     if reference == "encoder":
         lags = [estimate_gyro_lag(st.prep) for st in stages]
         gyro_lag = max(lags, key=lambda g: (math.isfinite(g.lag_s), g.n_bins))
-        scale = estimate_gyro_scale([st.prep for st in stages], gyro_lag.lag_s)
+        scale = estimate_gyro_scale(seq, gyro_lag.lag_s)
+    gyro = check_gyro(
+        first.prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=first.delay.sign,
+        scale=scale, unit=gyro_unit(seq[0]),
+    )
     return Identification(
         sample_rate_hz=float(seq[0].sample_rate_hz),
         delay=first.delay,
         fit=fit,
         gyro=gyro,
-        warnings=tuple(warnings) + gyro.warnings,
+        warnings=tuple(warnings) + texts(found) + gyro.warnings,
+        findings=tuple(found) + gyro.findings,
         reference=reference,
         gyro_lag=gyro_lag,
         refined=refined,

@@ -23,7 +23,7 @@ import numpy as np
 
 from tiltlog.log import Log
 
-__all__ = ["Rig", "Recording", "record", "to_log"]
+__all__ = ["Rig", "Recording", "record", "to_log", "write_csv"]
 
 
 @dataclass(frozen=True)
@@ -136,3 +136,41 @@ def to_log(rec: Recording) -> Log:
     """The recording on its own uniform grid (rows taken as uniform, as a logger at a fixed rate)."""
     return Log.from_arrays(rec.tilt_deg, rec.gyro_dps, rec.rig.rate_hz, encoder_deg=rec.reference_deg,
                            truth_deg=rec.truth_deg, tilt_new=rec.tilt_new)
+
+
+def write_csv(path, rec: Recording, *, names: dict | None = None, time_unit: str = "s", gyro_as: str = "deg/s",
+              tilt_as: str = "deg", encoder_as: str = "deg", preamble: tuple[str, ...] = (),
+              swap: tuple[str, str] | None = None, duration_s: float | None = None) -> None:
+    """Write ``rec`` as a logger would: column ``names`` (channel -> header), the time in ``time_unit``
+    (``s``, ``ms``, ``us``: integers for ms / us), the gyro as ``deg/s``, ``rad/s`` or ``lsb:S`` (raw
+    integer counts), the tilt as ``deg`` / ``rad``, the encoder as ``deg`` or ``counts:N`` (integer counts),
+    ``preamble`` lines before the header (a serial monitor's boot text), two channels' columns ``swap``\\ ped
+    (the data of one under the other's header), only the first ``duration_s``."""
+    names = {"time": "time", "tilt": "tilt", "gyro": "gyro", "encoder": "encoder", **(names or {})}
+    n = rec.t_s.size if duration_s is None else int(duration_s * rec.rig.rate_hz)
+    t = np.arange(n) / rec.rig.rate_hz
+    cols = {}
+    cols["time"] = {"s": [f"{v:.4f}" for v in t], "ms": [str(int(round(v * 1e3))) for v in t],
+                    "us": [str(int(round(v * 1e6))) for v in t]}[time_unit]
+    tilt = rec.tilt_deg[:n]
+    cols["tilt"] = [f"{v:.5g}" for v in (np.deg2rad(tilt) if tilt_as == "rad" else tilt)]
+    g = rec.gyro_dps[:n]
+    if gyro_as.startswith("lsb:"):
+        cols["gyro"] = [str(int(v)) for v in np.round(g * float(gyro_as[4:]))]
+    else:
+        cols["gyro"] = [f"{v:.6g}" for v in (np.deg2rad(g) if gyro_as == "rad/s" else g)]
+    e = rec.reference_deg[:n]
+    if encoder_as.startswith("counts:"):
+        cols["encoder"] = [str(int(v)) for v in np.round(e * float(encoder_as[7:]) / 360.0)]
+    else:
+        cols["encoder"] = [f"{v:.6g}" for v in e]
+    if swap is not None:
+        a, b = swap
+        cols[a], cols[b] = cols[b], cols[a]
+    order = ["time", "tilt", "gyro", "encoder"]
+    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        for line in preamble:
+            fh.write(line + "\n")
+        fh.write(",".join(names[c] for c in order) + "\n")
+        for i in range(n):
+            fh.write(",".join(cols[c][i] for c in order) + "\n")

@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     import numpy as np
 
 __all__ = ["MethodResult", "LogAnalysis", "FuseResult", "analyse", "run_one", "run_resolved", "fuse_log", "gyro_check",
-           "FUSED_METHODS"]
+           "channel_check", "FUSED_METHODS"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,17 +90,21 @@ class LogAnalysis:
 
     @property
     def warnings(self) -> tuple[str, ...]:
-        """The identification's warnings (gyro checks included), else the gyro check's alone."""
+        """The identification's warnings (gyro checks included), else the channel and gyro checks' sentences."""
         if self.identification is not None:
             return tuple(self.identification.warnings)
-        return tuple(self.gyro_check.warnings) if self.gyro_check is not None else ()
+        return tuple(f.text for f in self.findings)
+
+    channel_findings: tuple[Finding, ...] = ()  # without this log's identification: the channel checks'
 
     @property
     def findings(self) -> tuple[Finding, ...]:
-        """What the checks found (typed): the identification's, else the gyro check's."""
+        """What the checks found (typed): the identification's, else the channel and gyro checks'."""
         if self.identification is not None:
             return tuple(self.identification.findings)
-        return tuple(self.gyro_check.findings) if self.gyro_check is not None else ()
+        from tiltlog.sysid.channels import combine
+
+        return combine(self.channel_findings, self.gyro_check.findings if self.gyro_check is not None else ())
 
     def identify_dict(self) -> dict:
         """The identification as ``identify --json`` prints it (or the params file's ``[identified]``)."""
@@ -266,7 +270,11 @@ def analyse(
                 identify_error=ident_error, paramset=paramset, sensor_choice=choice))
 
     gyro = gyro_check(log, ident)
-    recommended, reason = _recommend(log, results, paramset, gyro)
+    channel = channel_check(log, ident)
+    from tiltlog.sysid.channels import combine
+
+    findings = ident.findings if ident is not None else combine(channel, gyro.findings if gyro is not None else ())
+    recommended, reason = _recommend(log, results, paramset, findings)
     return LogAnalysis(
         log=log,
         identification=ident,
@@ -280,6 +288,7 @@ def analyse(
         defaults=defaults,
         gyro_check=gyro,
         sensor_choice=choice,
+        channel_findings=channel,
     )
 
 
@@ -300,13 +309,26 @@ def gyro_check(log: Log, identification=None):
     return check_gyro(prepare(log), scale=estimate_gyro_scale(log), unit=gyro_unit(log))
 
 
+def channel_check(log: Log, identification=None) -> tuple[Finding, ...]:
+    """The channel checks (swaps, the tilt's unit and sign: :func:`tiltlog.sysid.channels.check_channels`):
+    the identification's when there is one (they are among its findings), else made on the log."""
+    if identification is not None or not log.has_encoder:
+        return ()
+    from tiltlog.sysid.channels import check_channels
+
+    return check_channels(log)
+
+
 def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet | None,
-               gyro=None) -> tuple[str, str]:
+               findings: Sequence[Finding] = ()) -> tuple[str, str]:
     fused = [m for m in FUSED_METHODS if m in results]
-    problems = blocking(gyro.findings) if gyro is not None else ()
+    problems = blocking(findings)
     if fused and problems:
-        return "", ("the gyro unit check fails (" + "; ".join(f.text for f in problems)
-                    + "): every fused method would be wrong until the gyro is read in its unit")
+        what = "gyro unit" if all(f.channel == "gyro" and f.code.startswith("gyro.") for f in problems) else "channel"
+        fixes = [f.fix for f in problems if f.fix]
+        until = f"the log is read with {' '.join(fixes)}" if fixes else "the channels are read right"
+        return "", (f"the {what} check fails (" + "; ".join(f.text for f in problems)
+                    + f"): every fused method would be wrong until {until}")
     file_rec = paramset.recommended if paramset is not None and paramset.recommended in results else None
     if log.encoder_deg is not None and fused:
         best = min(fused, key=lambda m: (results[m].errors.rms_deg if results[m].errors else math.inf,
@@ -433,8 +455,13 @@ def fuse_log(
         source = "model uses the pure delay plus the identified lag"
     ident = ev.identification
     gyro = gyro_check(log, ident) if method != "tilt" else None
-    warnings = tuple(ident.warnings) if ident is not None else (tuple(gyro.warnings) if gyro is not None else ())
-    findings = tuple(ident.findings) if ident is not None else (tuple(gyro.findings) if gyro is not None else ())
+    if ident is not None:
+        warnings, findings = tuple(ident.warnings), tuple(ident.findings)
+    else:
+        from tiltlog.sysid.channels import combine
+
+        findings = combine(channel_check(log), gyro.findings if gyro is not None else ())
+        warnings = tuple(f.text for f in findings)
     from tiltlog.resolve import rate_mismatch
 
     mismatch = rate_mismatch(paramset, log.sample_rate_hz)

@@ -44,6 +44,7 @@ from tiltlog.errors import NotIdentifiable
 from tiltlog.findings import Finding, texts
 from tiltlog.log import Log
 from tiltlog.sysid.band import excited_band, separation_warning
+from tiltlog.sysid.channels import check_channels, combine, tilt_gain_finding
 from tiltlog.sysid.delay import DelayEstimate, estimate_delay
 from tiltlog.sysid.fit import BodeFit, fit_sensor_model, select_band, significant_coherence
 from tiltlog.sysid.frequency import FrequencyResponse, default_segment_s, measure_response
@@ -101,16 +102,7 @@ def _fit_warnings(fit: BodeFit, reference: str, correlation_delay_s: float,
         out.append(
             f"the -3 dB point ({m.bandwidth_hz:.3g} Hz) lies above the excited band (up to {hi:.3g} Hz): extrapolated"
         )
-    if correlation_delay_s < 0:
-        out.append(
-            f"the tilt leads the {reference} by {-correlation_delay_s * 1e3:.1f} ms: the {reference} lags "
-            "(check its timestamps); the pure delay is held at 0"
-        )
-    if reference == "encoder":
-        if fit.gain < 0:
-            out.append("the tilt is anti-correlated with the encoder: read it with --unit tilt=-deg")
-        elif not 0.9 <= fit.gain <= 1.1:
-            out.append(f"the tilt reads {fit.gain:.2f}x the encoder at low frequency: check its scale or unit")
+    # the tilt's sign, unit and gain against the encoder are findings (tiltlog.sysid.channels)
     return out
 
 
@@ -215,7 +207,14 @@ def identify(logs: Log | Sequence[Log], segment_s: float | None = None) -> Ident
         raise NotIdentifiable("no log to identify")
     if len(seq) > 1 and not all(lg.has_encoder for lg in seq):
         raise NotIdentifiable("identifying several logs together needs an encoder in every one")
-    stages = [_frequency_stage(lg, segment_s) for lg in seq]
+    channel = check_channels(seq[0]) if seq[0].has_encoder else ()
+    try:
+        stages = [_frequency_stage(lg, segment_s) for lg in seq]
+    except NotIdentifiable as exc:
+        stop = [f for f in channel if f.blocks]
+        if stop:  # what the data says is wrong with the channels, and its fix
+            raise NotIdentifiable(f"{exc}; {stop[0].text}") from None
+        raise
     first = stages[0]
     reference = first.reference
     fitted = [st for st in stages if st.fit is not None]
@@ -238,10 +237,17 @@ def identify(logs: Log | Sequence[Log], segment_s: float | None = None) -> Ident
             warnings.append(f"{primary.narrow}: the Bode fit gave start values only; the time-domain fit against "
                             f"the encoder decided (see the intervals)")
     found: list[Finding] = []
+    if first.delay.delay_s < 0:
+        found.append(Finding("tilt.leads", "warn", "tilt",
+                             f"the tilt leads the {reference} by {-first.delay.delay_s * 1e3:.1f} ms: the {reference} "
+                             "lags (check its timestamps); the pure delay is held at 0"))
     if refined is not None:
         w = separation_warning(refined, band)
         if w:
             found.append(Finding("sysid.delay_lag_split", "warn", "tilt", w))
+        gain = tilt_gain_finding(refined, fit.gain if fit is not None else math.nan)
+        if gain is not None:
+            found.append(gain)
     gyro_lag = scale = None
     if reference == "encoder":
         lags = [estimate_gyro_lag(st.prep) for st in stages]
@@ -251,13 +257,14 @@ def identify(logs: Log | Sequence[Log], segment_s: float | None = None) -> Ident
         first.prep, tilt_gain=None if (fit is None or reference == "encoder") else fit.gain, tilt_sign=first.delay.sign,
         scale=scale, unit=gyro_unit(seq[0]),
     )
+    findings = combine(channel, gyro.findings, *found)
     return Identification(
         sample_rate_hz=float(seq[0].sample_rate_hz),
         delay=first.delay,
         fit=fit,
         gyro=gyro,
-        warnings=tuple(warnings) + texts(found) + gyro.warnings,
-        findings=tuple(found) + gyro.findings,
+        warnings=tuple(warnings) + texts(findings),
+        findings=findings,
         reference=reference,
         gyro_lag=gyro_lag,
         refined=refined,

@@ -45,7 +45,7 @@ def _items(arg, what: str) -> list[str]:
 
 def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None = None,  # noqa: A002 (CLI name)
          unit: Mapping[str, str] | Sequence[str] | None = None, rate: float | None = None,
-         time_source: str | None = None, decimal: str | None = None) -> Log:
+         time_source: str | None = None, decimal: str | None = None, skip_rows: int | None = None) -> Log:
     """Read a CSV or MCAP log (or a rosbag2 directory) onto one grid, as every command does.
 
     Parameters
@@ -63,6 +63,8 @@ def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None 
         MCAP timestamps.
     decimal : {None, ".", ","}
         CSV decimal mark (None: detected).
+    skip_rows : int, optional
+        CSV lines at the top that are not the table (None: boot text before the header is found and skipped).
 
     Returns
     -------
@@ -72,7 +74,7 @@ def load(path: str | os.PathLike, map: Mapping[str, str] | Sequence[str] | None 
     from tiltlog.io import load_log
     from tiltlog.io.spec import parse_spec
 
-    spec = parse_spec(_items(map, "map"), _items(unit, "unit"), decimal)
+    spec = parse_spec(_items(map, "map"), _items(unit, "unit"), decimal, skip_rows)
     return load_log(path, spec, rate_hz=rate, time_source=time_source)
 
 

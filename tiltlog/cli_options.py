@@ -86,8 +86,9 @@ def channel_options(func):
         "unit_items",
         multiple=True,
         metavar="CHANNEL=UNIT",
-        help="Unit of a channel in the file: deg, rad, deg/s, rad/s, s, ms, us, ns; "
-        "a leading '-' flips the sign (gyro=-rad/s). Repeatable.",
+        help="Unit of a channel in the file: deg, rad, deg/s, rad/s, s, ms, us, ns, lsb:S (raw counts, S LSB per "
+        "deg/s: gyro=lsb:131), counts:N (N per turn: encoder=counts:4096); a leading '-' flips the sign "
+        "(gyro=-rad/s). Repeatable.",
     )
     @click.option("--rate", "rate_hz", type=Number(0.0, high=MAX_RATE_HZ), default=None,
                   help=f"Base rate in Hz, > 0 and <= {MAX_RATE_HZ:g} (default: the gyro's rate).")
@@ -99,10 +100,15 @@ def channel_options(func):
     )
     @click.option("--decimal", type=click.Choice([".", ","]), default=None,
                   help="CSV decimal mark (default: detected; ',' needs ';' or tab separators).")
+    @click.option("--skip-rows", "skip_rows", type=click.IntRange(min=0), default=None, metavar="N",
+                  help="CSV: the first N lines are not the table (default: boot text before the header is found "
+                       "and skipped, with a warning).")
     @functools.wraps(func)
-    def wrapper(*args, map_items, unit_items, rate_hz, time_source, decimal, **kwargs):
+    def wrapper(*args, map_items, unit_items, rate_hz, time_source, decimal, skip_rows, **kwargs):
         kwargs["channels"] = {"map": list(map_items), "unit": list(unit_items), "rate_hz": rate_hz,
                               "time_source": time_source, "decimal": decimal}
+        if skip_rows is not None:
+            kwargs["channels"]["skip_rows"] = skip_rows
         return func(*args, **kwargs)
 
     return wrapper
@@ -117,7 +123,7 @@ def log_options(func):
     @functools.wraps(func)
     def wrapper(*args, channels, **kwargs):
         load = Loader(tuple(channels["map"]), tuple(channels["unit"]), channels["rate_hz"], channels["time_source"],
-                      channels.get("decimal"))
+                      channels.get("decimal"), channels.get("skip_rows"))
         load.spec()  # a bad option fails before any file is read
         kwargs["load"] = load
         return func(*args, **kwargs)

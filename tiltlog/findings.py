@@ -41,10 +41,7 @@ CODES = {
     "tilt.sign": "the tilt turns the other way than the encoder: its sign is flipped",
     "tilt.gain": "the tilt reads a gain against the encoder clearly away from 1",
     "tilt.leads": "the tilt leads the reference (a reference that lags, or swapped channels)",
-    "tilt.held": "the tilt sensor repeats values: held between updates, or quantised",
     "sysid.delay_lag_split": "pure delay and lag cannot be told apart in the excited band",
-    "rate.far": "the --rate asked for is far from the channels' own rates",
-    "csv.skipped_rows": "lines before the CSV header were skipped",
 }
 
 

@@ -82,7 +82,8 @@ class ChannelInfo:
         Number of samples the channel had in the file (after cleaning).
     held_fraction : float
         Fraction of the channel's own samples that repeat the previous value
-        exactly (a sensor holding its output).
+        exactly (a sensor holding its output); for the tilt, the samples that are a hold and
+        not new readings (a quantised value that did not move is a reading).
     update_rate_hz : float
         Rate at which the value actually changes (= ``rate_hz`` when nothing is held).
     jitter_s : float

@@ -93,7 +93,8 @@ def channel_problems(analysis: LogAnalysis) -> tuple[str, ...]:
 
 def _load(log_path: Path, channels: Mapping):
     spec = parse_spec([f"{k}={v}" for k, v in channels.get("map", {}).items()],
-                      [f"{k}={v}" for k, v in channels.get("unit", {}).items()], channels.get("decimal"))
+                      [f"{k}={v}" for k, v in channels.get("unit", {}).items()], channels.get("decimal"),
+                      channels.get("skip_rows"))
     log = load_log(log_path, spec, rate_hz=channels.get("rate_hz"), time_source=channels.get("time_source"))
     return sanity.require_usable(log)  # a gate on a channel that carries no signal would pass forever
 

@@ -70,6 +70,8 @@ class Loader:
         MCAP timestamps: ``header``, ``log`` or ``publish``.
     decimal : str, optional
         The CSV decimal mark (default: detected).
+    skip_rows : int, optional
+        CSV lines at the top that are not the table (default: found).
     """
 
     map_items: tuple[str, ...] = ()
@@ -77,12 +79,13 @@ class Loader:
     rate_hz: float | None = None
     time_source: str | None = None
     decimal: str | None = None
+    skip_rows: int | None = None
 
     def spec(self):
         """The parsed :class:`~tiltlog.io.spec.ChannelSpec` (a malformed item raises here, before any file is read)."""
         from tiltlog.io.spec import parse_spec
 
-        return parse_spec(list(self.map_items), list(self.unit_items), self.decimal)
+        return parse_spec(list(self.map_items), list(self.unit_items), self.decimal, self.skip_rows)
 
     def __call__(self, path: str, *, quiet: bool = False, need: Sequence[str] = ("tilt", "gyro"),
                  optional: Sequence[str] = ("encoder",)):
@@ -96,7 +99,7 @@ class Loader:
 
         SESSION.current = str(path)  # errors without a file name get this one
         log = load(path, map=list(self.map_items), unit=list(self.unit_items), rate=self.rate_hz,
-                   time_source=self.time_source, decimal=self.decimal)
+                   time_source=self.time_source, decimal=self.decimal, skip_rows=self.skip_rows)
         if need:
             try:
                 log = require_usable(log, need, optional=optional)

@@ -35,7 +35,9 @@ Rules
   changes than updates, and while the rig moves every update changes the value);
   ``T_max`` is ``T_u`` rounded up to whole own steps. A
   channel with ``T_u`` <= 1.1 own steps updates at its own rate and every sample
-  is new; otherwise, within a run of equal values, samples at ``T_max``,
+  is new, and so is every sample of a channel whose changes come on runs of consecutive samples
+  longer than a hold of ``T_u`` allows (a quantised value read at every sample: its repeats are the
+  value not moving, see :func:`_quantised_not_held`); otherwise, within a run of equal values, samples at ``T_max``,
   ``T_max + T_u``, ``T_max + 2 T_u``... after the last change are new (so a rest
   keeps the sensor's rhythm, never flagging a sample before its real update could
   have come). A grid sample is new when any new tilt sample arrived since the
@@ -105,7 +107,9 @@ def new_samples(t_s: np.ndarray, values: np.ndarray, own_step_s: float | None = 
     if changed.all():
         return changed, own_step_s
     period, longest = _update_period(t_s, changed, own_step_s)
-    if period <= 1.1 * own_step_s:  # the channel updates at its own rate: every sample is a reading
+    if period <= 1.1 * own_step_s or _quantised_not_held(changed, period / own_step_s):
+        # the channel updates at its own rate (its repeats are a quantised value that did not move): every
+        # sample is a reading
         return np.ones(n, dtype=bool), own_step_s
     # k = where(since >= longest, floor((since - longest) / period + 1e-9) + 1, 0): the updates since the
     # last change; computed in place (each temporary of the log's length is fresh memory to fault in)
@@ -124,6 +128,50 @@ def new_samples(t_s: np.ndarray, values: np.ndarray, own_step_s: float | None = 
     new = changed.copy()
     new[1:] |= k[1:] != k[:-1]
     return new, period
+
+
+#: Stretches of changes on consecutive samples longer than a hold allows, needed to call the repeats quantisation.
+_MIN_LONG_RUNS = 3
+
+
+def _quantised_not_held(changed: np.ndarray, period_steps: float) -> bool:
+    """True when the pattern of value changes rules out a hold of ``period_steps`` own steps.
+
+    A sensor that updates every ``p > 1`` steps cannot change its value on more than
+    ``1 / (p - 1) + 1`` consecutive samples (between two updates one sample at least repeats);
+    a quantised value read at every sample changes on long runs of consecutive samples while the
+    rig moves fast, and repeats where it moves slowly -- the repeats of a tilt quantised to whole
+    degrees at 100 Hz, not a 62 Hz sensor. Long runs in several places say so.
+    """
+    if period_steps <= 1.0 or changed.size < 8:
+        return False
+    allowed = 1.0 / (period_steps - 1.0) + 2.0
+    starts, lengths = _runs(changed[1:])
+    return int(np.count_nonzero(lengths > allowed)) >= _MIN_LONG_RUNS
+
+
+#: ``--rate`` this many times away from every checked channel's own rate is said.
+_FAR_RATE = 2.0
+
+
+def _far_rate(rate: float, infos: Mapping[str, ChannelInfo]) -> list[str]:
+    """The warning for a ``--rate`` more than :data:`_FAR_RATE` times away from the channels' own rates."""
+    own = {c: infos[c].rate_hz for c in ("tilt", "gyro", "encoder") if c in infos and infos[c].rate_hz > 0}
+    if not own:
+        return []
+    hi, lo = max(own.values()), min(own.values())
+    if rate * _FAR_RATE < lo:
+        return [f"--rate {rate:g} Hz is {lo / rate:.3g}x below the channels' own rates ({_rates(own)}): they are "
+                f"resampled onto it (the gyro interpolated, the tilt held), and what moves faster than "
+                f"{rate / 2:g} Hz is lost"]
+    if rate > _FAR_RATE * hi:
+        return [f"--rate {rate:g} Hz is {rate / hi:.3g}x above the channels' own rates ({_rates(own)}): the grid "
+                f"only repeats and interpolates their samples"]
+    return []
+
+
+def _rates(own: Mapping[str, float]) -> str:
+    return ", ".join(f"{c} {r:.4g} Hz" for c, r in own.items())
 
 
 def _update_period(t_s: np.ndarray, changed: np.ndarray, own_step_s: float) -> tuple[float, float]:
@@ -252,7 +300,7 @@ def _info(ch: RawChannel, t: np.ndarray, v: np.ndarray, shared: dict | None = No
             shared[key] = (step, rate, jitter)
     if ch.name == "tilt":
         new, period = new_samples(t, v, step)
-        held = float(np.count_nonzero(v[1:] == v[:-1])) / v.size
+        held = float(v.size - np.count_nonzero(new)) / v.size  # repeats that are a hold (not a quantised value)
     else:
         new = None
         changed = np.concatenate(([True], v[1:] != v[:-1]))
@@ -370,6 +418,8 @@ def align_channels(
     start = max(float(data[c][0][0]) for c in spanning)
     end = min(float(data[c][0][-1]) for c in spanning)
     rate = float(rate_hz) if rate_hz is not None else infos["gyro"].rate_hz
+    if rate_hz is not None:
+        out_warnings += _far_rate(rate, infos)
     if end <= start:
         raise LogTooShort(f"{source + ': ' if source else ''}the channels {', '.join(spanning)} do not overlap in time")
     rel_t: dict = {}                                    # one relative time array per shared time column

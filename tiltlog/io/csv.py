@@ -3,7 +3,9 @@
 Format accepted
 ---------------
 * Optional ``#`` comment lines (anywhere), blank lines ignored.
-* One header line, then data rows. Delimiter sniffed from the header: ``,``, ``;`` or tab.
+* One header line, then data rows. Delimiter sniffed from the header: ``,``, ``;`` or tab. Lines
+  before the header that are not the table (a serial monitor's boot text) are skipped with a warning
+  naming how many (``--skip-rows N`` says how many instead).
 * A time column (``t``, ``time``, ``timestamp``, optionally with a unit suffix:
   ``time_s``, ``time_ms``, ``t_us``, ``timestamp_ns``) and channel columns
   (see :mod:`tiltlog.io.spec`).
@@ -250,7 +252,7 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
         No time column, or a mapped column missing (the message lists the columns).
     """
     spec = spec or ChannelSpec()
-    lay = sniff_layout(path, spec.decimal)
+    lay = sniff_layout(path, spec.decimal, spec.skip_rows)
     delim, names, header_line, header_end = lay.delimiter, lay.names, lay.header_line, lay.header_end
     stated = {c: u for c, u in ((c, unit_token(t)) for c, t in lay.units.items()) if u is not None}
     found = discover_columns(names, spec, stated)
@@ -275,6 +277,9 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     frame = _read_frame(path, lay, width, usecols=used)
     warnings: list[str] = []
     where = _Lines(path, header_line, lay.unit_line, "utf-8" if lay.encoding == "utf-8-sig" else lay.encoding)
+    if lay.skipped and spec.skip_rows is None:
+        warnings.append(f"{path}: {lay.skipped} line(s) before the header skipped (not CSV: boot text of the "
+                        f"logger?); the table starts at line {header_line} (--skip-rows N to say where)")
     if lay.encoding == "cp1252":
         warnings.append(f"{path}: not UTF-8; read as Windows-1252 text (as Excel saves a plain CSV)")
     if len(frame) == 0:

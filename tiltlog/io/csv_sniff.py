@@ -57,6 +57,9 @@ class CsvLayout:
         Column name -> the unit token its unit-row cell states (raw, as written).
     row_fields : int
         Fields in the first data row (0: none in the first block).
+    skipped : int
+        Lines before the header that were skipped as not part of the table (a serial monitor's boot text,
+        or ``--skip-rows``), comments and blank lines not counted.
     """
 
     delimiter: str
@@ -69,6 +72,7 @@ class CsvLayout:
     unit_line: int | None = None
     units: dict[str, str] = field(default_factory=dict)
     row_fields: int = 0
+    skipped: int = 0
 
     @property
     def skip_lines(self) -> list[int]:
@@ -141,14 +145,46 @@ def _head_lines(path) -> tuple[str, str, list[int], list[str]]:
             want *= 4
 
 
-def sniff_layout(path: str | os.PathLike, decimal: str | None = None) -> CsvLayout:
+def _fields(line: str) -> int:
+    return max(line.count(d) for d in (",", ";", "\t"))
+
+
+def _numeric_row(line: str) -> bool:
+    cells = [c.strip() for c in re.split(r"[,;\t]", line) if c.strip()]
+    return len(cells) >= 2 and sum(bool(_NUMBER.match(c)) for c in cells) >= 0.5 * len(cells)
+
+
+def _table_start(lines: list[str], data_idx: list[int]) -> int:
+    """Position in ``data_idx`` of the header: the first line with a delimiter that the next data lines
+    follow with as many fields, the first of them numbers (boot text before it is not the table)."""
+    for k, i in enumerate(data_idx[:200]):
+        n = _fields(lines[i])
+        if n == 0 or _numeric_row(lines[i]):
+            continue
+        follow = [lines[j] for j in data_idx[k + 1:k + 6]]
+        if not follow:
+            return k
+        rows = [ln for ln in follow if _fields(ln) == n]
+        if len(rows) >= min(3, len(follow)) and any(_numeric_row(ln) for ln in follow[:2]):
+            return k
+    return 0
+
+
+def sniff_layout(path: str | os.PathLike, decimal: str | None = None, skip_rows: int | None = None) -> CsvLayout:
     """Read the layout of a CSV file from its first 64 KiB.
+
+    Lines before the header that are no part of the table (a serial monitor's boot text, "CMPS10 init
+    ok") are skipped and counted (:attr:`CsvLayout.skipped`): the header is the first line with a
+    delimiter that the following lines repeat, with numbers under it. ``skip_rows`` (``--skip-rows N``)
+    says instead that the first N lines are not the table.
 
     Parameters
     ----------
     path : str or os.PathLike
     decimal : {None, ".", ","}
         The decimal mark; None detects it.
+    skip_rows : int or None
+        Lines at the top of the file that are not the table (None: found from the text).
 
     Raises
     ------
@@ -158,9 +194,18 @@ def sniff_layout(path: str | os.PathLike, decimal: str | None = None) -> CsvLayo
     text, enc, ends, lines = _head_lines(path)
     forced = None
     data_idx = [i for i, line in enumerate(lines) if _is_data(line)]
+    skipped = 0
+    if skip_rows is not None:
+        if skip_rows < 0:
+            raise UnitError(f"--skip-rows {skip_rows}: a number of lines, >= 0")
+        skipped = sum(1 for i in data_idx if i < skip_rows)
+        data_idx = [i for i in data_idx if i >= skip_rows]
     if data_idx and re.fullmatch(r"sep=(.)", lines[data_idx[0]].strip()):
         forced = lines[data_idx[0]].strip()[4]
         data_idx = data_idx[1:]
+    elif data_idx and skip_rows is None:
+        k = _table_start(lines, data_idx)
+        skipped, data_idx = k, data_idx[k:]
     if not data_idx:
         raise LogFormatError(f"{path}: no header line (only comments or blank lines)")
     hi = data_idx[0]
@@ -200,4 +245,5 @@ def sniff_layout(path: str | os.PathLike, decimal: str | None = None) -> CsvLayo
     header_end = len(text[: ends[last] if last < len(ends) else len(text)].encode(
         "cp1252" if enc == "cp1252" else "utf-8")) + (len(_BOM) if enc == "utf-8-sig" else 0)
     return CsvLayout(delimiter=best, names=names, header_line=hi + 1, header_end=header_end, spaced=spaced,
-                     decimal=decimal, encoding=enc, unit_line=unit_line, units=units, row_fields=row_fields)
+                     decimal=decimal, encoding=enc, unit_line=unit_line, units=units, row_fields=row_fields,
+                     skipped=skipped)

@@ -70,6 +70,14 @@ _BASE_NAMES = {
     "truth": ("truth",),
 }
 _BASE_CHANNEL = {base: channel for channel, bases in _BASE_NAMES.items() for base in bases}
+#: Whole names a logger commonly writes (Arduino ``millis()`` / ``micros()``, an IMU's ``gx``/``gy``/``gz``, an
+#: encoder's raw ``encoder_counts``) -> (channel, unit). ``"counts"`` says "counts, per turn unknown": the
+#: reader asks for ``--unit encoder=counts:N``. Several gyro axes are the ambiguity error.
+_WHOLE_NAMES = {
+    "ms": ("time", "ms"), "millis": ("time", "ms"), "us": ("time", "us"), "micros": ("time", "us"),
+    "gx": ("gyro", None), "gy": ("gyro", None), "gz": ("gyro", None),
+    "encoder_counts": ("encoder", "counts"), "enc_counts": ("encoder", "counts"), "counts": ("encoder", "counts"),
+}
 _SUFFIXES = {
     "s": "s", "sec": "s", "ms": "ms", "us": "us", "µs": "us", "ns": "ns",
     "deg": "deg", "rad": "rad",
@@ -91,11 +99,14 @@ class ChannelSpec:
         CHANNEL -> unit as written by the user, e.g. ``"rad/s"`` or ``"-deg"``.
     decimal : {None, ".", ","}
         CSV decimal mark (``--decimal``); None detects it.
+    skip_rows : int or None
+        CSV lines at the top that are not the table (``--skip-rows``); None: found from the text.
     """
 
     maps: dict[str, str] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
     decimal: str | None = None
+    skip_rows: int | None = None
 
 
 def _split_item(item: str, option: str) -> tuple[str, str]:
@@ -212,9 +223,13 @@ def match_channel(name: str) -> tuple[str, str | None] | None:
 
     Returns ``(channel, unit or None)``, or None when the name is no channel name.
     ``"time_ms"`` -> ``("time", "ms")``, ``"Gyro"`` -> ``("gyro", None)``,
-    ``"gyro_rad_s"`` -> ``("gyro", "rad/s")``, ``"gyro [deg/s]"`` -> ``("gyro", "deg/s")``.
+    ``"gyro_rad_s"`` -> ``("gyro", "rad/s")``, ``"gyro [deg/s]"`` -> ``("gyro", "deg/s")``,
+    ``"millis"`` -> ``("time", "ms")``, ``"gx"`` -> ``("gyro", None)``, ``"encoder_counts"`` ->
+    ``("encoder", "counts")`` (counts, how many per turn not said).
     """
     low = name.strip().lower()
+    if low in _WHOLE_NAMES:
+        return _WHOLE_NAMES[low]
     channel = _BASE_CHANNEL.get(low)
     if channel is not None:
         return channel, None
@@ -274,7 +289,7 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec,
                 raise ChannelNotFound(f"--map {channel}={src}: no such column; columns are {listing}")
             col, unit = exact[0], None
             hit = match_channel(col)
-            if hit is not None and hit[0] == channel:
+            if hit is not None and hit[0] == channel and hit[1] != "counts":
                 unit = hit[1]
             if unit is None and channel != "time":
                 unit = unit_from_name(col, channel)
@@ -291,6 +306,9 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec,
             col, unit = cands[0]
         if channel in spec.units:
             unit = parse_unit(spec.units[channel], channel)[0]
+        elif unit == "counts":
+            raise UnitError(f"column {col!r} holds encoder counts: say how many make a turn with "
+                            f"--unit encoder=counts:N (e.g. --unit encoder=counts:4096)")
         elif stated and col in stated:
             row = stated[col]
             if unit_kind(row) != _KIND[channel]:
@@ -309,7 +327,7 @@ def discover_columns(names: Sequence[str], spec: ChannelSpec,
 
 
 def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = (),
-               decimal: str | None = None) -> ChannelSpec:
+               decimal: str | None = None, skip_rows: int | None = None) -> ChannelSpec:
     """Parse repeatable ``--map CHANNEL=SOURCE`` and ``--unit CHANNEL=UNIT`` options.
 
     Parameters
@@ -320,6 +338,8 @@ def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = (),
         E.g. ``["gyro=-rad/s", "time=ms"]``.
     decimal : {None, ".", ","}
         ``--decimal``: the CSV decimal mark (None: detected).
+    skip_rows : int or None
+        ``--skip-rows``: CSV lines at the top that are not the table (None: found from the text).
 
     Returns
     -------
@@ -346,4 +366,6 @@ def parse_spec(map_items: Sequence[str] = (), unit_items: Sequence[str] = (),
             target[channel] = value
     if decimal is not None and decimal not in (".", ","):
         raise UnitError(f"--decimal {decimal!r}: the decimal mark is '.' or ','")
-    return ChannelSpec(maps=maps, units=units, decimal=decimal)
+    if skip_rows is not None and (isinstance(skip_rows, bool) or not isinstance(skip_rows, int) or skip_rows < 0):
+        raise UnitError(f"--skip-rows {skip_rows!r}: a number of lines, >= 0")
+    return ChannelSpec(maps=maps, units=units, decimal=decimal, skip_rows=skip_rows)

@@ -212,9 +212,10 @@ def unit_findings(ratio: float, sign_ok: bool, reference: str, unit: str | None 
                            f"gyro is anti-correlated with {rate}: its sign is flipped; read it with --unit gyro={fix}",
                            f"--unit gyro={fix}"))
     if scale is not None:
-        off = scale.excludes(1.0 - SCALE_MARGIN, 1.0 + SCALE_MARGIN)
-        lo, hi = scale.interval
-        value = f"{abs(scale.scale):.3f}x {rate} (90 %: {abs(lo) if sign_ok else abs(hi):.3f}-{abs(hi) if sign_ok else abs(lo):.3f})"
+        lo, hi = sorted((abs(scale.interval[0]), abs(scale.interval[1])))
+        magnitude = GyroScale(abs(scale.scale), (lo, hi))   # a flipped sign is said apart
+        off = magnitude.excludes(1.0 - SCALE_MARGIN, 1.0 + SCALE_MARGIN)
+        value = f"{magnitude.scale:.3f}x {rate} (90 %: {lo:.3f}-{hi:.3f})"
     else:
         off = bool(np.isfinite(ratio) and not _NO_INTERVAL_OK[0] <= ratio <= _NO_INTERVAL_OK[1])
         value = f"{ratio:.2f}x {rate}"

@@ -220,8 +220,8 @@ def unit_findings(ratio: float, sign_ok: bool, reference: str, unit: str | None 
         off = bool(np.isfinite(ratio) and not _NO_INTERVAL_OK[0] <= ratio <= _NO_INTERVAL_OK[1])
         value = f"{ratio:.2f}x {rate}"
     if off:
-        applied = ("`model` divides it out" if scale is not None and scale.significant
-                   else "not applied (no interval)")
+        applied = (f"`model` divides it out (fuse --gyro-scale {abs(scale.scale):.4g} for any method)"
+                   if scale is not None and scale.significant else "not applied (no interval)")
         out.append(Finding("gyro.scale", "warn", "gyro",
                            f"gyro scale is {value}: check the gyro's scale factor; {applied}"))
     return tuple(out)

@@ -6,11 +6,12 @@ identified at all), cheaply, and name the one fix the data points to:
 * **tilt and encoder swapped** (``map.swap_tilt_encoder``): the gyro is the arbiter. The rate of the
   true angle follows the gyro with no delay; a tilt sensor's follows it late (its pure delay and
   lag). When the channel read as the encoder follows the gyro clearly later (30 ms, 3 samples)
-  than the channel read as the tilt, and the "tilt" matches the gyro at least as well, the two
-  are swapped: ``--map tilt=<the encoder's column> --map encoder=<the tilt's column>``.
+  than the channel read as the tilt, and the "tilt" follows it within 60 ms (as a true angle
+  does), the two are swapped: ``--map tilt=<the encoder's column> --map encoder=<the tilt's column>``.
 * **gyro and encoder swapped** (``map.swap_gyro_encoder``): the column read as the gyro is an angle
   the tilt follows (correlation and amplitude), the column read as the encoder is not, and the
-  "encoder" is the "gyro"'s derivative (positively correlated, amplitude within 2.5x).
+  "encoder" integrated is the "gyro" (positively correlated, amplitude within 2.5x, both high-passed
+  at 0.1 Hz: no derivative of a channel that may be a stepped angle).
 * **a tilt in another unit or sign** (``tilt.unit``, ``tilt.sign``): the tilt's swing against the
   encoder's is pi/180 (a tilt in rad read as deg: ``--unit tilt=rad``) or 180/pi, or it turns the
   other way.
@@ -38,6 +39,9 @@ _RAD = 180.0 / math.pi
 _SMOOTH_HZ = 4.0
 _MAX_LAG_S = 1.0
 _LEAD_S = 0.03
+#: The true angle follows the gyro within this (the gyro's lag, a reference's latency).
+_TRUE_LAG_S = 0.06
+_HIGHPASS_HZ = 0.1
 _MATCH = 0.9
 #: The tilt-gain warning needs the 90 % interval to exclude 1 by this much.
 GAIN_MARGIN = 0.1
@@ -105,12 +109,17 @@ def check_channels(log: Log) -> tuple[Finding, ...]:
     # gyro <-> encoder: is the "gyro" the angle the tilt follows, and the "encoder" its rate?
     def follows(x):
         lag, r = _xcorr(tilt, x, fs, -0.05, 0.5)
-        amp = float(np.std(tilt) / np.std(x))
-        return r if 0.4 <= amp <= 2.5 else 0.0
+        amp = float(np.std(tilt) / np.std(x))   # a slow tilt sensor on a fast swing reads a third of it
+        inside = -0.05 + 1.5 / fs < lag < 0.5 - 1.5 / fs   # a peak, not the window's edge (a quarter period away)
+        return r if inside and 0.2 <= amp <= 5.0 else 0.0
 
     on_gyro, on_enc = follows(gyro), follows(enc)
-    _, r_rate = _xcorr(enc, d_gyro, fs, -0.05, 0.05)
-    amp_rate = float(np.std(enc) / np.std(d_gyro))
+    # the "encoder" integrated against the "gyro" (no derivative of a channel that may be a stepped angle)
+    hp = signal.butter(2, _HIGHPASS_HZ, btype="highpass", fs=fs, output="sos")
+    ienc = signal.sosfiltfilt(hp, np.cumsum(enc) / fs)
+    igyro = signal.sosfiltfilt(hp, gyro)
+    _, r_rate = _xcorr(ienc, igyro, fs, -0.05, 0.05)
+    amp_rate = float(np.std(ienc) / np.std(igyro))
     if on_gyro > _MATCH and on_gyro > on_enc + 0.05 and r_rate > _MATCH and 0.4 <= amp_rate <= 2.5:
         a, b = map_value(log, "encoder"), map_value(log, "gyro")
         fix = f"--map gyro={a} --map encoder={b}"
@@ -122,8 +131,7 @@ def check_channels(log: Log) -> tuple[Finding, ...]:
     # tilt <-> encoder: who follows the gyro late?
     lag_t, r_t = _xcorr(d_tilt, gyro, fs, -_MAX_LAG_S, _MAX_LAG_S)
     lag_e, r_e = _xcorr(d_enc, gyro, fs, -_MAX_LAG_S, _MAX_LAG_S)
-    if (abs(r_t) > 0.6 and abs(r_e) > 0.6 and lag_e - lag_t > max(_LEAD_S, 3.0 / fs)
-            and abs(r_t) >= abs(r_e) - 0.02):
+    if abs(r_t) > 0.6 and abs(r_e) > 0.6 and lag_e - lag_t > max(_LEAD_S, 3.0 / fs) and lag_t < _TRUE_LAG_S:
         a, b = map_value(log, "encoder"), map_value(log, "tilt")
         fix = f"--map tilt={a} --map encoder={b}"
         return (Finding("map.swap_tilt_encoder", "block", "tilt",
@@ -131,9 +139,15 @@ def check_channels(log: Log) -> tuple[Finding, ...]:
                         f"{1e3 * (lag_e - lag_t):.0f} ms later than the one read as the tilt (a tilt sensor lags, an "
                         f"encoder does not); read them with {fix}", fix),)
 
-    # the tilt's unit and sign against the encoder
-    _, r = _xcorr(tilt, enc, fs, -0.05, _MAX_LAG_S)
-    if abs(r) < 0.5:
+    # the tilt's unit and sign against the encoder, at the lag their rates say (the half-period lag of a
+    # swing would read an anti-correlation)
+    lag = lag_t - lag_e
+    k = int(round(lag * fs))
+    if not (math.isfinite(lag) and abs(k) < tilt.size // 2):
+        return ()
+    a, b = (tilt[k:], enc[:enc.size - k]) if k >= 0 else (tilt[:k], enc[-k:])
+    r = float(np.corrcoef(a, b)[0, 1])
+    if not abs(r) >= 0.5:
         return ()
     ratio = float(np.std(tilt) / np.std(enc))
     unit = log.channels["tilt"].unit if "tilt" in log.channels else "deg"

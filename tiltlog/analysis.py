@@ -325,10 +325,8 @@ def _recommend(log: Log, results: Mapping[str, MethodResult], paramset: ParamSet
     problems = blocking(findings)
     if fused and problems:
         what = "gyro unit" if all(f.channel == "gyro" and f.code.startswith("gyro.") for f in problems) else "channel"
-        fixes = [f.fix for f in problems if f.fix]
-        until = f"the log is read with {' '.join(fixes)}" if fixes else "the channels are read right"
         return "", (f"the {what} check fails (" + "; ".join(f.text for f in problems)
-                    + f"): every fused method would be wrong until {until}")
+                    + "): every fused method would be wrong until that is fixed")
     file_rec = paramset.recommended if paramset is not None and paramset.recommended in results else None
     if log.encoder_deg is not None and fused:
         best = min(fused, key=lambda m: (results[m].errors.rms_deg if results[m].errors else math.inf,

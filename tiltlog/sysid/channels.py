@@ -42,6 +42,7 @@ _LEAD_S = 0.03
 #: The true angle follows the gyro within this (the gyro's lag, a reference's latency).
 _TRUE_LAG_S = 0.06
 _HIGHPASS_HZ = 0.1
+_WORK_RATE_HZ = 100.0
 _MATCH = 0.9
 #: The tilt-gain warning needs the 90 % interval to exclude 1 by this much.
 GAIN_MARGIN = 0.1
@@ -101,7 +102,15 @@ def check_channels(log: Log) -> tuple[Finding, ...]:
     if log.encoder_deg is None or log.n_samples < 64:
         return ()
     fs = float(log.sample_rate_hz)
-    tilt, enc, gyro = (_smooth(x, fs) for x in (log.tilt_deg, log.encoder_deg, log.gyro_dps))
+    q = max(1, int(fs // _WORK_RATE_HZ))  # block means of q samples (an anti-alias filter for the 4 Hz the checks use)
+    m = log.n_samples // q
+
+    def reduced(x):
+        x = np.asarray(x, dtype=float)
+        return x[:m * q].reshape(m, q).mean(axis=1) if q > 1 else x
+
+    fs /= q
+    tilt, enc, gyro = (_smooth(reduced(x), fs) for x in (log.tilt_deg, log.encoder_deg, log.gyro_dps))
     if not (np.std(tilt) > 0 and np.std(enc) > 0 and np.std(gyro) > 0):
         return ()
     d_tilt, d_enc, d_gyro = (np.gradient(x) * fs for x in (tilt, enc, gyro))

@@ -162,7 +162,7 @@ def _far_rate(rate: float, infos: Mapping[str, ChannelInfo]) -> list[str]:
     hi, lo = max(own.values()), min(own.values())
     if rate * _FAR_RATE < lo:
         return [f"--rate {rate:g} Hz is {lo / rate:.3g}x below the channels' own rates ({_rates(own)}): they are "
-                f"resampled onto it (the gyro interpolated, the tilt held), and what moves faster than "
+                f"resampled onto it (every input held), and what moves faster than "
                 f"{rate / 2:g} Hz is lost"]
     if rate > _FAR_RATE * hi:
         return [f"--rate {rate:g} Hz is {rate / hi:.3g}x above the channels' own rates ({_rates(own)}): the grid "

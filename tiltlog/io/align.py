@@ -166,7 +166,7 @@ def _far_rate(rate: float, infos: Mapping[str, ChannelInfo]) -> list[str]:
                 f"{rate / 2:g} Hz is lost"]
     if rate > _FAR_RATE * hi:
         return [f"--rate {rate:g} Hz is {rate / hi:.3g}x above the channels' own rates ({_rates(own)}): the grid "
-                f"only repeats and interpolates their samples"]
+                f"only repeats their samples"]
     return []
 
 

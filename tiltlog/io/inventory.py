@@ -129,7 +129,7 @@ def _csv(path, spec) -> list[TopicListing]:
     from tiltlog.io.spec import ChannelSpec, discover_columns
 
     spec = spec or ChannelSpec()
-    lay = sniff_layout(path, spec.decimal)
+    lay = sniff_layout(path, spec.decimal, spec.skip_rows)
     frame = _read_frame(path, lay)
     stated = {c: u for c, u in ((c, unit_token(x)) for c, x in lay.units.items()) if u is not None}
     try:

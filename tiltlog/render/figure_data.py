@@ -121,15 +121,15 @@ def _line(t: np.ndarray, y: np.ndarray, name: str, label: str | None = None, min
 def check_banner(analysis) -> str | None:
     """The warning every figure of ``analysis`` carries when a channel check failed (None: none did).
 
-    A failed gyro sign / unit / scale check (no fused result can be trusted while it holds) and a
-    channel that carries no signal.
+    A blocking finding (the gyro's sign or unit, swapped channels, a tilt in the wrong unit: no fused
+    result can be trusted while it holds) and a channel that carries no signal.
     """
     from tiltlog.io.sanity import channel_problems
 
+    from tiltlog.findings import blocking
+
     problems = list(channel_problems(analysis.log).values())
-    gyro = getattr(analysis, "gyro_check", None)
-    if gyro is not None:
-        problems += list(gyro.unit_problems)
+    problems += [f.text for f in blocking(getattr(analysis, "findings", ()))]  # the gyro's sign / unit, swaps
     if not problems:
         return None
     text = "; ".join(dict.fromkeys(problems))

@@ -14,9 +14,9 @@ import traceback
 
 import click
 
-from tiltlog.cli_options import (MAX_RATE_HZ, NONNEGATIVE, POSITIVE, POSITIVE_OR_INF, Number, channel_options, choices,
-                                 log_options,
-                                 parse_delay, parse_report_methods, parse_tune_methods, simulate_options)
+from tiltlog.cli_options import (MAX_RATE_HZ, NONNEGATIVE, Number, channel_options, choices,
+                                 filter_option, log_options, parse_delay, parse_report_methods, parse_tune_methods,
+                                 simulate_options)
 from tiltlog.commands.session import SESSION, error_text
 from tiltlog.defaults import (A1_DEG2, BETA_RAD_S, DEFAULT_SKIP_S, GYRO_NOISE_DENSITY_DPS_RTHZ,
                               GYRO_RATE_RANDOM_WALK_DPS_RTS)
@@ -121,22 +121,22 @@ _FUSE_HELP = ("Replay one fusion filter on LOG, causally, as it would have run l
 @log_options
 @click.option("--method", "method", default=None,
               help=f"{choices(METHODS)}. Default: the params file's 'recommended', else paper.")
-@click.option("--beta", "beta_rad_s", type=POSITIVE, default=None,
+@click.option("--beta", "beta_rad_s", type=filter_option("beta_rad_s"), default=None,
               help=f"Complementary-filter crossover in rad/s (default {BETA_RAD_S:g}, the paper's).")
-@click.option("--A1", "A1_deg2", type=POSITIVE, default=None,
+@click.option("--A1", "A1_deg2", type=filter_option("A1_deg2"), default=None,
               help=f"Tilt measurement variance at update instants, deg^2 (default {A1_DEG2:g}).")
-@click.option("--A2", "A2_deg2", type=POSITIVE_OR_INF, default=None,
+@click.option("--A2", "A2_deg2", type=filter_option("A2_deg2"), default=None,
               help="mkf measurement variance between updates, deg^2 (default inf: M = F^(N-1), eq. 33).")
-@click.option("--q-angle", "q_angle_deg2", type=NONNEGATIVE, default=None,
+@click.option("--q-angle", "q_angle_deg2", type=filter_option("q_angle_deg2"), default=None,
               help=f"Process-noise variance of the angle per sample, deg^2 (default: ({GYRO_NOISE_DENSITY_DPS_RTHZ:g} deg/s/sqrt(Hz))^2 x Ts, a gyro's white noise over one sample).")
-@click.option("--q-bias", "q_bias_dps2", type=NONNEGATIVE, default=None,
+@click.option("--q-bias", "q_bias_dps2", type=filter_option("q_bias_dps2"), default=None,
               help=f"Process-noise variance of the bias per sample, (deg/s)^2 (default: ({GYRO_RATE_RANDOM_WALK_DPS_RTS:g} deg/s/sqrt(s))^2 x Ts, a rate random walk over one sample).")
-@click.option("--gyro-lag", "gyro_lag_s", type=NONNEGATIVE, default=None,
+@click.option("--gyro-lag", "gyro_lag_s", type=filter_option("gyro_lag_s"), default=None,
               help="Gyro low-pass time constant to compensate, s (default: the identified one for model, 0 otherwise).")
-@click.option("--gyro-range", "gyro_range_dps", type=POSITIVE_OR_INF, default=None,
+@click.option("--gyro-range", "gyro_range_dps", type=filter_option("gyro_range_dps"), default=None,
               help="Gyro clipping level, deg/s: peaks on the rail are rebuilt (default: the identified saturation "
                    "for model, none (inf) otherwise).")
-@click.option("--gyro-scale", "gyro_scale", type=POSITIVE, default=None,
+@click.option("--gyro-scale", "gyro_scale", type=filter_option("gyro_scale"), default=None,
               help="The gyro reads this times the true rate; the rate is divided by it (default: for model the "
                    "identified scale when 1 lies outside its 90 % interval, 1 otherwise).")
 @click.option("--delay", "delay", default="auto", show_default=True,
@@ -301,7 +301,7 @@ def tune(log_paths, methods, validate_paths, params_path, out_path, skip_s, as_j
 @click.option("--rate", "rate_hz", type=Number(0.0, high=MAX_RATE_HZ), default=None,
               help="The MCU loop's rate in Hz: the constants are computed for it (default: --log's rate, "
                    "else the params file's [identified] sample_rate_hz).")
-@click.option("--gyro-range", "gyro_range_dps", type=POSITIVE, default=None,
+@click.option("--gyro-range", "gyro_range_dps", type=filter_option("gyro_range_dps", finite=True), default=None,
               help="The gyro's datasheet rail in deg/s: the C rebuilds the peaks clipped on it.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=True), default=None,
               help="Take this log's evidence exactly as `fuse LOG --params` does (its rate, its gyro's rail, "

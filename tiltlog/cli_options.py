@@ -9,14 +9,16 @@ line by :mod:`tiltlog.cli`).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
 import click
 
+from tiltlog.io.params_schema import METHOD, Field
 from tiltlog.methods import METHODS
 
-__all__ = ["Number", "MAX_RATE_HZ", "POSITIVE", "NONNEGATIVE", "POSITIVE_OR_INF",
+__all__ = ["Number", "filter_option", "MAX_RATE_HZ", "POSITIVE", "NONNEGATIVE", "POSITIVE_OR_INF",
            "channel_options", "log_options", "parse_delay", "parse_report_methods", "parse_tune_methods",
            "simulate_options", "choices"]
 
@@ -34,13 +36,22 @@ class Number(click.ParamType):
         Accept ``inf`` (e.g. ``--A2 inf``, ``--gyro-range inf``).
     high : float
         Upper bound (inclusive).
+    field : Field, optional
+        The params file's field of the same quantity (:mod:`tiltlog.io.params_schema`): its physical range
+        and words (see :meth:`of`).
     """
 
     name = "number"
 
     def __init__(self, low: float = 0.0, open_low: bool = True, allow_inf: bool = False,
-                 high: float = float("inf")) -> None:
+                 high: float = float("inf"), field: Field | None = None) -> None:
         self.low, self.open_low, self.allow_inf, self.high = low, open_low, allow_inf, high
+        self.field = field
+
+    @classmethod
+    def of(cls, field: Field) -> "Number":
+        """The option type of a quantity a params file also holds: the same physical range, said the same way."""
+        return cls(field.low, open_low=field.open_low, allow_inf=field.inf_ok, high=field.high, field=field)
 
     def convert(self, value, param, ctx):
         if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -50,6 +61,12 @@ class Number(click.ParamType):
                 x = float(str(value).strip())
             except ValueError:
                 self.fail(f"{value!r} is not a number", param, ctx)
+        if self.field is not None:
+            why = self.field.problem(x)
+            if why is not None:
+                what = f" ({self.field.what})" if self.field.what else ""
+                self.fail(f"{value}: {why}{what}", param, ctx)
+            return x
         if math.isnan(x):
             self.fail("must be a number, not nan", param, ctx)
         if math.isinf(x) and not (self.allow_inf and x > 0):
@@ -67,6 +84,14 @@ MAX_RATE_HZ = 100_000.0
 POSITIVE = Number(0.0, open_low=True)
 NONNEGATIVE = Number(0.0, open_low=False)
 POSITIVE_OR_INF = Number(0.0, open_low=True, allow_inf=True)
+
+
+def filter_option(key: str, finite: bool = False) -> Number:
+    """The option type of the :class:`~tiltlog.filters.FilterParams` field ``key`` (``--gyro-range``:
+    ``gyro_range_dps``), with the physical range a params file's method table has for it (``finite``: without
+    the ``inf`` that means "none")."""
+    f = METHOD[key]
+    return Number.of(dataclasses.replace(f, inf_ok=False) if finite else f)
 
 
 def channel_options(func):

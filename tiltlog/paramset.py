@@ -55,6 +55,7 @@ from typing import Mapping
 
 from tiltlog.errors import ParamsError
 from tiltlog.filters import METHODS, FilterParams
+from tiltlog.io.params_schema import check_method_table
 from tiltlog.sysid.identification import Identified
 from tiltlog.timebase import to_samples
 
@@ -162,12 +163,13 @@ class ParamSet:
         unknown = sorted(set(tables) - known)
         if unknown:
             raise ParamsError(f"{source or 'params'}: unknown table(s) {unknown}; expected [identified] or a method of {list(METHODS)}")
-        identified = Identified.from_table(tables["identified"]) if "identified" in tables else None
-        rate_hz = dict(tables.get("identified") or {}).get("sample_rate_hz")
         where = source or "params"
+        identified = Identified.from_table(tables["identified"], where) if "identified" in tables else None
+        rate_hz = dict(tables.get("identified") or {}).get("sample_rate_hz")
         methods, notes = {}, {}
         for name in METHODS:
             if name in tables:
+                check_method_table(name, tables[name], where)
                 t = dict(tables[name])
                 note = {k: t.pop(k) for k in NOTE_KEYS if k in t}
                 if any(not isinstance(v, str) for v in note.values()):

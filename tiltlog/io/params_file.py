@@ -28,6 +28,7 @@ from typing import Mapping
 
 from tiltlog.errors import ParamsError
 from tiltlog.io.atomic import atomic_write
+from tiltlog.io.params_schema import check_tables
 
 __all__ = ["read_params", "write_params"]
 
@@ -46,7 +47,9 @@ def read_params(path: str | os.PathLike) -> dict[str, dict]:
     Raises
     ------
     ParamsError
-        Missing file, bad TOML (with TOML's line / column), or a value outside a table.
+        Missing file, bad TOML (with TOML's line / column), a value outside a table, or a value of the
+        wrong type, not finite or outside its physical range (:mod:`tiltlog.io.params_schema`: the file,
+        the table and the key named).
     """
     try:
         with open(path, "rb") as f:
@@ -63,6 +66,7 @@ def read_params(path: str | os.PathLike) -> dict[str, dict]:
             f"{path}: key(s) {', '.join(loose)} outside any [table]; only text settings such as "
             "recommended = \"model\" stand at the top, every parameter belongs to a table"
         )
+    check_tables(data, str(path))
     return data
 
 

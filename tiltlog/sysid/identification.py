@@ -19,6 +19,7 @@ import numpy as np
 
 from tiltlog.errors import ParamsError
 from tiltlog.findings import Finding, findings_dicts, with_code
+from tiltlog.io.params_schema import check_identified
 from tiltlog.sysid.delay import DelayEstimate
 from tiltlog.sysid.fit import BodeFit
 from tiltlog.sysid.frequency import FrequencyResponse
@@ -181,23 +182,28 @@ class Identified:
         return cls(sensor=ident.model, figures=ident.to_dict())
 
     @classmethod
-    def from_table(cls, table: Mapping) -> "Identified":
+    def from_table(cls, table: Mapping, where: str = "params") -> "Identified":
         """From the ``[identified]`` table of a params file or an ``identify --json`` object.
+
+        ``where`` (the file) is named in errors.
 
         Raises
         ------
         ParamsError
-            The table lacks a valid ``model`` / ``delay_s`` or its values are negative or not finite.
+            The table lacks a valid ``model`` / ``delay_s``, or a value is of the wrong type, not finite or
+            outside its physical range (:func:`tiltlog.io.params_schema.check_identified`).
         """
+        check_identified(table, where)
         try:
             model = dict(table["model"])
             model.setdefault("delay_s", table["delay_s"])
             sensor = SensorModel.from_dict(model)
         except (KeyError, TypeError, ValueError) as exc:
-            raise ParamsError(f"[identified] table is incomplete or invalid ({exc}); re-run `tiltlog identify -o`") from None
+            raise ParamsError(f"{where}: [identified] table is incomplete or invalid ({exc}); "
+                              "re-run `tiltlog identify -o`") from None
         values = [sensor.delay_s, *sensor.params().values()]
         if not all(math.isfinite(v) and v >= 0 for v in values):
-            raise ParamsError(f"[identified.model] values must be finite and >= 0, got {sensor.to_dict()}")
+            raise ParamsError(f"{where}: [identified.model] values must be finite and >= 0, got {sensor.to_dict()}")
         return cls(sensor=sensor, figures=dict(table))
 
 

@@ -218,6 +218,70 @@ def _links(d, kind):
     return ["fuse", log, "--method", "cf", "--delay", "30", "-o", link]
 
 
+def _time_cell(cell: str, row: int, name: str = "time_s"):
+    """The base log with one time cell replaced (data row ``row``, 0-based; -1 the last)."""
+    def make(d):
+        lines = _base(d).read_text().splitlines()
+        i = row + 1 if row >= 0 else len(lines) + row
+        cells = lines[i].split(",")
+        cells[0] = cell
+        lines[i] = ",".join(cells)
+        if name != "time_s":
+            lines[0] = lines[0].replace("time_s", name, 1)
+        return _text(d, "cell.csv", "\n".join(lines) + "\n")
+    return make
+
+
+def _times_scaled(factor: float, rows: int | None = None, origin: int = 0, name: str = "time_s"):
+    """The base log's times written as ``origin + round(t * factor)`` integers (ns in a time_s column)."""
+    def make(d):
+        f = _run_frame(d).iloc[:rows].copy()
+        f["time_s"] = origin + np.round(f["time_s"].to_numpy() * factor).astype(np.int64)
+        return _csv(d, "scaled.csv", f.rename(columns={"time_s": name}))
+    return make
+
+
+# Issue 27: time cells that ended in exit 3 (OverflowError, ZeroDivisionError, LinAlgError) or a wrong word.
+TIME_CELLS = [
+    Case("time cell 99999999999999999999", lambda d: ["identify", _time_cell("99999999999999999999", 400)(d)],
+         exit_codes=(0,), message="1 row(s) whose time is not a clock reading dropped (inf or beyond +-9.22e+09 s; "
+                                  "first at line 402: 1e+20)"),
+    Case("time cell inf (first row)", lambda d: ["fuse", _time_cell("inf", 0)(d), "--method", "tilt"], exit_codes=(0,),
+         message="1 row(s) whose time is not a clock reading dropped", extra=lambda d, res: _not_backwards(res)),
+    Case("time cell inf (middle)", lambda d: ["identify", _time_cell("inf", 1000)(d)], exit_codes=(0,),
+         message="whose time is not a clock reading dropped", extra=lambda d, res: _not_backwards(res)),
+    Case("time cell 1e308 (last row)", lambda d: ["report", _time_cell("1e308", -1)(d), "-o", d / "rep"],
+         exit_codes=(0,), message="first at line 3501: 1e+308", partial_ok=True),
+    Case("time cell of 1,000,000 digits (first row)", lambda d: ["info", _time_cell("9" * 1_000_000, 0)(d)],
+         message="(1000000 characters) is not a number", extra=lambda d, res: _short_message(res)),
+    Case("time cell of 1,000,000 digits (middle)", lambda d: ["fuse", _time_cell("9" * 1_000_000, 1500)(d),
+                                                              "--method", "cf", "--delay", "30"],
+         exit_codes=(0,), message="not a clock reading dropped", extra=lambda d, res: _short_message(res)),
+    Case("time cell 1e7 s at the end (a grid of 1e9 samples)", lambda d: ["info", _time_cell("1e7", -1)(d)],
+         message="mostly gaps"),
+    Case("time cell jumping ahead", lambda d: ["fuse", _time_cell("1e5", 700)(d), "--method", "tilt"], exit_codes=(0,),
+         message="jumps ahead of the samples after it", extra=lambda d, res: _not_backwards(res)),
+    Case("epoch nanoseconds in a time_s column", lambda d: ["identify", _times_scaled(1e9, origin=1_700_000_000 * 10**9)(d)],
+         message="not a clock in s"),
+    Case("nanoseconds from 0 in a time_s column", lambda d: ["report", _times_scaled(1e9)(d), "-o", d / "rep"],
+         message="--unit time=", outputs=("rep",)),
+    Case("nanoseconds from 0 in a time_s column (9 s)", lambda d: ["fuse", _times_scaled(1e9, rows=900)(d),
+                                                                   "--method", "kf"],
+         message="no tilt rig logs below 1 Hz"),
+    Case("milliseconds in a time_s column", lambda d: ["report", _times_scaled(1e3)(d), "-o", d / "rep"],
+         message="--unit time=ms"),
+    Case("--rate 1e-300", lambda d: ["info", _base(d), "--rate", "1e-300"], message="--rate"),
+]
+
+
+def _not_backwards(res) -> None:
+    assert "goes backwards" not in res.stderr + res.stdout, res.stderr
+
+
+def _short_message(res) -> None:
+    assert max(len(ln) for ln in (res.stderr + res.stdout).splitlines()) < 400, "a cell printed in full"
+
+
 CASES = [
     Case("empty file", lambda d: ["info", _text(d, "empty.csv", "")], message="empty"),
     Case("header-only CSV", lambda d: ["fuse", _text(d, "h.csv", "time_s,tilt_deg,gyro_dps\n"), "-o", d / "e.csv"],
@@ -330,6 +394,7 @@ CASES = [
                                                   "-o", d / "rep"],
          message="could not be reported", partial_ok=True,
          extra=lambda d, res: _assert_batch(d, "h.csv", "header")),
+    *TIME_CELLS,
 ]
 
 

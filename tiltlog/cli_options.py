@@ -15,6 +15,7 @@ import math
 
 import click
 
+from tiltlog.io.align import MIN_RATE_HZ
 from tiltlog.io.params_schema import METHOD, Field
 from tiltlog.methods import METHODS
 
@@ -115,8 +116,8 @@ def channel_options(func):
         "deg/s: gyro=lsb:131), counts:N (N per turn: encoder=counts:4096); a leading '-' flips the sign "
         "(gyro=-rad/s). Repeatable.",
     )
-    @click.option("--rate", "rate_hz", type=Number(0.0, high=MAX_RATE_HZ), default=None,
-                  help=f"Base rate in Hz, > 0 and <= {MAX_RATE_HZ:g} (default: the gyro's rate).")
+    @click.option("--rate", "rate_hz", type=Number(MIN_RATE_HZ, open_low=False, high=MAX_RATE_HZ), default=None,
+                  help=f"Base rate in Hz, {MIN_RATE_HZ:g} to {MAX_RATE_HZ:g} (default: the gyro's rate).")
     @click.option(
         "--time-source",
         type=click.Choice(["header", "log", "publish"]),

@@ -362,6 +362,27 @@ def _hold(t_ns: np.ndarray, at_ns: np.ndarray) -> np.ndarray:
     return np.maximum(np.searchsorted(t_ns, at_ns, side="right") - 1, 0)
 
 
+#: The slowest gyro rate (and ``--rate``) a log may have: a tilt rig logs at tens of Hz to kHz; far below, the
+#: time column's unit is wrong (ms read as s) and the filters' per-sample noise becomes absurd.
+MIN_RATE_HZ = 1.0
+#: A log whose span holds more than this many times the gyro's samples (at the gyro's own rate) is mostly gaps.
+MAX_GAP_FACTOR = 100.0
+
+
+def _refuse_mostly_gaps(t_gyro: np.ndarray, gyro_rate_hz: float, span_s: float, source: str) -> None:
+    """Refuse a log whose span is mostly one gap (a corrupt time value far from the others), before a grid of
+    its length is allocated: more than :data:`MAX_GAP_FACTOR` times the gyro's samples and over a million."""
+    n_own = span_s * gyro_rate_hz
+    if n_own <= max(MAX_GAP_FACTOR * t_gyro.shape[0], 1e6):
+        return
+    steps = np.diff(t_gyro)
+    i = int(np.argmax(steps))
+    raise LogFormatError(
+        f"{source + ': ' if source else ''}the gyro's {t_gyro.shape[0]} samples span {span_s:.3g} s, a grid of "
+        f"{n_own:.3g} samples at its {gyro_rate_hz:.3g} Hz: mostly gaps (the longest {float(steps[i]):.3g} s, after "
+        f"t = {float(t_gyro[i] - t_gyro[0]):.6g} s); a time value far off (a corrupt cell, a wrong unit)?")
+
+
 def align_channels(
     raw: Mapping[str, RawChannel],
     *,
@@ -422,6 +443,12 @@ def align_channels(
         out_warnings += _far_rate(rate, infos)
     if end <= start:
         raise LogTooShort(f"{source + ': ' if source else ''}the channels {', '.join(spanning)} do not overlap in time")
+    if infos["gyro"].rate_hz < MIN_RATE_HZ:
+        r = infos["gyro"].rate_hz
+        raise LogFormatError(f"{source + ': ' if source else ''}the gyro logs at {r:.3g} Hz (a median step of "
+                             f"{1 / r:.3g} s): no tilt rig logs below {MIN_RATE_HZ:g} Hz; is the time in another unit "
+                             "(--unit time=ms, us or ns)?")
+    _refuse_mostly_gaps(data["gyro"][0], infos["gyro"].rate_hz, end - start, source)
     rel_t: dict = {}                                    # one relative time array per shared time column
     rel = {c: (rel_t[id(t)] if id(t) in rel_t else rel_t.setdefault(id(t), t - start), v)
            for c, (t, v) in data.items()}

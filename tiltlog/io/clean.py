@@ -92,10 +92,12 @@ def monotonic_keep(
                 "cannot be put in order safely"
             )
         keep[drops] = False
-        warnings.append(
-            f"dropped {len(drops)} isolated sample(s) whose time goes backwards in {what} "
-            f"(first at {where(int(drops[0]))})"
-        )
+        ahead = [i for i in drops if i + 1 in set(back)]  # t[i] jumped ahead of both neighbours
+        behind = [i for i in drops if i not in ahead]
+        for kind, idx in (("goes backwards", behind), ("jumps ahead of the samples after it", ahead)):
+            if idx:
+                warnings.append(f"dropped {len(idx)} isolated sample(s) whose time {kind} in {what} "
+                                f"(first at {where(int(idx[0]))})")
     tk = t[keep]
     idx = np.flatnonzero(keep)
     dup = np.flatnonzero(np.diff(tk) == 0) + 1

@@ -41,7 +41,7 @@ from tiltlog.io.spec import ChannelSpec, column_listing, discover_columns, to_in
 from tiltlog.io.timecol import relative_seconds, ticks_from_float, ticks_from_text
 from tiltlog.log import RawChannel
 
-__all__ = ["read_csv_channels", "infer_time_unit", "US_WRAP"]
+__all__ = ["read_csv_channels", "infer_time_unit", "US_WRAP", "MAX_CLOCK_S"]
 
 #: Period of a wrapping 32-bit microsecond counter, in microseconds.
 US_WRAP = 2**32
@@ -198,10 +198,30 @@ def _numeric(path, frame: pd.DataFrame, col: int, where: Callable[[int], str],
     if last_soft and bad.size == 1 and int(bad[0]) == len(s) - 1:
         return v, explicit, True
     i = int(bad[0])
+    cell = str(s.iloc[i])
+    shown = repr(cell) if len(cell) <= 40 else f"{cell[:32]!r}... ({len(cell)} characters)"
     raise LogFormatError(
-        f"{path}: {where(i)}, column {name!r}: {str(s.iloc[i])!r} is not a number"
+        f"{path}: {where(i)}, column {name!r}: {shown} is not a number"
         + (f" ({bad.size} such cells in this column)" if bad.size > 1 else "")
     )
+
+
+#: The largest time a clock can read, in seconds: int64 nanoseconds (about 292 years either side of 1970).
+MAX_CLOCK_S = 2.0**63 / 1e9
+
+
+def _off_clock(t: np.ndarray, unit: str) -> np.ndarray | None:
+    """Which times are no clock reading in ``unit`` (inf, or beyond :data:`MAX_CLOCK_S`); None when all are."""
+    if t.dtype.kind != "f" and t.dtype.kind not in "iu":
+        return None
+    limit = MAX_CLOCK_S * _TIME_DIVISOR[unit]
+    with np.errstate(invalid="ignore"):
+        off = ~(np.abs(t.astype(np.float64, copy=False)) < limit)
+    return off if off.any() else None
+
+
+def _cell_text(v) -> str:
+    return f"{float(v):g}"
 
 
 def _time_ticks(path, lay: CsvLayout, width: int, col: int, traw: np.ndarray, n: int,
@@ -330,16 +350,34 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     def row(i: int) -> int:
         return int(i if rows is None else rows[i])
 
-    traw, per_unit, exact, msg = _time_ticks(path, lay, width, pos_file[tcol], traw, n, rows)
-    if msg:
-        warnings.append(f"{path}: column {tcol!r}: {msg}")
     inferred = ""
-    if not tunit:
-        tunit, step = infer_time_unit(traw[:200_001] / per_unit)
+    if not tunit:  # from the values as parsed (the median step does not need exact digits)
+        finite = traw[:200_001]
+        finite = finite[np.abs(finite) < MAX_CLOCK_S * _TIME_DIVISOR["ns"]] if finite.dtype.kind == "f" else finite
+        tunit, step = infer_time_unit(finite)
         inferred = f", inferred from its median step {step:g}"
         if tunit != "s":
             warnings.append(f"{path}: time column {tcol!r} taken to be in {tunit} (median step {step:g}); "
                             "override with --unit time=UNIT")
+    off = _off_clock(traw, tunit)
+    if off is not None:
+        bad = np.flatnonzero(off)
+        first = f"{where(row(int(bad[0])))}: {_cell_text(traw[bad[0]])}"
+        if 2 * bad.size > traw.shape[0]:
+            raise LogFormatError(
+                f"{path}: column {tcol!r}: {bad.size} of {traw.shape[0]} times are not a clock in {tunit} "
+                f"(beyond +-{MAX_CLOCK_S:.3g} s, about 292 years, or inf; first at {first}); "
+                + ("name the column's unit with --unit time=UNIT (ms, us, ns)" if tunit != "ns" else
+                   "not a time column? name it with --map time=COLUMN"))
+        warnings.append(f"{path}: column {tcol!r}: {bad.size} row(s) whose time is not a clock reading dropped "
+                        f"(inf or beyond +-{MAX_CLOCK_S:.3g} s; first at {first})")
+        keep_t = np.flatnonzero(~off)
+        rows = keep_t if rows is None else rows[keep_t]
+        traw = traw[keep_t]
+
+    traw, per_unit, exact, msg = _time_ticks(path, lay, width, pos_file[tcol], traw, n, rows)
+    if msg:
+        warnings.append(f"{path}: column {tcol!r}: {msg}")
     if tunit == "us" and traw.size > 1:
         wraps = np.diff(traw) < -(US_WRAP * per_unit // 2)
         if wraps.any() and exact:

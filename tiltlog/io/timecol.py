@@ -86,8 +86,11 @@ def ticks_from_text(cells, decimal: str = ".") -> tuple[np.ndarray, int] | None:
     if parts[1].isna().any() or ((parts[1] == "") & (parts[2].fillna("") == "")).any():
         return None
     frac = parts[2].fillna("")
-    k = int(frac.str.len().max()) if len(frac) else 0
-    ip = parts[1].replace("", "0").astype(np.int64).to_numpy()
+    k = min(int(frac.str.len().max()) if len(frac) else 0, 18)
+    whole = parts[1].str.lstrip("0")
+    if (whole.str.len() > 18).any():
+        return None  # more than int64 holds: no clock (the caller keeps the float values)
+    ip = whole.replace("", "0").astype(np.int64).to_numpy()
     big = float(np.abs(ip).max()) if ip.size else 0.0
     while k > 0 and (big + 1.0) * 10.0**k >= 2.0**62:
         k -= 1  # digits below what int64 can hold at this magnitude (far below a nanosecond)

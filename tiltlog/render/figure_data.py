@@ -189,7 +189,7 @@ def zoom_window(analysis, span_s: float | None = None) -> slice:
     gd = analysis.identified.group_delay_s if analysis.identified is not None else 0.5
     if span_s is None:
         span_s = float(np.clip(10 * gd, 4.0, 12.0))
-    span = int(span_s * fs)
+    span = max(int(span_s * fs), 2)  # a log slower than 1 sample in the window still shows two
     n = log.n_samples
     if n <= span:
         return slice(0, n)
@@ -215,7 +215,7 @@ def delay_window(analysis, span_s: float | None = None) -> slice:
     fs = log.sample_rate_hz
     n = log.n_samples
     gd = ident.group_delay_s
-    span = int((float(np.clip(10 * gd, 4.0, 12.0)) if span_s is None else span_s) * fs)
+    span = max(int((float(np.clip(10 * gd, 4.0, 12.0)) if span_s is None else span_s) * fs), 2)
     if n <= span:
         return slice(0, n)
     lag = ident.group_delay_samples(fs)

@@ -29,6 +29,28 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 DEFAULT_AMPLITUDE_DEG = {"one-direction": 40.0, "swing": 20.0}
 
 
+#: The physical range of each field (inclusive; beyond it the simulator's arithmetic overflows, its ODE stiffens
+#: into a hang, or its arrays outgrow memory): name -> (low, high, unit).
+_RANGES = {
+    "duration_s": (0.0, 14_400.0, " s"),
+    "gyro_rate_hz": (0.0, 1e5, " Hz"), "tilt_rate_hz": (0.0, 1e5, " Hz"), "tilt_poll_rate_hz": (0.0, 1e5, " Hz"),
+    "encoder_rate_hz": (0.0, 1e5, " Hz"), "truth_rate_hz": (0.0, 1e5, " Hz"), "sim_rate_hz": (0.0, 1e6, " Hz"),
+    "jitter_s": (0.0, 1.0, " s"),
+    "amplitude_deg": (-180.0, 180.0, " deg"), "pendulum_length_m": (0.01, 100.0, " m"),
+    "pendulum_damping_per_s": (0.0, 10.0, " /s"), "push_interval_s": (0.0, 1e4, " s"),
+    "tilt_delay_s": (0.0, 60.0, " s"), "tilt_window_s": (0.0, 60.0, " s"), "tilt_bandwidth_hz": (0.001, 1e4, " Hz"),
+    "tilt_zeta": (0.01, 100.0, ""), "tilt_noise_deg": (0.0, 90.0, " deg"), "tilt_resolution_deg": (0.0, 90.0, " deg"),
+    "tilt_range_deg": (0.0, 180.0, " deg"), "tilt_offset_deg": (-180.0, 180.0, " deg"), "lever_arm_m": (0.0, 10.0, " m"),
+    "gyro_bias_dps": (-1e4, 1e4, " deg/s"), "gyro_bias_rw_dps_per_sqrt_s": (0.0, 100.0, " deg/s/sqrt(s)"),
+    "gyro_noise_dps": (0.0, 1e4, " deg/s"), "gyro_bandwidth_hz": (0.01, 1e4, " Hz"),
+    "gyro_range_dps": (0.0, 1e6, " deg/s"), "gyro_zero_rate_v": (-1e3, 1e3, " V"),
+    "gyro_scale_v_per_dps": (1e-9, 1e3, " V/(deg/s)"), "adc_vref_v": (0.0, 1e3, " V"),
+    "encoder_cpr": (1, 2**31, ""), "seed": (0, 2**63, ""),
+}
+#: Most internal samples a simulation may hold (``duration_s x sim_rate_hz``): 4 h at 2400 Hz is 3.5e7.
+MAX_SIM_SAMPLES = 1e8
+
+
 @dataclass(frozen=True)
 class RigConfig:
     """Everything that defines one simulated recording of the tilt bench.
@@ -198,6 +220,10 @@ class RigConfig:
     encoder_cpr: int = 4000
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # -0.0 is 0 (numpy's random draws refuse a scale of -0.0)
+            v = getattr(self, f.name)
+            if isinstance(v, float) and v == 0.0:
+                object.__setattr__(self, f.name, 0.0)
         self._validate()
 
     # ------------------------------------------------------------------ validation
@@ -261,6 +287,13 @@ class RigConfig:
             raise ParamsError("amplitude_deg does not apply to the 'fast' profile (its motion is set by rates)")
         if self.amplitude_deg is not None and not 0 < self.amplitude_deg < 90:
             raise ParamsError(f"amplitude_deg must be in (0, 90), got {self.amplitude_deg!r}")
+        for name, (lo, hi, unit) in _RANGES.items():
+            v = getattr(self, name)
+            if v is not None and not lo <= v <= hi:
+                raise ParamsError(f"{name} must be {lo:g} to {hi:g}{unit}, got {v!r} (a rig the simulator models)")
+        if self.duration_s * self.sim_rate_hz > MAX_SIM_SAMPLES:
+            raise ParamsError(f"duration_s x sim_rate_hz = {self.duration_s * self.sim_rate_hz:.3g} internal samples; "
+                              f"at most {MAX_SIM_SAMPLES:.0e} (shorten the run or lower sim_rate_hz)")
         jitter_limit = 0.45 / fastest
         if self.jitter_s > jitter_limit:
             raise ParamsError(f"jitter_s ({self.jitter_s:g}) must be below 0.45 of the fastest period ({jitter_limit:g} s)")

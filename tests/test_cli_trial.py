@@ -274,6 +274,24 @@ TIME_CELLS = [
 ]
 
 
+# Issue 27: simulate options that ended in exit 3 (overflow, ZeroDivisionError, a 1e300-sample array) or a hang.
+SIMULATE_OPTIONS = [
+    Case(f"simulate {opt} {value}", (lambda o, v: lambda d: ["simulate", "swing", "--duration-s", "12", o, v, "-o",
+                                                             d / "s.csv"])(opt, value),
+         message=said, outputs=("s.csv",))
+    for opt, value, said in [
+        ("--pendulum-damping-per-s", "1e300", "pendulum_damping_per_s must be 0 to 10 /s"),
+        ("--duration-s", "1e300", "duration_s must be 0 to 14400 s"),
+        ("--sim-rate-hz", "1e300", "sim_rate_hz must be 0 to 1e+06 Hz"),
+        ("--gyro-bandwidth-hz", "1e-300", "gyro_bandwidth_hz must be 0.01 to 10000 Hz"),
+        ("--pendulum-length-m", "1e-300", "pendulum_length_m must be 0.01 to 100 m"),
+        ("--tilt-window-s", "1e300", "tilt_window_s must be 0 to 60 s"),
+        ("--tilt-delay-s", "1e300", "tilt_delay_s must be 0 to 60 s"),
+    ]
+] + [Case("simulate --gyro-noise-dps -0", lambda d: ["simulate", "swing", "--duration-s", "12", "--gyro-noise-dps",
+                                                     "-0", "-o", d / "s.csv"], exit_codes=(0,))]
+
+
 def _not_backwards(res) -> None:
     assert "goes backwards" not in res.stderr + res.stdout, res.stderr
 
@@ -395,6 +413,7 @@ CASES = [
          message="could not be reported", partial_ok=True,
          extra=lambda d, res: _assert_batch(d, "h.csv", "header")),
     *TIME_CELLS,
+    *SIMULATE_OPTIONS,
 ]
 
 

@@ -59,7 +59,7 @@ def test_write_estimate_csv_and_mcap(tmp_path):
 def test_params_round_trip(tmp_path):
     tables = {
         "identified": {"delay_s": 0.6000000000000001, "delay_samples": 300, "ok": True, "note": 'say "hi"\n',
-                       "lag_hz": math.inf, "neg": -math.inf, "model": {"kind": "first-order", "cutoff_hz": 0.16}},
+                       "lag_hz": math.inf, "neg": -math.inf, "model": {"kind": "first_order", "cutoff_hz": 0.16}},
         "kalman": {"q_angle": 1e-9, "spaced key": 2.5},
     }
     p = tmp_path / "params.toml"

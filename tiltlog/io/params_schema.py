@@ -286,9 +286,6 @@ def check_method_table(name: str, table, where: str = "params") -> None:
     """
     if not isinstance(table, Mapping):
         raise ParamsError(f"{where}: [{name}] must be a table, not {_type(table)}")
-    nested = [k for k, v in table.items() if isinstance(v, Mapping)]
-    if nested:
-        raise ParamsError(f"{where}: [{name}] {nested[0]} is a table; a method table holds numbers and notes only")
     _check(where, name, METHOD, table, none_ok=False)
 
 

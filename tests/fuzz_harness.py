@@ -189,6 +189,8 @@ def mutate_mcap(data: bytes, c: Chooser, n_ops: int | None = None) -> tuple[byte
     done: list[str] = []
     for _ in range(n_ops if n_ops is not None else c.integer(1, 3)):
         op = c.choice(_MCAP_OPS)
+        if not buf:
+            break
         if op == "truncate":
             k = c.integer(0, len(buf) - 1)
             del buf[k:]

@@ -253,7 +253,7 @@ TIME_CELLS = [
     Case("time cell 1e308 (last row)", lambda d: ["report", _time_cell("1e308", -1)(d), "-o", d / "rep"],
          exit_codes=(0,), message="first at line 3501: 1e+308", partial_ok=True),
     Case("time cell of 1,000,000 digits (first row)", lambda d: ["info", _time_cell("9" * 1_000_000, 0)(d)],
-         message="(1000000 characters) is not a number", extra=lambda d, res: _short_message(res)),
+         message="not a log line", extra=lambda d, res: _short_message(res)),
     Case("time cell of 1,000,000 digits (middle)", lambda d: ["fuse", _time_cell("9" * 1_000_000, 1500)(d),
                                                               "--method", "cf", "--delay", "30"],
          exit_codes=(0,), message="not a clock reading dropped", extra=lambda d, res: _short_message(res)),

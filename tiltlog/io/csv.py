@@ -307,7 +307,10 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     frame.columns = [names[i] for i in used]
     pos = {col: used.index(index[col]) for col, _ in found.values()}  # file column -> frame column
     last, ends_nl = _last_line(path)
-    nfields = len(next(_csv.reader([last], delimiter=delim))) if last else len(names)
+    try:
+        nfields = len(next(_csv.reader([last], delimiter=delim))) if last else len(names)
+    except _csv.Error as exc:
+        raise LogFormatError(f"{path}: its last line is not a log line ({exc})") from None
     drop_last = nfields < len(names)
     if drop_last:
         warnings.append(f"{path}: truncated last line dropped ({where(len(frame) - 1)} has {nfields} of "

@@ -145,6 +145,14 @@ def _head_lines(path) -> tuple[str, str, list[int], list[str]]:
             want *= 4
 
 
+def _row_fields(path, line: str, delimiter: str, **kw) -> list[str]:
+    """One line's fields (the csv module's quoting rules); a field beyond its limit (128 KiB) is no log's."""
+    try:
+        return next(_csv.reader([line], delimiter=delimiter, **kw))
+    except _csv.Error as exc:
+        raise LogFormatError(f"{path}: not a log line ({exc}) in its first lines") from None
+
+
 def _fields(line: str) -> int:
     return max(line.count(d) for d in (",", ";", "\t"))
 
@@ -221,11 +229,11 @@ def sniff_layout(path: str | os.PathLike, decimal: str | None = None, skip_rows:
             for delim in (",", ";", "\t"):
                 if header.count(delim) > best_count:
                     best, best_count = delim, header.count(delim)
-    names = [n.strip() for n in next(_csv.reader([header], delimiter=best, skipinitialspace=True))]
+    names = [n.strip() for n in _row_fields(path, header, best, skipinitialspace=True)]
     spaced = (best + " ") in header or (best + " ") in nxt
     unit_line, units, last = None, {}, hi
     if nxt:
-        cells = [c.strip() for c in next(_csv.reader([nxt], delimiter=best, skipinitialspace=True))]
+        cells = [c.strip() for c in _row_fields(path, nxt, best, skipinitialspace=True)]
         if cells and not any(_NUMBER.match(c) for c in cells) and any(unit_token(c) for c in cells):
             unit_line, last = data_idx[1] + 1, data_idx[1]
             units = {n: c for n, c in zip(names, cells) if c}
@@ -241,7 +249,7 @@ def sniff_layout(path: str | os.PathLike, decimal: str | None = None, skip_rows:
     if decimal == "," and best == ",":
         raise LogFormatError(f"{path}: decimal commas need another delimiter, but the columns are separated by ','")
     first = data_idx[2 if unit_line else 1] if len(data_idx) > (2 if unit_line else 1) else None
-    row_fields = len(next(_csv.reader([lines[first]], delimiter=best))) if first is not None else 0
+    row_fields = len(_row_fields(path, lines[first], best)) if first is not None else 0
     header_end = len(text[: ends[last] if last < len(ends) else len(text)].encode(
         "cp1252" if enc == "cp1252" else "utf-8")) + (len(_BOM) if enc == "utf-8-sig" else 0)
     return CsvLayout(delimiter=best, names=names, header_line=hi + 1, header_end=header_end, spaced=spaced,

@@ -90,6 +90,9 @@ class Field:
             return None
         if self.kind == "bool":
             return None if isinstance(v, bool) else f"must be true or false, not {_type(v)}"
+        if self.kind == "records":
+            ok = isinstance(v, (list, tuple)) and all(isinstance(x, Mapping) for x in v)
+            return None if ok else "must be a list of tables"
         if self.kind == "texts":
             ok = isinstance(v, (list, tuple)) and all(isinstance(x, str) for x in v)
             return None if ok else "must be a list of text"
@@ -191,6 +194,7 @@ IDENTIFIED: dict[str, Field] = {
     "family_chosen_by": Field("text"),
     "delay_lag_warning": Field("text"),
     "warnings": Field("texts"),
+    "findings": Field("records", what="the identification's findings"),
     "n_logs": Field("int", 1.0, 1e6, what="a number of logs"),
 }
 

@@ -5,6 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from test_io_helpers import make_raw
+from tiltlog.log import TimeSource
 from tiltlog.errors import ChannelNotFound, LogFormatError, LogTooShort
 from tiltlog.io.align import align_channels, gyro_saturation, new_samples
 from tiltlog.log import RawChannel
@@ -111,9 +112,9 @@ def test_too_short_and_no_overlap():
 
 def test_reader_warnings_come_first_and_metadata_copied():
     raw = make_raw(seed=2, dur_s=3.0, channels=("tilt", "gyro"))
-    log = align_channels(raw, source="x.csv", time_source="column 't'", warnings=["reader said so"])
+    log = align_channels(raw, source="x.csv", time_source=TimeSource("column", "t", "s"), warnings=["reader said so"])
     assert log.warnings[0] == "reader said so"
-    assert (log.source, log.time_source) == ("x.csv", "column 't'")
+    assert (log.source, log.time_source) == ("x.csv", TimeSource("column", "t", "s"))
 
 
 def test_quantised_smooth_peak_is_not_saturation():

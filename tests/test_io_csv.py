@@ -5,6 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from test_io_helpers import make_raw, sha256, theta_deg
+from tiltlog.log import TimeSource
 from tiltlog.errors import ChannelNotFound, LogFormatError, LogTooShort
 from tiltlog.io import load_log, read_channels
 from tiltlog.io.spec import parse_spec
@@ -40,7 +41,8 @@ def test_integer_time_columns_with_unit_suffix(tmp_path, name, scale, unit):
     p = write_text(tmp_path / "a.csv", f"{name},tilt,gyro,enc", [ti, tilt, gyro, enc])
     log = load_log(p)
     assert log.sample_rate_hz == 500.0
-    assert log.time_source == f"column {name!r} ({unit})"
+    assert log.time_source == TimeSource("column", name, unit)
+    assert str(log.time_source) == f"column {name!r} ({unit})"
     assert_allclose(log.gyro_dps, gyro, rtol=1e-15)
     assert log.warnings == ()
 
@@ -50,7 +52,7 @@ def test_time_unit_inferred_from_median_step_and_overridden(tmp_path):
     p = write_text(tmp_path / "a.csv", "t,tilt,gyro", [np.round(t * 1e3).astype(int), tilt, gyro])
     log = load_log(p)
     assert log.sample_rate_hz == 500.0
-    assert "inferred" in log.time_source
+    assert log.time_source.inferred_step is not None and "inferred" in str(log.time_source)
     assert any("taken to be in ms" in w for w in log.warnings)
     with pytest.raises(LogTooShort, match="0.003 s"):  # --unit wins: 1500 samples 2 us apart
         load_log(p, parse_spec([], ["time=us"]))

@@ -69,7 +69,7 @@ def test_unit_row_under_the_header_gives_the_units(tmp_path, plain):
     assert log.channels["gyro"].unit == "rad/s" and log.channels["tilt"].unit == "rad"
     assert_allclose(log.gyro_dps, plain[0].gyro_dps, rtol=1e-12)
     assert_allclose(log.tilt_deg, plain[0].tilt_deg, rtol=1e-12)
-    assert "(s)" in log.time_source and "inferred" not in log.time_source  # the unit row named it
+    assert log.time_source.unit == "s" and log.time_source.inferred_step is None  # the unit row named it
     # --unit still wins; a name suffix that contradicts the unit row is an error
     log2 = load_log(p, parse_spec([], ["gyro=deg/s"]))
     assert_allclose(log2.gyro_dps, np.deg2rad(gyro), rtol=1e-12)
@@ -90,7 +90,7 @@ def test_unit_row_with_degree_signs_and_ms(tmp_path, plain):
                       unit_row="[ms];[°];[°/s];[°]"), encoding="utf-8")
     log = load_log(p)
     same(log, plain[0])
-    assert "(ms)" in log.time_source and not any("taken to be" in w for w in log.warnings)
+    assert log.time_source.unit == "ms" and not any("taken to be" in w for w in log.warnings)
 
 
 def test_decimal_commas_detected_with_semicolons(tmp_path, plain):

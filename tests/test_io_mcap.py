@@ -83,7 +83,7 @@ def test_time_sources(tmp_path):
     hdr, ts_h, _ = read_channels(p)
     log_, ts_l, _ = read_channels(p, time_source="log")
     pub, ts_p, _ = read_channels(p, time_source="publish")
-    assert (ts_h, ts_l, ts_p) == ("header", "log", "publish")
+    assert (ts_h.kind, ts_l.kind, ts_p.kind) == ("header", "log", "publish")
     k = np.arange(t.size)
     # times count from the first message (the common origin is subtracted in integer ns) ...
     assert hdr["gyro"].t_s[0] == 0.0 and log_["gyro"].t_s[0] == 0.0
@@ -105,7 +105,7 @@ def test_header_time_source_without_header_is_an_error(tmp_path):
     t = np.arange(0, 3, 0.002)
     p = tmp_path / "c.mcap"
     write_custom(p, {"/gyro": (t, np.sin(t), "value", False), "/tilt": (t, np.cos(t), "value", False)})
-    assert read_channels(p)[1] == "log"
+    assert read_channels(p).time_source.kind == "log"
     with pytest.raises(LogFormatError, match="has no header.stamp; use --time-source log"):
         read_channels(p, time_source="header")
 

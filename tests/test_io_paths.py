@@ -43,9 +43,9 @@ def test_every_path_gives_the_same_log(logs):
 def test_sources_units_and_time_sources(logs):
     _, out = logs
     assert out["csv"].channels["gyro"].source == "column 'gyro_dps'"
-    assert out["csv"].time_source == "column 'time_s' (s)"
+    assert str(out["csv"].time_source) == "column 'time_s' (s)"
     assert out["mcap"].channels["tilt"].source == "/tilt.value"
-    assert out["mcap"].time_source == "header"
+    assert out["mcap"].time_source.kind == "header"
     ros = out["ros2"]
     assert ros.channels["gyro"].source == "/imu/data.angular_velocity.y"
     assert ros.channels["gyro"].unit == "rad/s"
@@ -53,7 +53,8 @@ def test_sources_units_and_time_sources(logs):
     assert ros.channels["encoder"].unit == "rad"
     assert ros.channels["tilt"].source == "/tilt/pitch_deg.data"
     assert ros.channels["tilt"].unit == "deg"
-    assert "header (gyro, encoder)" in ros.time_source and "log (tilt, truth)" in ros.time_source
+    assert dict(ros.time_source.by_kind) == {"header": ("gyro", "encoder"), "log": ("tilt", "truth")}
+    assert "header (gyro, encoder)" in str(ros.time_source) and "log (tilt, truth)" in str(ros.time_source)
 
 
 def test_multirate_log_is_on_the_gyro_grid(logs):

@@ -246,13 +246,13 @@ def test_our_writer_files_read_the_same(ros2_file, time_source, maps):
 
 
 def no_generic(topic, *args, **kwargs):
-    raise AssertionError(f"generic decoder used for {topic.channel.topic}")
+    raise AssertionError(f"generic decoder used for {topic.topic}")
 
 
 def test_our_writer_files_take_the_fast_path(ros2_file, monkeypatch):
     monkeypatch.setattr(mcap_reader, "_extract_generic", no_generic)
     chans, tsrc, _ = read_channels(ros2_file)
-    assert set(chans) == {"tilt", "gyro", "encoder", "truth"} and "header (gyro, encoder)" in tsrc
+    assert set(chans) == {"tilt", "gyro", "encoder", "truth"} and ("header", ("gyro", "encoder")) in tsrc.by_kind
 
 
 def write_payloads(path, topics: dict, chunk_size=4096, compression=CompressionType.NONE):
@@ -296,7 +296,7 @@ def test_hand_built_files_take_the_fast_path(hand_built, monkeypatch):
     monkeypatch.setattr(mcap_reader, "_extract_generic", no_generic)
     for p in hand_built:
         chans, tsrc, _ = read_channels(p, parse_spec(["truth=/truth/vec.vector.y"]))
-        assert set(chans) == {"tilt", "gyro", "encoder", "truth"} and tsrc == "log (tilt); header (gyro, encoder, truth)"
+        assert set(chans) == {"tilt", "gyro", "encoder", "truth"} and str(tsrc) == "log (tilt); header (gyro, encoder, truth)"
 
 
 def old_scan(path):

@@ -127,14 +127,14 @@ def test_csv_every_unit_is_independent_of_the_origin(tmp_path, raw_ns, unit, dig
 def test_mcap_every_time_source_is_independent_of_the_origin(tmp_path, raw_ns, source):
     a = load_log(write_json_mcap(tmp_path / "zero.mcap", raw_ns, 0), time_source=source)
     b = load_log(write_json_mcap(tmp_path / "epoch.mcap", raw_ns, EPOCH_NS), time_source=source)
-    assert a.time_source == source
+    assert a.time_source.kind == source
     assert_same_log(a, b)
 
 
 def test_ros2_header_stamps_are_independent_of_the_origin(tmp_path, raw_ns):
     a = load_log(write_ros2_mcap(tmp_path / "zero.mcap", raw_ns, 0))
     b = load_log(write_ros2_mcap(tmp_path / "epoch.mcap", raw_ns, EPOCH_NS))
-    assert "header" in a.time_source
+    assert "header" in dict(a.time_source.by_kind)
     assert_same_log(a, b)
 
 

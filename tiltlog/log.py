@@ -24,7 +24,7 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["CHANNELS", "RawChannel", "ChannelInfo", "Gap", "Log"]
+__all__ = ["CHANNELS", "RawChannel", "ChannelInfo", "Gap", "TimeSource", "Log"]
 
 #: Channels a log can hold. ``truth`` is written only by the simulator (tests).
 CHANNELS = ("tilt", "gyro", "encoder", "truth")
@@ -108,6 +108,60 @@ class ChannelInfo:
     problem: str = ""
 
 
+#: The kinds of :class:`TimeSource`. ``header`` / ``log`` / ``publish``: a ROS or MCAP clock in integer ns.
+TIME_KINDS = ("column", "header", "log", "publish", "mixed", "simulated", "")
+
+
+@dataclass(frozen=True)
+class TimeSource:
+    """Which timestamps a log's channels are on (a fact; ``str()`` gives the sentence for people).
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`TIME_KINDS`: ``"column"`` (a CSV time column), ``"header"`` (``header.stamp``),
+        ``"log"`` / ``"publish"`` (MCAP / bag record times), ``"mixed"`` (channels on different ones
+        of those, see ``by_kind``), ``"simulated"``, or ``""`` (unknown, in-memory logs).
+    column : str
+        The CSV time column (kind ``"column"``).
+    unit : str
+        Its unit, ``s`` / ``ms`` / ``us`` / ``ns``.
+    inferred_step : float or None
+        When the unit was inferred from the column's median step (in the column's own numbers), that step.
+    by_kind : tuple of (str, tuple of str)
+        Kind ``"mixed"``: each clock kind and the channels on it, e.g. ``(("header", ("gyro",)), ("log", ("tilt",)))``.
+    """
+
+    kind: str = ""
+    column: str = ""
+    unit: str = ""
+    inferred_step: float | None = None
+    by_kind: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    @classmethod
+    def from_kinds(cls, kinds: Mapping[str, "list[str] | tuple[str, ...]"]) -> "TimeSource":
+        """From ``{kind: [channel, ...]}`` (a bag reader's per-channel clocks): one kind, or ``"mixed"``."""
+        if len(kinds) == 1:
+            return cls(next(iter(kinds)))
+        return cls("mixed", by_kind=tuple((k, tuple(v)) for k, v in kinds.items()))
+
+    @property
+    def is_clock_ns(self) -> bool:
+        """True when the times are a record / header clock in integer nanoseconds (a bag or MCAP)."""
+        return self.kind in ("header", "log", "publish", "mixed")
+
+    def __bool__(self) -> bool:
+        return bool(self.kind)
+
+    def __str__(self) -> str:
+        if self.kind == "column":
+            how = f", inferred from its median step {self.inferred_step:g}" if self.inferred_step is not None else ""
+            return f"column {self.column!r} ({self.unit}{how})"
+        if self.kind == "mixed":
+            return "; ".join(f"{k} ({', '.join(v)})" for k, v in self.by_kind)
+        return self.kind
+
+
 @dataclass(frozen=True)
 class Gap:
     """A stretch of time in which a channel had no samples (step > gap threshold)."""
@@ -146,8 +200,8 @@ class Log:
         The base rate: the filters take one step of ``1/sample_rate_hz`` per grid sample.
     source : str
         The file the log was read from ("" for in-memory logs).
-    time_source : str
-        Which timestamps were used: ``"column 'time_ms'"``, ``"header"``, ``"log"``, ``"publish"``, ...
+    time_source : TimeSource
+        Which timestamps were used (``str()`` of it: ``"column 'time_ms' (ms)"``, ``"header"``, ...).
     channels : Mapping[str, ChannelInfo]
         Per-channel facts from each channel's own samples.
     gaps : tuple of Gap
@@ -174,7 +228,7 @@ class Log:
     sample_rate_hz: float
     truth_deg: np.ndarray | None = None
     source: str = ""
-    time_source: str = ""
+    time_source: TimeSource = TimeSource()
     channels: Mapping[str, ChannelInfo] = field(default_factory=dict)
     gaps: tuple[Gap, ...] = ()
     gyro_saturation_fraction: float = 0.0

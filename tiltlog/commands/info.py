@@ -31,7 +31,7 @@ def info_command(log_path: str, load: Loader, *, as_json: bool = False, list_all
 
     listing = None
     if list_all:
-        from tiltlog.io.inventory import list_log
+        from tiltlog.io.formats import list_log
 
         listing = list_log(log_path, load.spec())
     try:

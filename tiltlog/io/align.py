@@ -60,7 +60,7 @@ from tiltlog.errors import ChannelNotFound, LogFormatError, LogTooShort
 from tiltlog.io.clean import monotonic_keep
 from tiltlog.io.memory import check_grid_fits
 from tiltlog.io.sanity import absurd_mask, channel_problem
-from tiltlog.log import ChannelInfo, Gap, Log, RawChannel
+from tiltlog.log import ChannelInfo, Gap, Log, RawChannel, TimeSource
 
 __all__ = ["align_channels", "gyro_saturation", "new_samples", "MIN_SAMPLES", "MIN_DURATION_S", "OWN_RATE_TOLERANCE"]
 
@@ -388,7 +388,7 @@ def align_channels(
     *,
     rate_hz: float | None = None,
     source: str = "",
-    time_source: str = "",
+    time_source: TimeSource = TimeSource(),
     gap_steps: float = 5.0,
     warnings: Sequence[str] = (),
 ) -> Log:
@@ -402,8 +402,10 @@ def align_channels(
         Base rate (the filters' step); default the gyro's own rate. Within
         :data:`OWN_RATE_TOLERANCE` of it the grid stays on the gyro's samples; further away it is
         resampled at this rate, every input held.
-    source, time_source : str
+    source : str
         Copied into the Log.
+    time_source : TimeSource
+        The reader's; copied into the Log.
     gap_steps : float
         A step longer than this many median steps of a channel is a gap.
     warnings : sequence of str

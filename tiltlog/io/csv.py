@@ -39,7 +39,7 @@ from tiltlog.io.clean import monotonic_keep
 from tiltlog.io.csv_sniff import CsvLayout, sniff_layout, unit_token
 from tiltlog.io.spec import ChannelSpec, column_listing, discover_columns, to_internal
 from tiltlog.io.timecol import relative_seconds, ticks_from_float, ticks_from_text
-from tiltlog.log import RawChannel
+from tiltlog.log import RawChannel, TimeSource
 
 __all__ = ["read_csv_channels", "infer_time_unit", "US_WRAP", "MAX_CLOCK_S"]
 
@@ -245,7 +245,7 @@ def _time_ticks(path, lay: CsvLayout, width: int, col: int, traw: np.ndarray, n:
     return got[0], got[1], True, ""
 
 
-def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) -> tuple[dict[str, RawChannel], str, list[str]]:
+def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) -> tuple[dict[str, RawChannel], TimeSource, list[str]]:
     """Read a CSV log into one :class:`RawChannel` per channel found.
 
     Parameters
@@ -259,8 +259,8 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     -------
     channels : dict of str to RawChannel
         Values in internal units (deg, deg/s), times in seconds.
-    time_source : str
-        E.g. ``"column 'time_ms' (ms)"``.
+    time_source : TimeSource
+        Kind ``"column"``, e.g. ``str()`` ``"column 'time_ms' (ms)"``.
     warnings : list of str
 
     Raises
@@ -353,12 +353,12 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
     def row(i: int) -> int:
         return int(i if rows is None else rows[i])
 
-    inferred = ""
+    inferred = None
     if not tunit:  # from the values as parsed (the median step does not need exact digits)
         finite = traw[:200_001]
         finite = finite[np.abs(finite) < MAX_CLOCK_S * _TIME_DIVISOR["ns"]] if finite.dtype.kind == "f" else finite
         tunit, step = infer_time_unit(finite)
-        inferred = f", inferred from its median step {step:g}"
+        inferred = float(step)
         if tunit != "s":
             warnings.append(f"{path}: time column {tcol!r} taken to be in {tunit} (median step {step:g}); "
                             "override with --unit time=UNIT")
@@ -419,5 +419,5 @@ def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) 
             t_c, v = t_s[ok], v[ok]
         channels[channel] = RawChannel(channel, t_c, to_internal(v, unit, copy=False), f"column {col!r}", unit,
                                        t0_ns=t0_ns)
-    time_source = f"column {tcol!r} ({tunit}{inferred})"
+    time_source = TimeSource("column", tcol, tunit, inferred)
     return channels, time_source, warnings

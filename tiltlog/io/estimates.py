@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import struct
 from pathlib import Path
 from typing import Mapping
@@ -42,6 +41,7 @@ import numpy as np
 
 from tiltlog.errors import LogFormatError, TiltlogError
 from tiltlog.io.atomic import atomic_write
+from tiltlog.log import TimeSource
 
 __all__ = ["QUANTITIES", "INPUTS", "ROS2_QUANTITIES", "estimate_times_ns", "csv_time_column", "write_estimate_file",
            "estimate_json_schema", "format_times"]
@@ -93,16 +93,15 @@ def format_times(t_ns: np.ndarray, unit: str) -> list[str]:
     return out
 
 
-def csv_time_column(time_source: str) -> tuple[str, str]:
-    """``(name, unit)`` of the time column to write, from ``Log.time_source`` (the readers' wording).
+def csv_time_column(time_source: TimeSource) -> tuple[str, str]:
+    """``(name, unit)`` of the time column to write, from ``Log.time_source``.
 
-    A CSV source keeps its column (``"column 'time_ms' (ms)"`` -> ``("time_ms", "ms")``); an MCAP
-    source (header / log / publish time) gets ``time_ns``; anything else ``time_s``.
+    A CSV source keeps its column (``time_ms`` in ms -> ``("time_ms", "ms")``); a bag or MCAP source
+    (header / log / publish time) gets ``time_ns``; anything else ``time_s``.
     """
-    m = re.match(r"column '([^']+)' \((s|ms|us|ns)\b", time_source or "")
-    if m:
-        return m.group(1), m.group(2)
-    if re.match(r"(header|log|publish)\b", time_source or ""):
+    if time_source.kind == "column" and time_source.unit in _NS_PER:
+        return time_source.column, time_source.unit
+    if time_source.is_clock_ns:
         return "time_ns", "ns"
     return "time_s", "s"
 

@@ -1,5 +1,8 @@
 """Everything a log holds, for ``tiltlog info --all``: every topic (or CSV column) and numeric field.
 
+(:func:`tiltlog.io.formats.list_log` picks the listing of a path's format; the readers build it with
+:func:`topic_listing` or :func:`csv_listing`.)
+
 Like ``mcap info`` plus what picking a channel needs: per topic its schema, message count and
 rate (from log time); per numeric field its value range, so the axis that moves, the joint that
 turns and the column that is empty stand out. Field paths are printed in ``--map`` syntax
@@ -11,15 +14,12 @@ of every field of a long bag would take minutes); the count says how many.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from tiltlog.errors import LogFormatError
 
-__all__ = ["SAMPLE_MESSAGES", "FieldRange", "TopicListing", "list_log"]
+__all__ = ["SAMPLE_MESSAGES", "FieldRange", "TopicListing", "topic_listing", "csv_listing"]
 
 #: Messages per topic decoded for the field ranges.
 SAMPLE_MESSAGES = 400
@@ -93,14 +93,10 @@ def _rate(t_ns: np.ndarray) -> float:
     return (t_ns.size - 1) / span * 1e9 if span > 0 else float("nan")
 
 
-def _mcap(path) -> list[TopicListing]:
+def topic_listing(topics) -> list[TopicListing]:
+    """The listing of a container read into :class:`~tiltlog.io.topics.TopicColumns` (``{name: topic}``)."""
     from mcap_ros2.decoder import DecoderFactory
 
-    from tiltlog.io.mcap_scan import _scan_files
-    from tiltlog.io.rosbag2 import bag_files
-
-    files = bag_files(path) if os.path.isdir(path) else [path]
-    topics, _, _ = _scan_files(files)
     factory = DecoderFactory()
     out = []
     for name, t in sorted(topics.items()):
@@ -114,16 +110,17 @@ def _mcap(path) -> list[TopicListing]:
                 _leaves(decode(m.data(int(i))), "", values)
         except Exception as exc:  # an undecodable topic is listed, without fields
             values = {}
-            schema = f"{t.schema_name or t.channel.message_encoding} (not decoded: {type(exc).__name__})"
+            schema = f"{t.schema_name or t.message_encoding} (not decoded: {type(exc).__name__})"
         else:
-            schema = t.schema_name or t.channel.message_encoding
+            schema = t.schema_name or t.message_encoding
         fields = tuple(FieldRange(f"{name}.{k}", min(v), max(v), len(v)) for k, v in values.items() if v)
         out.append(TopicListing(name, schema, n, _rate(m.log_time.astype(np.int64)) if n else float("nan"),
                                 fields, len(idx)))
     return out
 
 
-def _csv(path, spec) -> list[TopicListing]:
+def csv_listing(path, spec) -> list[TopicListing]:
+    """The listing of a CSV log: one entry per column."""
     from tiltlog.io.csv import _read_frame, infer_time_unit
     from tiltlog.io.csv_sniff import sniff_layout, unit_token
     from tiltlog.io.spec import ChannelSpec, discover_columns
@@ -164,21 +161,3 @@ def _numeric(series) -> np.ndarray:
     import pandas as pd
 
     return pd.to_numeric(series, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
-
-
-def list_log(path: str | os.PathLike, spec=None) -> list[TopicListing]:
-    """Every topic and numeric field of an MCAP log or rosbag2 directory, or every column of a CSV.
-
-    Raises
-    ------
-    LogFormatError
-        The file cannot be read (see the readers).
-    """
-    from tiltlog.io.mcap import is_mcap
-
-    p = Path(path)
-    if not p.exists():
-        raise LogFormatError(f"{path}: no such file")
-    if p.is_dir() or is_mcap(p):
-        return _mcap(path)
-    return _csv(path, spec)

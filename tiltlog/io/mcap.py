@@ -36,12 +36,13 @@ from tiltlog.io import cdr, json_columns
 from tiltlog.io.clean import monotonic_keep
 from tiltlog.io.mcap_paths import (JOINT_STATE, JointName, _by_name, _fields, _get, not_a_number, parse_source,
                                    path_text, slash_path)
-from tiltlog.io.mcap_scan import MCAP_MAGIC, _scan_files, _Topic
+from tiltlog.io.mcap_scan import MCAP_MAGIC, scan_files
+from tiltlog.io.topics import TopicColumns
 from tiltlog.io.rosbag2 import bag_files
 from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
-from tiltlog.log import RawChannel
+from tiltlog.log import RawChannel, TimeSource
 
-__all__ = ["MCAP_MAGIC", "TIME_SOURCES", "JointName", "is_mcap", "read_mcap_channels", "parse_source", "path_text",
+__all__ = ["MCAP_MAGIC", "TIME_SOURCES", "JointName", "is_mcap", "read_mcap_channels", "read_topic_channels", "parse_source", "path_text",
            "slash_path"]
 
 TIME_SOURCES = (None, "header", "log", "publish")
@@ -82,7 +83,7 @@ def _stamp_ns(msg) -> int:
     return int(s.sec) * 1_000_000_000 + int(s.nanosec)
 
 
-def _default_field(topic: _Topic, channel: str, first) -> str | None:
+def _default_field(topic: TopicColumns, channel: str, first) -> str | None:
     name = topic.schema_name
     if name in _IMU:
         return "angular_velocity.y" if channel == "gyro" else None
@@ -100,7 +101,7 @@ def _tokens(topic: str) -> set[str]:
     return set(parts) | {w for p in parts for w in re.split(r"[_\-.]+", p) if w}
 
 
-def _discover(topics: dict[str, _Topic], channel: str, factory) -> tuple[str, str] | None:
+def _discover(topics: dict[str, TopicColumns], channel: str, factory) -> tuple[str, str] | None:
     cands = []
     for name, topic in topics.items():
         if not topic.messages:
@@ -127,7 +128,7 @@ def _discover(topics: dict[str, _Topic], channel: str, factory) -> tuple[str, st
     return top[0][1], top[0][2]
 
 
-def _unit(topic: _Topic, tokens: list, channel: str, spec: ChannelSpec) -> str:
+def _unit(topic: TopicColumns, tokens: list, channel: str, spec: ChannelSpec) -> str:
     if channel in spec.units:
         return parse_unit(spec.units[channel], channel)[0]
     head = tokens[0] if tokens else ""
@@ -137,16 +138,16 @@ def _unit(topic: _Topic, tokens: list, channel: str, spec: ChannelSpec) -> str:
         unit = "rad" if head == "position" else "rad/s"
     else:
         last = next((t for t in reversed(tokens) if isinstance(t, str)), "")
-        unit = unit_from_name(last, channel) or unit_from_name(topic.channel.topic, channel) or _DEFAULT_UNIT[channel]
+        unit = unit_from_name(last, channel) or unit_from_name(topic.topic, channel) or _DEFAULT_UNIT[channel]
     parse_unit(unit, channel)  # a JointState position mapped to the gyro is an error, not a silent wrong unit
     return unit
 
 
-def _resolve(source: str, topics: dict[str, _Topic], channel: str, factory) -> tuple[str, str]:
+def _resolve(source: str, topics: dict[str, TopicColumns], channel: str, factory) -> tuple[str, str]:
     names = sorted(topics, key=len, reverse=True)
     topic = next((n for n in names if source == n or source.startswith((n + ".", n + "[", n + "/"))), None)
     if topic is None:
-        listing = ", ".join(f"{n} ({t.schema_name or t.channel.message_encoding})" for n, t in sorted(topics.items()))
+        listing = ", ".join(f"{n} ({t.schema_name or t.message_encoding})" for n, t in sorted(topics.items()))
         raise ChannelNotFound(f"--map {channel}={source}: no such topic; topics are {listing or 'none'}")
     rest = source[len(topic):]
     rest = slash_path(rest, topics[topic].schema_name) if rest.startswith("/") else rest.lstrip(".")
@@ -161,7 +162,7 @@ def _resolve(source: str, topics: dict[str, _Topic], channel: str, factory) -> t
     return topic, rest
 
 
-def _extract_fast(topic: _Topic, tokens: list, time_source, order: np.ndarray):
+def _extract_fast(topic: TopicColumns, tokens: list, time_source, order: np.ndarray):
     """(t_ns, values, kind) read vectorised, or None when the generic decoder must do it."""
     layout = topic.layout() if USE_FAST_CDR else None
     if layout is None:
@@ -183,9 +184,9 @@ def _extract_fast(topic: _Topic, tokens: list, time_source, order: np.ndarray):
     return t_ns, vals, kind
 
 
-def _extract_json(topic: _Topic, tokens: list, time_source, order: np.ndarray):
+def _extract_json(topic: TopicColumns, tokens: list, time_source, order: np.ndarray):
     """(t_ns, values, kind) of a JSON topic read in bulk (:mod:`tiltlog.io.json_columns`), or None."""
-    if not USE_BULK_JSON or topic.channel.message_encoding != "json":
+    if not USE_BULK_JSON or topic.message_encoding != "json":
         return None
     msgs = topic.messages
     first = json_columns.first_message(msgs.data(int(order[0])))
@@ -231,12 +232,12 @@ def _damage_text(damage, topics, path: str = "") -> str:
     return (f"{n} corrupt chunk{'s' if n > 1 else ''} skipped: " if n > 1 else "") + "; ".join(parts)
 
 
-def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, truncated: bool, warnings: list):
+def _extract(topic: TopicColumns, path_text: str, channel: str, time_source, factory, truncated: bool, warnings: list):
     tokens = parse_source(path_text)
     decode = topic.decoder(factory)
     msgs = topic.messages
     order = np.argsort(msgs.log_time, kind="stable")
-    name = topic.channel.topic
+    name = topic.topic
     fast = (_extract_fast(topic, tokens, time_source, order)
             or _extract_json(topic, tokens, time_source, order)) if len(msgs) else None
     if fast is not None:
@@ -250,11 +251,11 @@ def _extract(topic: _Topic, path_text: str, channel: str, time_source, factory, 
     return t_ns, vals, kind or "log"
 
 
-def _extract_generic(topic: _Topic, tokens: list, path_text: str, decode, order: np.ndarray, time_source,
+def _extract_generic(topic: TopicColumns, tokens: list, path_text: str, decode, order: np.ndarray, time_source,
                      truncated: bool, warnings: list):
     """One message at a time through the generic decoder (JSON, other types, anything irregular)."""
     msgs = topic.messages
-    name = topic.channel.topic
+    name = topic.topic
     log_times, publish_times = msgs.log_time[order].tolist(), msgs.publish_time[order].tolist()
     t_ns = np.empty(len(msgs), dtype=np.int64)
     vals = np.empty(len(msgs), dtype=np.float64)
@@ -290,7 +291,7 @@ def _extract_generic(topic: _Topic, tokens: list, path_text: str, decode, order:
 
 def read_mcap_channels(
     path: str | os.PathLike, spec: ChannelSpec | None = None, time_source: str | None = None
-) -> tuple[dict[str, RawChannel], str, list[str]]:
+) -> tuple[dict[str, RawChannel], TimeSource, list[str]]:
     """Read an MCAP log into one :class:`RawChannel` per channel found.
 
     Parameters
@@ -306,8 +307,8 @@ def read_mcap_channels(
     Returns
     -------
     channels : dict of str to RawChannel
-    time_source : str
-        ``"header"``, ``"log"``, ``"publish"``, or e.g. ``"header (gyro, encoder); log (tilt)"``.
+    time_source : TimeSource
+        Kind ``"header"``, ``"log"``, ``"publish"``, or ``"mixed"`` (``str()``: ``"header (gyro, encoder); log (tilt)"``).
     warnings : list of str
 
     Raises
@@ -328,7 +329,7 @@ def read_mcap_channels(
     for f in files:
         if not is_mcap(f):
             raise LogFormatError(f"{f}: not an MCAP file (bad magic)")
-    topics, damage, count = _scan_files(files)
+    topics, damage, count = scan_files(files)
     truncated = damage.truncated if damage is not None else None
     warnings: list[str] = []
     if damage is not None and count == 0:
@@ -338,6 +339,34 @@ def read_mcap_channels(
                         f"recovered on {sum(1 for t in topics.values() if t.messages)} topic(s)")
     if damage is not None and damage.lost:
         warnings.append(f"{path}: {_damage_text(damage, topics, str(path))}; the rest was read")
+    channels, tsrc, more = read_topic_channels(path, topics, spec, time_source, damaged_ok=damage is not None)
+    return channels, tsrc, warnings + more
+
+
+def read_topic_channels(path, topics: dict[str, TopicColumns], spec: ChannelSpec | None = None,
+                        time_source: str | None = None, *, damaged_ok: bool = False
+                        ) -> tuple[dict[str, RawChannel], TimeSource, list[str]]:
+    """Find, map and decode the channels of a container already read into :class:`TopicColumns`.
+
+    The part of :func:`read_mcap_channels` after the container is read, shared by every bag reader
+    (MCAP, rosbag2 sqlite3, ROS 1): discovery, ``--map`` paths, units, time sources, joints.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The input, for messages.
+    topics : dict of str to TopicColumns
+    spec, time_source
+        As in :func:`read_mcap_channels`.
+    damaged_ok : bool
+        Skip (with a warning) messages that cannot be decoded, instead of raising (a truncated file).
+    """
+    spec = spec or ChannelSpec()
+    if time_source not in TIME_SOURCES:
+        raise UnitError(f"time source {time_source!r}: choose header, log or publish")
+    if "time" in spec.maps or "time" in spec.units:
+        raise UnitError("--map time / --unit time apply to CSV logs; for MCAP choose --time-source header|log|publish")
+    warnings: list[str] = []
     factory = DecoderFactory()
     channels: dict[str, RawChannel] = {}
     stamps: dict[str, np.ndarray] = {}
@@ -362,14 +391,13 @@ def read_mcap_channels(
                 warnings.append(f"{channel}: {name} holds the joints {', '.join(repr(j) for j in joints)}; took "
                                 f"{fld} ({joints[index]!r}); choose another with --map "
                                 f"{channel}={name}.{fld.split('[')[0]}[{joints[-1]}]")
-        t_ns, vals, kind = _extract(topic, path_text(tokens), channel, time_source, factory, truncated is not None,
-                                    warnings)
+        t_ns, vals, kind = _extract(topic, path_text(tokens), channel, time_source, factory, damaged_ok, warnings)
         kinds.setdefault(kind, []).append(channel)
         stamps[channel] = t_ns
         channels[channel] = RawChannel(channel, t_ns, to_internal(vals, unit), label, unit)
     missing = [c for c in ("tilt", "gyro") if c not in channels]
     if missing:
-        listing = ", ".join(f"{n} ({t.schema_name or t.channel.message_encoding}, {len(t.messages)} msgs)"
+        listing = ", ".join(f"{n} ({t.schema_name or t.message_encoding}, {len(t.messages)} msgs)"
                             for n, t in sorted(topics.items()))
         raise ChannelNotFound(f"{path}: no {' or '.join(missing)} channel found; topics are {listing or 'none'}; "
                               f"choose with --map {missing[0]}=TOPIC.FIELD")
@@ -378,8 +406,4 @@ def read_mcap_channels(
     t0 = min((int(t[0]) for t in stamps.values() if t.size), default=0)
     # (the origin is kept as RawChannel.t0_ns, so outputs can be written on the source's clock)
     channels = {c: replace(ch, t_s=(stamps[c] - t0).astype(np.float64) / 1e9, t0_ns=t0) for c, ch in channels.items()}
-    if len(kinds) == 1:
-        tsrc = next(iter(kinds))
-    else:
-        tsrc = "; ".join(f"{k} ({', '.join(v)})" for k, v in kinds.items())
-    return channels, tsrc, warnings
+    return channels, TimeSource.from_kinds(kinds), warnings

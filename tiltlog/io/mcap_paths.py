@@ -133,7 +133,7 @@ def joint_names(topic, factory) -> list[str] | None:
 
 def _by_name(topic, tokens: list, channel: str, factory) -> tuple[list, list[str] | None]:
     """Tokens with joint names turned into indices, checked against the joint list; and that list."""
-    where = f"--map {channel}={topic.channel.topic}.{path_text(tokens)}"
+    where = f"--map {channel}={topic.topic}.{path_text(tokens)}"
     names = joint_names(topic, factory)
     if not any(isinstance(t, JointName) for t in tokens):
         for t in tokens:
@@ -150,7 +150,7 @@ def _by_name(topic, tokens: list, channel: str, factory) -> tuple[list, list[str
             continue
         lists = []
         for m in msgs:
-            parent = _get(m, out[:-1], topic.channel.topic)
+            parent = _get(m, out[:-1], topic.topic)
             got = parent.get("name") if isinstance(parent, dict) else getattr(parent, "name", None)
             if got is None:
                 raise ChannelNotFound(f"{where}: [{t}] indexes by name, which needs a message with a 'name' "
@@ -160,7 +160,7 @@ def _by_name(topic, tokens: list, channel: str, factory) -> tuple[list, list[str
             raise ChannelNotFound(f"{where}: no joint {str(t)!r}; the joints are "
                                   f"{', '.join(repr(n) for n in lists[0]) or 'none'}")
         if any(other != lists[0] for other in lists[1:]):
-            raise LogFormatError(f"topic {topic.channel.topic}: the joint list changes between messages "
+            raise LogFormatError(f"topic {topic.topic}: the joint list changes between messages "
                                  f"({lists[0]} then {next(o for o in lists[1:] if o != lists[0])}); "
                                  "tiltlog reads a joint at a fixed index")
         out.append(lists[0].index(t))

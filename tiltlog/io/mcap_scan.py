@@ -16,7 +16,6 @@ broken record *framing* (a length that runs off the file) still ends the readabl
 
 from __future__ import annotations
 
-import json
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -27,70 +26,15 @@ from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Message, Schema
 from mcap.stream_reader import breakup_chunk
-from mcap_ros2.decoder import DecoderFactory
 
 from tiltlog.errors import LogFormatError
 from tiltlog.io import cdr
 from tiltlog.io.mcap_private import stream_reader
+from tiltlog.io.topics import MessageColumns, TopicColumns
 
-__all__ = ["MCAP_MAGIC", "LostChunk", "Damage", "chunk_record_size"]  # _Topic, _Messages and _scan are for tiltlog.io.mcap only
+__all__ = ["MCAP_MAGIC", "LostChunk", "Damage", "chunk_record_size", "scan_files"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-
-class _Messages:
-    """The messages of one topic, column-wise; their bytes stay in the file's (decompressed) buffer.
-
-    ``start``/``size`` (int64) locate each message's data in ``buf``; ``log_time`` and
-    ``publish_time`` are uint64 ns. Order is the file's.
-    """
-
-    def __init__(self, buf: bytes, u8: np.ndarray, start, size, log_time, publish_time):
-        self.buf, self.u8 = buf, u8
-        self.start, self.size, self.log_time, self.publish_time = start, size, log_time, publish_time
-
-    def __len__(self) -> int:
-        return int(self.start.shape[0])
-
-    def data(self, i: int) -> bytes:
-        s = int(self.start[i])
-        return self.buf[s:s + int(self.size[i])]
-
-
-@dataclass
-class _Topic:
-    channel: Channel
-    schema: Schema | None
-    messages: _Messages | None = None
-    _decoder: object = None
-    _layout: object = False
-
-    @property
-    def schema_name(self) -> str:
-        return self.schema.name if self.schema is not None else ""
-
-    def decoder(self, factory: DecoderFactory):
-        if self._decoder is None:
-            enc = self.channel.message_encoding
-            if enc == "json":
-                self._decoder = json.loads
-            elif enc == "cdr" and self.schema is not None:
-                self._decoder = factory.decoder_for(enc, self.schema)
-            if self._decoder is None:
-                raise LogFormatError(f"topic {self.channel.topic}: unsupported message encoding {enc!r} "
-                                     f"(schema {self.schema_name or 'none'}); tiltlog reads json and ros2 cdr")
-        return self._decoder
-
-    def layout(self) -> cdr.Layout | None:
-        """The compiled CDR layout for the vectorised reader, or None (then: the generic decoder)."""
-        if self._layout is False:
-            self._layout = None
-            if self.channel.message_encoding == "cdr" and self.schema is not None and self.schema.encoding == "ros2msg":
-                try:
-                    self._layout = cdr.compile_layout(self.schema.name, self.schema.data.decode())
-                except UnicodeDecodeError:
-                    pass
-        return self._layout
 
 
 @dataclass(frozen=True)
@@ -202,7 +146,7 @@ class _Collector:
 
     def __init__(self):
         self.schemas: dict[int, Schema] = {}
-        self.by_id: dict[int, _Topic] = {}
+        self.by_id: dict[int, TopicColumns] = {}
         self.known: dict[int, int] = {}
         self.pieces: list[bytes] = []
         self.positions: list[np.ndarray] = []
@@ -212,7 +156,7 @@ class _Collector:
         if isinstance(rec, Schema):
             self.schemas[rec.id] = rec
         elif isinstance(rec, Channel) and rec.id not in self.by_id:
-            self.by_id[rec.id] = _Topic(rec, self.schemas.get(rec.schema_id))
+            self.by_id[rec.id] = TopicColumns(rec.topic, rec.message_encoding, self.schemas.get(rec.schema_id))
             self.known[rec.id] = where
 
     def _piece(self, data: bytes, positions) -> None:
@@ -234,7 +178,7 @@ class _Collector:
             self._meta(rec, self.size + pos)
         self._piece(data, msgs)
 
-    def finish(self) -> tuple[dict[str, _Topic], int]:
+    def finish(self) -> tuple[dict[str, TopicColumns], int]:
         buf = b"".join(self.pieces)
         self.pieces = []
         u8 = np.frombuffer(buf, dtype=np.uint8)
@@ -252,8 +196,8 @@ class _Collector:
         length, log_time, publish_time = col(1, "u8").astype(np.int64), col(15, "u8"), col(23, "u8")
         for i, topic in self.by_id.items():
             sel = np.flatnonzero(keep & (cid == i))
-            topic.messages = _Messages(buf, u8, pos[sel] + 31, length[sel] - 22, log_time[sel], publish_time[sel])
-        return {t.channel.topic: t for t in self.by_id.values()}, count
+            topic.messages = MessageColumns(buf, u8, pos[sel] + 31, length[sel] - 22, log_time[sel], publish_time[sel])
+        return {t.topic: t for t in self.by_id.values()}, count
 
 
 def chunk_record_size(chunk: Chunk) -> int:
@@ -261,7 +205,7 @@ def chunk_record_size(chunk: Chunk) -> int:
     return 9 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression.encode()) + 8 + len(chunk.data)
 
 
-def _scan(path) -> tuple[dict[str, _Topic], Damage | None, int]:
+def _scan(path) -> tuple[dict[str, TopicColumns], Damage | None, int]:
     """Read every record as a stream. Returns topics, what could not be read (or None), #messages.
 
     Chunks are split here (one pass over record headers, message fields then read
@@ -305,7 +249,7 @@ def _scan(path) -> tuple[dict[str, _Topic], Damage | None, int]:
     return topics, damage, count
 
 
-def _scan_files(paths) -> tuple[dict[str, _Topic], Damage | None, int]:
+def _scan_files(paths) -> tuple[dict[str, TopicColumns], Damage | None, int]:
     """:func:`_scan` over several files read as one recording (a split rosbag2), in the order given.
 
     Topics are matched by name (their schema must agree); each file's buffer is joined once and the
@@ -327,7 +271,7 @@ def _scan_files(paths) -> tuple[dict[str, _Topic], Damage | None, int]:
     joined = b"".join(bufs)
     u8 = np.frombuffer(joined, dtype=np.uint8)
     parts: dict[str, list] = {}
-    first: dict[str, _Topic] = {}
+    first: dict[str, TopicColumns] = {}
     for (p, topics, _, _), off in zip(scans, offsets):
         for name, t in topics.items():
             if name in first and t.schema_name != first[name].schema_name:
@@ -338,6 +282,10 @@ def _scan_files(paths) -> tuple[dict[str, _Topic], Damage | None, int]:
             parts.setdefault(name, []).append((m.start + off, m.size, m.log_time, m.publish_time))
     for name, t in first.items():
         cols = list(zip(*parts[name]))
-        t.messages = _Messages(joined, u8, *(np.concatenate(c) for c in cols))
+        t.messages = MessageColumns(joined, u8, *(np.concatenate(c) for c in cols))
     damage = Damage("; ".join(reasons) or None, lost) if reasons or lost else None
     return first, damage, sum(c for _, _, _, c in scans)
+
+
+#: The public name of :func:`_scan_files` (topics, damage or None, message count).
+scan_files = _scan_files

@@ -16,13 +16,48 @@ from pathlib import Path
 
 from tiltlog.errors import LogFormatError
 
-__all__ = ["bag_files", "is_bag_dir", "listed_files"]
+__all__ = ["bag_files", "bag_dir_files", "bag_storage", "is_bag_dir", "is_mcap_bag_dir", "listed_files"]
 
 
 def is_bag_dir(path: str | os.PathLike) -> bool:
     """True for a directory holding a ``metadata.yaml`` or ``.mcap`` files."""
     p = Path(path)
     return p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.mcap")))
+
+
+def bag_storage(path: str | os.PathLike) -> tuple[str | None, str | None]:
+    """``(storage_identifier, compression_mode)`` from a bag directory's ``metadata.yaml`` (None: not said)."""
+    meta = Path(path) / "metadata.yaml"
+    if not meta.is_file():
+        return None, None
+    text = meta.read_text(encoding="utf-8", errors="replace")
+    _, storage = _listed(text)
+    mode = re.search(r"^\s*compression_mode:\s*['\"]?(\w*)", text, re.M)
+    mode_text = mode.group(1).lower() if mode and mode.group(1) else None
+    return storage, None if mode_text in (None, "", "none") else mode_text
+
+
+def is_mcap_bag_dir(path: str | os.PathLike) -> bool:
+    """True for a bag directory this module reads itself: MCAP storage, no file compression."""
+    p = Path(path)
+    if not p.is_dir():
+        return False
+    storage, mode = bag_storage(p)
+    if (p / "metadata.yaml").is_file():
+        return storage in ("mcap", None) and mode != "file" and (storage == "mcap" or any(p.glob("*.mcap")))
+    return any(p.glob("*.mcap"))
+
+
+def bag_dir_files(path: str | os.PathLike) -> list[Path]:
+    """Every file of a bag directory that is part of the recording: ``metadata.yaml`` and each storage file
+    it lists (or, without a list, every ``.mcap`` / ``.db3`` / compressed one in the directory)."""
+    p = Path(path)
+    meta = p / "metadata.yaml"
+    listed = _listed(meta.read_text(encoding="utf-8", errors="replace"))[0] if meta.is_file() else []
+    files = [p / f for f in listed] or sorted(
+        (f for f in p.iterdir() if f.is_file() and re.search(r"\.(mcap|db3)(\.zstd)?$", f.name)),
+        key=lambda f: _natural(f.name))
+    return ([meta] if meta.is_file() else []) + [f for f in files if f != meta]
 
 
 def _natural(name: str) -> list:
@@ -68,8 +103,8 @@ def bag_files(path: str | os.PathLike) -> list[Path]:
     meta = p / "metadata.yaml"
     listed, storage = _listed(meta.read_text(encoding="utf-8", errors="replace")) if meta.is_file() else ([], None)
     if storage is not None and storage != "mcap":
-        raise LogFormatError(f"{path}: a rosbag2 with {storage} storage; tiltlog reads MCAP bags "
-                             "(convert it with `ros2 bag convert`, storage mcap)")
+        raise LogFormatError(f"{path}: a rosbag2 with {storage} storage, which tiltlog does not read; convert it "
+                             "with `rosbags-convert --src IN --dst OUT --dst-storage mcap` (pip install rosbags)")
     if listed:
         files = [p / f for f in listed]
         missing = [str(f.name) for f in files if not f.is_file()]

@@ -52,7 +52,7 @@ def log_summary(log: Log) -> dict:
         "sample_rate_hz": float(log.sample_rate_hz),
         "duration_s": float(log.duration_s),
         "n_samples": int(log.n_samples),
-        "time_source": log.time_source,
+        "time_source": str(log.time_source),
         "has_encoder": log.has_encoder,
         "channels": channels,
         "gaps": [
@@ -119,7 +119,7 @@ def format_summary(summary: dict) -> str:
 
 
 def listing_dicts(listing) -> list[dict]:
-    """:func:`tiltlog.io.inventory.list_log` output as JSON-ready dicts (``info --all --json``)."""
+    """:func:`tiltlog.io.formats.list_log` output as JSON-ready dicts (``info --all --json``)."""
     return [
         {"topic": t.topic, "schema": t.schema, "n_messages": int(t.n_messages), "rate_hz": _finite(t.rate_hz),
          "n_sampled": int(t.n_sampled),

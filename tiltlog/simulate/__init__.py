@@ -67,12 +67,13 @@ class Recording:
         ``rate_hz`` = None: the base rate is the gyro's.
         """
         from tiltlog.io.align import align_channels
+        from tiltlog.log import TimeSource
 
         return align_channels(
             self.channels,
             rate_hz=rate_hz,
             source=f"simulate:{self.config.profile}",
-            time_source="simulated",
+            time_source=TimeSource("simulated"),
         )
 
     def write(self, path: str | Path, fmt: str) -> None:

@@ -1,16 +1,15 @@
-"""Input formats: one :class:`Reader` per container kind, and the one registry every command uses.
+"""Input formats: one :class:`~tiltlog.io.reader.Reader` per container kind, and the one registry every command uses.
 
-A reader knows one kind of input (a CSV text log, an MCAP file or rosbag2 MCAP directory, a rosbag2
-sqlite3 bag, a ROS 1 bag, ...). It can tell whether a path is its kind (:meth:`Reader.sniff`), which
-files the input consists of (:meth:`Reader.files`: every file a command must never write to), read
-the mapped channels (:meth:`Reader.read`), list every topic / field / column (:meth:`Reader.listing`,
-behind ``tiltlog info --all``), and says which ``--time-source`` values it offers.
+A reader (the protocol: :mod:`tiltlog.io.reader`) knows one kind of input (a CSV text log, an MCAP
+file or rosbag2 MCAP directory, a rosbag2 sqlite3 or compressed bag, a ROS 1 bag, ...): whether a path
+is its kind, which files the input consists of, the mapped channels, the listing for ``info --all``,
+the ``--time-source`` values it offers.
 
 :data:`READERS` is the registry, in the order the kinds are tried; :func:`reader_for` picks the
 reader of a path (or raises the one-line error that says why none fits). ``tiltlog.io.read_channels``
 (every command) and :func:`list_log` (``info --all``) both go through it.
 
-Adding an input format: write a reader (a class with the attributes and methods of :class:`Reader`),
+Adding an input format: write a reader (a class with the attributes and methods of ``Reader``),
 usually by turning the container into :class:`tiltlog.io.topics.TopicColumns` and handing them to
 :func:`tiltlog.io.mcap.read_topic_channels`; add it to :data:`READERS` (see docs/ARCHITECTURE.md,
 "Adding an input format").
@@ -20,72 +19,18 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping, NamedTuple, Protocol, Sequence, runtime_checkable
+from typing import TYPE_CHECKING, Mapping, Sequence
 
-from tiltlog.errors import LogFormatError, UnitError
-from tiltlog.log import RawChannel, TimeSource
+from tiltlog.errors import LogFormatError
+from tiltlog.io.bags import Rosbag1Reader, Rosbag2Reader, ZstdMcapReader
+from tiltlog.io.reader import CONVERTER_HINT, Channels, Reader, check_time_source
+from tiltlog.log import TimeSource
 
 if TYPE_CHECKING:
     from tiltlog.io.inventory import TopicListing
     from tiltlog.io.spec import ChannelSpec
 
 __all__ = ["TimeSource", "Channels", "Reader", "READERS", "reader_for", "input_files", "list_log", "CONVERTER_HINT"]
-
-#: What ``tiltlog`` says when it meets a robot-log format it does not read.
-CONVERTER_HINT = "convert it to MCAP with `rosbags-convert --src IN --dst OUT --dst-storage mcap` (pip install rosbags)"
-
-
-class Channels(NamedTuple):
-    """What a reader read: the channels on their own clocks, the time source, and the warnings."""
-
-    channels: dict[str, RawChannel]
-    time_source: TimeSource
-    warnings: list[str]
-
-
-@runtime_checkable
-class Reader(Protocol):
-    """One input format.
-
-    Attributes
-    ----------
-    name : str
-        Short name (``"csv"``, ``"mcap"``, ``"rosbag2"``, ``"rosbag1"``).
-    title : str
-        For people: ``"rosbag2 (sqlite3 or MCAP storage, split, compressed)"``.
-    time_sources : tuple
-        The ``--time-source`` values it accepts (``None`` = its default).
-    """
-
-    name: str
-    title: str
-    time_sources: tuple[str | None, ...]
-
-    def sniff(self, path: Path) -> bool:
-        """True when ``path`` (an existing file or directory) is this reader's kind. Reads a few bytes at most."""
-        ...
-
-    def files(self, path: Path) -> list[Path]:
-        """Every file the input consists of (a bag directory: its metadata and storage files)."""
-        ...
-
-    def read(self, path: Path, spec: "ChannelSpec", time_source: str | None) -> Channels:
-        """The mapped (or discovered) channels, each on its own timestamps, in internal units."""
-        ...
-
-    def listing(self, path: Path, spec: "ChannelSpec") -> "list[TopicListing]":
-        """Every topic and numeric field (or column), for ``info --all``."""
-        ...
-
-
-def _check_time_source(reader: Reader, path, time_source) -> None:
-    if time_source not in reader.time_sources:
-        offered = [t for t in reader.time_sources if t is not None]
-        if offered:
-            raise UnitError(f"time source {time_source!r}: choose {', '.join(offered[:-1])} or {offered[-1]}")
-        raise UnitError(f"--time-source {time_source} applies to MCAP and ROS bags; {path} is CSV "
-                        "(choose its time column with --map time=COLUMN)")
-
 
 class CsvReader:
     """CSV / text logs (the fallback for any other regular file)."""
@@ -103,7 +48,7 @@ class CsvReader:
     def read(self, path, spec, time_source) -> Channels:
         from tiltlog.io.csv import read_csv_channels
 
-        _check_time_source(self, path, time_source)
+        check_time_source(self, path, time_source)
         chans, tsrc, warnings = read_csv_channels(path, spec)
         return Channels(chans, tsrc, warnings)
 
@@ -136,7 +81,7 @@ class McapReader:
     def read(self, path, spec, time_source) -> Channels:
         from tiltlog.io.mcap import read_mcap_channels
 
-        _check_time_source(self, path, time_source)
+        check_time_source(self, path, time_source)
         chans, tsrc, warnings = read_mcap_channels(path, spec, time_source)
         return Channels(chans, tsrc, warnings)
 
@@ -150,7 +95,7 @@ class McapReader:
 
 
 #: Every input format, in the order they are tried (CSV last: any other regular file is read as text).
-READERS: list[Reader] = [McapReader(), CsvReader()]
+READERS: list[Reader] = [McapReader(), Rosbag2Reader(), Rosbag1Reader(), ZstdMcapReader(), CsvReader()]
 
 
 def _refuse(path: Path) -> None:

@@ -44,7 +44,7 @@ def is_mcap_bag_dir(path: str | os.PathLike) -> bool:
         return False
     storage, mode = bag_storage(p)
     if (p / "metadata.yaml").is_file():
-        return storage in ("mcap", None) and mode != "file" and (storage == "mcap" or any(p.glob("*.mcap")))
+        return storage in ("mcap", None) and mode is None and (storage == "mcap" or any(p.glob("*.mcap")))
     return any(p.glob("*.mcap"))
 
 

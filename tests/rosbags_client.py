@@ -118,3 +118,36 @@ def read_bag(path: Path) -> dict:
         for conn, t, raw in r.messages():
             out.setdefault(conn.topic, (conn.msgtype, []))[1].append((t, r.deserialize(raw, conn.msgtype)))
     return out
+
+
+def write_orientation_bag(path: Path, rec=None, storage: str = "sqlite3") -> Path:
+    """A rosbag2 with the gyro (Imu) and the tilt as a quaternion about y in three standard types:
+    ``/tilt/quat`` geometry_msgs/QuaternionStamped, ``/tilt/pose`` geometry_msgs/PoseStamped,
+    ``/tilt/q`` geometry_msgs/Quaternion (no header)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    rec = recording() if rec is None else rec
+    ts = _store(False)
+    T = ts.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    Quat, QS, PS = T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/QuaternionStamped"], T["geometry_msgs/msg/PoseStamped"]
+    Pose, Point = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"]
+    msgs = [m for m in _messages(rec, False) if m[1] == "/imu/data"]
+    tt, a = rec["tilt"]
+    for ns, deg in zip(tt.tolist(), a.tolist()):
+        h = Header(stamp=Time(sec=int(ns // 10**9), nanosec=int(ns % 10**9)), frame_id="tilt")
+        r = np.deg2rad(deg)
+        q = Quat(x=0.0, y=float(np.sin(r / 2)), z=0.0, w=float(np.cos(r / 2)))
+        msgs += [(ns, "/tilt/quat", QS.__msgtype__, QS(header=h, quaternion=q)),
+                 (ns, "/tilt/pose", PS.__msgtype__, PS(header=h, pose=Pose(position=Point(x=0.0, y=0.0, z=0.0),
+                                                                             orientation=q))),
+                 (ns, "/tilt/q", Quat.__msgtype__, q)]
+    msgs.sort(key=lambda m: m[0])
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        conns = {}
+        for ns, topic, msgtype, m in msgs:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], ns, ts.serialize_cdr(m, msgtype))
+    return path

@@ -6,7 +6,8 @@
 Like ``mcap info`` plus what picking a channel needs: per topic its schema, message count and
 rate (from log time); per numeric field its value range, so the axis that moves, the joint that
 turns and the column that is empty stand out. Field paths are printed in ``--map`` syntax
-(``/imu/data.angular_velocity.y``, ``/joint_states.position[pivot]``). For MCAP the ranges come
+(``/imu/data.angular_velocity.y``, ``/joint_states.position[pivot]``); a quaternion also gets its
+derived ``roll`` / ``pitch`` / ``yaw`` in radians (``/imu/data.orientation.pitch``, :mod:`tiltlog.io.quaternion`). For MCAP the ranges come
 from up to :data:`SAMPLE_MESSAGES` messages spread evenly over each topic (decoding every message
 of every field of a long bag would take minutes); the count says how many.
 """
@@ -17,6 +18,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from tiltlog.io.quaternion import euler_from_quaternion, is_quaternion
 
 
 __all__ = ["SAMPLE_MESSAGES", "FieldRange", "TopicListing", "topic_listing", "csv_listing"]
@@ -80,10 +83,19 @@ def _leaves(obj, prefix: str, out: dict, names: list | None = None) -> None:
     for k, v in items:
         if k == "name" and isinstance(v, (list, tuple)):
             joint = [str(x) for x in v]
+    if is_quaternion(obj) and all(_is_num(v) for _, v in items):  # its derived angles, as --map reads them
+        q = {k: float(v) for k, v in items}
+        for angle in ("roll", "pitch", "yaw"):
+            value = float(euler_from_quaternion(q["x"], q["y"], q["z"], q["w"], angle))
+            out.setdefault(f"{prefix}.{angle}" if prefix else angle, []).append(value)
     for k, v in items:
         if k == "header" and not prefix:
             continue  # the stamp is time, not a signal
         _leaves(v, f"{prefix}.{k}" if prefix else str(k), out, joint if k in ("position", "velocity", "effort") else None)
+
+
+def _is_num(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _rate(t_ns: np.ndarray) -> float:

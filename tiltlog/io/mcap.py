@@ -38,6 +38,8 @@ from tiltlog.io.mcap_paths import (JOINT_STATE, JointName, _by_name, _fields, _g
                                    path_text, slash_path)
 from tiltlog.io.mcap_scan import MCAP_MAGIC, scan_files
 from tiltlog.io.topics import TopicColumns
+from tiltlog.io.quaternion import (ANGLE_OF_COMPONENT, COMPONENTS, DERIVED, derived_unit, euler_from_quaternion,
+                                   is_quaternion)
 from tiltlog.io.rosbag2 import bag_files
 from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
 from tiltlog.log import RawChannel, TimeSource
@@ -132,7 +134,10 @@ def _unit(topic: TopicColumns, tokens: list, channel: str, spec: ChannelSpec) ->
     if channel in spec.units:
         return parse_unit(spec.units[channel], channel)[0]
     head = tokens[0] if tokens else ""
-    if topic.schema_name in _IMU and head == "angular_velocity":
+    derived = derived_unit(tokens[-1]) if tokens and isinstance(tokens[-1], str) else None
+    if derived is not None:
+        unit = derived
+    elif topic.schema_name in _IMU and head == "angular_velocity":
         unit = "rad/s"
     elif topic.schema_name in _JOINT and head in ("position", "velocity"):
         unit = "rad" if head == "position" else "rad/s"
@@ -232,8 +237,36 @@ def _damage_text(damage, topics, path: str = "") -> str:
     return (f"{n} corrupt chunk{'s' if n > 1 else ''} skipped: " if n > 1 else "") + "; ".join(parts)
 
 
+def _quaternion_path(topic: TopicColumns, tokens: list, factory) -> bool:
+    """True when ``tokens`` is ``PATH.roll|pitch|yaw[_deg]`` and PATH is a quaternion in this topic's messages."""
+    if not tokens or not isinstance(tokens[-1], str) or tokens[-1] not in DERIVED or not topic.messages:
+        return False
+    first = topic.decoder(factory)(topic.messages.data(0))
+    try:
+        parent = _get(first, tokens[:-1], topic.topic)
+    except ChannelNotFound:
+        return False
+    return is_quaternion(parent)
+
+
+def _extract_orientation(topic: TopicColumns, tokens: list, channel: str, time_source, factory, truncated: bool,
+                         warnings: list):
+    """A derived angle: the four components read as four fields, then turned into the angle (rad)."""
+    base = tokens[:-1]
+    got = [_extract(topic, path_text([*base, c]), channel, time_source, factory, truncated,
+                    warnings if i == 0 else [])
+           for i, c in enumerate(COMPONENTS)]
+    t_ns, _, kind = got[0]
+    return t_ns, euler_from_quaternion(*(g[1] for g in got), DERIVED[tokens[-1]][0]), kind
+
+
 def _extract(topic: TopicColumns, path_text: str, channel: str, time_source, factory, truncated: bool, warnings: list):
     tokens = parse_source(path_text)
+    if _quaternion_path(topic, tokens, factory):
+        t_ns, vals, kind = _extract_orientation(topic, tokens, channel, time_source, factory, truncated, warnings)
+        if DERIVED[tokens[-1]][1] == "deg":
+            vals = np.rad2deg(vals)
+        return t_ns, vals, kind
     decode = topic.decoder(factory)
     msgs = topic.messages
     order = np.argsort(msgs.log_time, kind="stable")
@@ -308,7 +341,8 @@ def read_mcap_channels(
     -------
     channels : dict of str to RawChannel
     time_source : TimeSource
-        Kind ``"header"``, ``"log"``, ``"publish"``, or ``"mixed"`` (``str()``: ``"header (gyro, encoder); log (tilt)"``).
+        Kind ``"header"``, ``"log"``, ``"publish"``, or ``"mixed"``
+        (``str()``: ``"header (gyro, encoder); log (tilt)"``).
     warnings : list of str
 
     Raises
@@ -391,6 +425,12 @@ def read_topic_channels(path, topics: dict[str, TopicColumns], spec: ChannelSpec
                 warnings.append(f"{channel}: {name} holds the joints {', '.join(repr(j) for j in joints)}; took "
                                 f"{fld} ({joints[index]!r}); choose another with --map "
                                 f"{channel}={name}.{fld.split('[')[0]}[{joints[-1]}]")
+        if channel in ("tilt", "encoder", "truth") and tokens and tokens[-1] in COMPONENTS and topic.messages:
+            parent = _get(topic.decoder(factory)(topic.messages.data(0)), tokens[:-1], name)
+            if is_quaternion(parent):
+                better = path_text([*tokens[:-1], ANGLE_OF_COMPONENT[tokens[-1]]])
+                warnings.append(f"{channel}: {label} is a quaternion component (sin or cos of half an angle, "
+                                f"not an angle); the angle is --map {channel}={name}.{better} (or .roll / .yaw)")
         t_ns, vals, kind = _extract(topic, path_text(tokens), channel, time_source, factory, damaged_ok, warnings)
         kinds.setdefault(kind, []).append(channel)
         stamps[channel] = t_ns

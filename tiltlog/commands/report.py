@@ -280,7 +280,7 @@ def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path:
 
     import click
 
-    from tiltlog.commands.session import check_outputs, output, progress, read_paramset, warn
+    from tiltlog.commands.session import SESSION, check_outputs, output, progress, read_paramset, warn
     from tiltlog.errors import TiltlogError
     from tiltlog.io.swapdir import directory_lock
     from tiltlog.render.report_text import format_report_summary
@@ -289,8 +289,12 @@ def report_command(log_paths: Sequence[str], load, out_dir: str, *, params_path:
     check_outputs([*log_paths, params_path], output(out_dir, is_dir=True, members=report_members(out_dir, log_paths)))
     with directory_lock(out_dir):    # a second run into out_dir refuses now, before any work
         paramset = read_paramset(params_path)
-        metrics = run_report(log_paths, functools.partial(load, quiet=True), out_dir, paramset=paramset,
-                             methods=methods, skip_s=skip_s, progress=progress, warn=warn, fmt=fmt, html=html)
+        try:
+            metrics = run_report(log_paths, functools.partial(load, quiet=True), out_dir, paramset=paramset,
+                                 methods=methods, skip_s=skip_s, progress=progress, warn=warn, fmt=fmt, html=html)
+        finally:
+            if len(log_paths) > 1:
+                SESSION.current = None  # a batch's error line is the batch's, not named after its last log
     click.echo(format_report_summary(metrics, out_dir))
     failed = metrics.get("failed", [])
     if failed:

@@ -22,7 +22,7 @@ import numpy as np
 from tiltlog.io.quaternion import euler_from_quaternion, is_quaternion
 
 
-__all__ = ["SAMPLE_MESSAGES", "FieldRange", "TopicListing", "topic_listing", "csv_listing"]
+__all__ = ["SAMPLE_MESSAGES", "FieldRange", "TopicListing", "topic_listing", "csv_listing", "numeric_paths"]
 
 #: Messages per topic decoded for the field ranges.
 SAMPLE_MESSAGES = 400
@@ -92,6 +92,13 @@ def _leaves(obj, prefix: str, out: dict, names: list | None = None) -> None:
         if k == "header" and not prefix:
             continue  # the stamp is time, not a signal
         _leaves(v, f"{prefix}.{k}" if prefix else str(k), out, joint if k in ("position", "velocity", "effort") else None)
+
+
+def numeric_paths(msg) -> list[str]:
+    """Every numeric field path of one decoded message, in ``--map`` syntax, in message order."""
+    out: dict = {}
+    _leaves(msg, "", out)
+    return [p for p in out if ".." not in p]
 
 
 def _is_num(x) -> bool:

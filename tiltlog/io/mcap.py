@@ -98,6 +98,42 @@ def _default_field(topic: TopicColumns, channel: str, first) -> str | None:
     return None
 
 
+def _example(msg, channel: str) -> str:
+    """A numeric field path this message has, for a message that asks for one (an angle for angle channels)."""
+    from tiltlog.io.inventory import numeric_paths
+
+    paths = numeric_paths(msg)
+    if channel != "gyro":
+        derived = [p for p in paths if p.endswith(".pitch") or p == "pitch"]
+        if derived:
+            return derived[0]
+    if channel == "gyro":
+        rates = [p for p in paths if p.startswith(("angular_velocity", "velocity"))]
+        if rates:
+            return rates[0]
+    return paths[0] if paths else "FIELD"
+
+
+def _joint_ranges(topic: TopicColumns, head: str, n: int, factory, sample: int = 64) -> list[float]:
+    """Range (max - min) of each of the ``n`` joints of ``head`` (``position``, ...) over messages spread
+    evenly over the topic; 0 for a joint that does not move, or whose values are missing."""
+    count = len(topic.messages)
+    idx = np.unique(np.linspace(0, count - 1, min(count, sample)).round().astype(int))
+    decode = topic.decoder(factory)
+    rows = []
+    for i in idx.tolist():
+        msg = decode(topic.messages.data(i))
+        vals = msg.get(head) if isinstance(msg, dict) else getattr(msg, head, None)
+        if vals is not None and len(vals) == n:
+            rows.append([float(v) for v in vals])
+    if not rows:
+        return [0.0] * n
+    a = np.asarray(rows)
+    with np.errstate(invalid="ignore"):
+        span = np.nanmax(a, axis=0) - np.nanmin(a, axis=0)
+    return [float(x) if np.isfinite(x) else 0.0 for x in span]
+
+
 def _tokens(topic: str) -> set[str]:
     parts = [p for p in topic.lower().split("/") if p]
     return set(parts) | {w for p in parts for w in re.split(r"[_\-.]+", p) if w}
@@ -160,10 +196,11 @@ def _resolve(source: str, topics: dict[str, TopicColumns], channel: str, factory
         t = topics[topic]
         if not t.messages:
             raise ChannelNotFound(f"--map {channel}={source}: topic {topic} has no messages")
-        rest = _default_field(t, channel, t.decoder(factory)(t.messages.data(0))) or ""
+        first = t.decoder(factory)(t.messages.data(0))
+        rest = _default_field(t, channel, first) or ""
         if not rest:
-            raise ChannelNotFound(f"--map {channel}={source}: say which field, e.g. {topic}.data; fields are "
-                                  f"{', '.join(_fields(t.decoder(factory)(t.messages.data(0))))}")
+            raise ChannelNotFound(f"--map {channel}={source}: say which field, e.g. {topic}.{_example(first, channel)}; "
+                                  f"fields are {', '.join(_fields(first))}")
     return topic, rest
 
 
@@ -422,9 +459,15 @@ def read_topic_channels(path, topics: dict[str, TopicColumns], spec: ChannelSpec
         if joints is not None and len(joints) > 1 and index is not None:
             label += f" (joint {joints[index]!r})"
             if channel not in spec.maps:
+                head = fld.split("[")[0]
+                ranges = _joint_ranges(topic, head, len(joints), factory)
+                others = [i for i in range(len(joints)) if i != index]
+                best = max(others, key=lambda i: ranges[i])
+                moves = (f"; {joints[index]!r} is constant, {joints[best]!r} moves" if ranges[index] == 0 < ranges[best]
+                         else "")
                 warnings.append(f"{channel}: {name} holds the joints {', '.join(repr(j) for j in joints)}; took "
-                                f"{fld} ({joints[index]!r}); choose another with --map "
-                                f"{channel}={name}.{fld.split('[')[0]}[{joints[-1]}]")
+                                f"{fld} ({joints[index]!r}){moves}; choose another with --map "
+                                f"{channel}={name}.{head}[{joints[best]}]")
         if channel in ("tilt", "encoder", "truth") and tokens and tokens[-1] in COMPONENTS and topic.messages:
             parent = _get(topic.decoder(factory)(topic.messages.data(0)), tokens[:-1], name)
             if is_quaternion(parent):

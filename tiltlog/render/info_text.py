@@ -72,12 +72,13 @@ def _fmt(x: float | None, spec: str = ".4g") -> str:
 def format_summary(summary: dict) -> str:
     """Render :func:`log_summary` output as the human-readable ``tiltlog info`` text."""
     s = summary
+    w = max([34] + [len(c["source"]) for c in s["channels"].values()])  # a source is never cut (its joint name)
     lines = [
         f"log          {s['source'] or '(in memory)'}",
         f"base rate    {s['sample_rate_hz']:.6g} Hz   samples {s['n_samples']}   duration {s['duration_s']:.3f} s",
         f"time source  {s['time_source'] or '-'}",
         "",
-        f"{'channel':<8} {'source':<34} {'unit':<7} {'rate Hz':>9} {'samples':>9} {'held':>6} "
+        f"{'channel':<8} {'source':<{w}} {'unit':<7} {'rate Hz':>9} {'samples':>9} {'held':>6} "
         f"{'upd Hz':>8} {'jitter ms':>9} {'min':>9} {'max':>9}",
     ]
     for name, c in s["channels"].items():
@@ -86,7 +87,7 @@ def format_summary(summary: dict) -> str:
         if c.get("problem"):
             held = "CONST"
         lines.append(
-            f"{name:<8} {c['source'][:34]:<34} {c['unit'] or '-':<7} {_fmt(c['rate_hz']):>9} "
+            f"{name:<8} {c['source']:<{w}} {c['unit'] or '-':<7} {_fmt(c['rate_hz']):>9} "
             f"{c['n_samples']:>9} {held:>6} {_fmt(c['update_rate_hz']):>8} {_fmt(jitter_ms, '.3f'):>9} "
             f"{_fmt(c['min'], '.2f'):>9} {_fmt(c['max'], '.2f'):>9}"
         )

@@ -104,9 +104,18 @@ def write_bag(path: Path, kind: str, rec=None) -> Path:
         conns = {}
         for ns, topic, msgtype, m in msgs:
             if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=[sensor_qos()])
             w.write(conns[topic], ns, ts.serialize_cdr(m, msgtype))
     return path
+
+
+def sensor_qos():
+    """Best-effort, keep-last 5: a sensor driver's QoS, as ``ros2 bag record`` stores what it offered."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    inf = QosTime(2147483647, 4294967295)
+    return Qos(QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT, QosDurability.VOLATILE, inf, inf,
+               QosLiveliness.AUTOMATIC, inf, False)
 
 
 def read_bag(path: Path) -> dict:

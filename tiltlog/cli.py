@@ -147,10 +147,13 @@ _FUSE_HELP = ("Replay one fusion filter on LOG, causally, as it would have run l
               help="Write the estimate on the source's clock: .csv (the source's time column, theta_deg, "
                    "bias_dps, gyro_corrected_dps where the method has them) or .mcap (topic /tiltlog/METHOD, JSON).")
 @click.option("--ros2", is_flag=True,
-              help="MCAP output as ROS 2 std_msgs/msg/Float64 topics /tiltlog/METHOD/angle|bias|gyro_corrected "
-                   "in rad and rad/s (REP 103).")
+              help="MCAP output as ROS 2: sensor_msgs/msg/JointState /tiltlog/METHOD/joint_state (header stamp = the "
+                   "source sample's time; position = angle in rad, velocity = corrected rate in rad/s) and "
+                   "std_msgs/msg/Float64 topics /tiltlog/METHOD/angle|bias|gyro_corrected (REP 103 units).")
 @click.option("--append", "append", is_flag=True,
-              help="MCAP output: a copy of the source MCAP with the estimate topics added (the source is untouched).")
+              help="A copy of the source with the estimate topics added (the source is untouched): -o FILE.mcap "
+                   "from an MCAP file; from a rosbag2 directory (sqlite3 or MCAP) -o NEW_DIR, a new bag "
+                   "directory with its metadata.yaml (needs --ros2).")
 @click.option("--skip", "skip_s", type=NONNEGATIVE, default=DEFAULT_SKIP_S, show_default=True,
               help="Seconds of warm-up left out of the error figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary (method, parameters, errors).")

@@ -4,6 +4,7 @@ ROS 2, or a copy of the source MCAP), print the errors as text or JSON."""
 
 from __future__ import annotations
 
+import os
 from typing import Mapping
 
 import click
@@ -14,6 +15,23 @@ from tiltlog.messages import name_once
 from tiltlog.methods import METHODS
 
 __all__ = ["fuse_command"]
+
+
+def _check_bag_dir_append(log_path: str, out_path: str | None, ros2: bool) -> None:
+    """``--append`` on a rosbag2 directory: a new bag directory, ROS 2 estimates only."""
+    from tiltlog.io.formats import reader_for
+
+    if reader_for(log_path).name not in ("mcap", "rosbag2"):
+        raise click.BadParameter("--append copies MCAP files and rosbag2 directories; LOG is neither",
+                                 param_hint="--append")
+    if not ros2:
+        raise click.BadParameter("a rosbag2 holds ROS 2 (CDR) messages only: append the estimate with --ros2",
+                                 param_hint="--append")
+    if not out_path or os.path.splitext(out_path)[1].lower() in (".mcap", ".csv", ".db3"):
+        raise click.BadParameter("--append on a bag directory writes a new bag directory: -o NEW_DIR",
+                                 param_hint="--append")
+    if os.path.lexists(out_path):
+        raise click.BadParameter(f"{out_path} exists; --append writes a new bag directory", param_hint="-o")
 
 
 def fuse_command(log_path: str, load: Loader, *, method: str | None = None, params_path: str | None = None,
@@ -54,14 +72,22 @@ def fuse_command(log_path: str, load: Loader, *, method: str | None = None, para
         raise click.BadParameter(f"unknown method {method!r}; choose from {', '.join(METHODS)}", param_hint="--method")
     if with_inputs and ros2:
         raise click.BadParameter("--inputs writes CSV or JSON MCAP columns, not ROS 2 topics", param_hint="--inputs")
-    if (ros2 or append) and not (out_path and out_path.lower().endswith(".mcap")):
-        raise click.BadParameter("--ros2 and --append need -o FILE.mcap", param_hint="--ros2/--append")
+    bag_dir = append and os.path.isdir(log_path)
+    if bag_dir:
+        _check_bag_dir_append(log_path, out_path, ros2)
+    elif (ros2 or append) and not (out_path and out_path.lower().endswith(".mcap")):
+        raise click.BadParameter("--ros2 and --append need -o FILE.mcap (--append on a bag directory: -o NEW_DIR)",
+                                 param_hint="--ros2/--append")
     check_outputs([log_path, params_path], output(out_path))
-    if append:
-        from tiltlog.io.mcap import is_mcap
+    if append and not bag_dir:
+        from tiltlog.io.mcap import is_mcap, mcap_profile
 
         if not is_mcap(log_path):
-            raise click.BadParameter("--append copies the source MCAP; LOG is not an MCAP", param_hint="--append")
+            raise click.BadParameter("--append copies the source MCAP or rosbag2 directory; LOG is neither",
+                                     param_hint="--append")
+        if not ros2 and mcap_profile(log_path) == "ros2":
+            raise click.BadParameter("LOG is an MCAP of profile ros2, which allows ROS 2 (CDR) messages only: "
+                                     "append the estimate with --ros2", param_hint="--append")
     paramset = read_paramset(params_path)
     log = load(log_path)
     check_against_log(log, log_path, delay=delay, skip_s=skip_s, gyro_lag_s=(overrides or {}).get("gyro_lag_s"))

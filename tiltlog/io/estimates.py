@@ -18,15 +18,27 @@ mcap (JSON)
     (``jsonschema`` naming each field, its unit and meaning); each message
     ``{"stamp": {"sec", "nanosec"}, "theta_deg": ..., ...}``; log time = publish time = stamp.
 mcap (ROS 2, ``ros2=True``)
-    One ``std_msgs/msg/Float64`` topic per quantity in REP 103 units: ``/tiltlog/<method>/angle``
-    (rad), ``/tiltlog/<method>/bias`` (rad/s), ``/tiltlog/<method>/gyro_corrected`` (rad/s); log
-    time = publish time = the source sample's time (Float64 has no header).
+    ``/tiltlog/<method>/joint_state``, a ``sensor_msgs/msg/JointState`` with a ``header`` whose stamp is
+    the source sample's time, one joint named ``<method>``: ``position`` the angle (rad), ``velocity``
+    the corrected gyro rate (rad/s) where the method has it. Besides it, one ``std_msgs/msg/Float64``
+    topic per quantity in REP 103 units: ``/tiltlog/<method>/angle`` (rad), ``/tiltlog/<method>/bias``
+    (rad/s), ``/tiltlog/<method>/gyro_corrected`` (rad/s) (Float64 has no header: their time is the log
+    time). Log time = publish time = the stamp. Every channel carries ``offered_qos_profiles``
+    (reliable, volatile: what ``ros2 bag record`` stores), so ``ros2 bag play`` can offer them.
+    Why JointState: the tilt is one rig joint's angle, the encoder reference is already a JointState
+    joint, and a JointState is the standard stamped message holding an angle and its rate in rad and
+    rad/s under a name; PlotJuggler and Foxglove plot ``position[<method>]`` over the encoder's
+    ``position[pivot]``. (``geometry_msgs/msg/Vector3Stamped`` would have to give x, y and z meanings.)
 append
     A copy of the source MCAP (its header profile, schemas, channels, messages, attachments and
     metadata) with the estimate topics above merged in log-time order. The source is only read.
     A source that its index cannot read through (a corrupt chunk, a truncated file) is copied as a
     stream instead: every chunk that reads is copied, each one that does not is left out and named
-    (with the log-time span it held) in the warning :func:`write_estimate_file` returns.
+    (with the log-time span it held) in the warning :func:`write_estimate_file` returns. A schema the
+    estimate needs that the source has (same name and encoding) is written once; a ``ros2``-profile
+    source takes ROS 2 estimates only (its profile allows CDR messages only); the ``rosbag2`` metadata
+    record is updated with the added topics and counts. A rosbag2 *directory* is appended to by
+    :func:`tiltlog.io.bag_append.append_to_bag_dir` (a new directory).
 """
 
 from __future__ import annotations
@@ -138,15 +150,48 @@ def _write_csv(path, ns, cols, time_column) -> None:
         f.writelines(",".join(row) + "\n" for row in zip(*body))
 
 
+def _ros2_defs() -> dict[str, str]:
+    from tiltlog.io.ros2_msgs import FLOAT64, JOINT_STATE
+
+    return {"std_msgs/msg/Float64": FLOAT64, "sensor_msgs/msg/JointState": JOINT_STATE}
+
+
+def _pad(buf: bytearray, align: int) -> None:
+    buf.extend(b"\x00" * (-(len(buf) - 4) % align))  # CDR alignment counts from after the 4-byte header
+
+
+def joint_state_cdr(t_ns: int, name: str, position: float, velocity: float | None) -> bytes:
+    """One ``sensor_msgs/msg/JointState`` in little-endian CDR: stamp ``t_ns``, one joint ``name``."""
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    buf = bytearray(_CDR_LE)
+    buf += struct.pack("<iIIB", sec, nsec, 1, 0)           # header.stamp, frame_id "" (length 1: the NUL)
+    _pad(buf, 4)
+    text = name.encode() + b"\x00"
+    buf += struct.pack("<II", 1, len(text)) + text          # name: [name]
+    for seq in ([position], [] if velocity is None else [velocity], []):  # position, velocity, effort
+        _pad(buf, 4)
+        buf += struct.pack("<I", len(seq))
+        if seq:
+            _pad(buf, 8)
+            buf += struct.pack(f"<{len(seq)}d", *seq)
+    return bytes(buf)
+
+
 def _messages(method: str, ns: np.ndarray, cols, ros2: bool):
-    """``(topic, encoding, schema key, [(t_ns, bytes)...])`` per estimate channel."""
+    """``(topic, encoding, schema name, [(t_ns, bytes)...])`` per estimate channel."""
     out = []
     if ros2:
+        theta = np.radians(cols["theta_deg"]).tolist()
+        rate = np.radians(cols["gyro_corrected_dps"]).tolist() if "gyro_corrected_dps" in cols else None
+        states = [joint_state_cdr(t, method, a, None if rate is None else rate[i])
+                  for i, (t, a) in enumerate(zip(ns.tolist(), theta))]
+        out.append((f"/tiltlog/{method}/joint_state", "cdr", "sensor_msgs/msg/JointState",
+                    list(zip(ns.tolist(), states))))
         for n, c in cols.items():
             suffix, _ = ROS2_QUANTITIES[n]
             si = np.radians(c)
             data = [_CDR_LE + struct.pack("<d", v) for v in si.tolist()]
-            out.append((f"/tiltlog/{method}/{suffix}", "cdr", "ros2", list(zip(ns.tolist(), data))))
+            out.append((f"/tiltlog/{method}/{suffix}", "cdr", "std_msgs/msg/Float64", list(zip(ns.tolist(), data))))
     else:
         lists = {k: v.tolist() for k, v in cols.items()}
         msgs = []
@@ -154,15 +199,28 @@ def _messages(method: str, ns: np.ndarray, cols, ros2: bool):
             sec, nsec = divmod(t_ns, 1_000_000_000)
             msg = {"stamp": {"sec": sec, "nanosec": nsec}, **{k: v[i] for k, v in lists.items()}}
             msgs.append((t_ns, json.dumps(msg, allow_nan=True).encode()))
-        out.append((f"/tiltlog/{method}", "json", "json", msgs))
+        out.append((f"/tiltlog/{method}", "json", "tiltlog/Estimate", msgs))
     return out
 
 
-def _register(writer, method, names, ros2: bool) -> int:
-    if ros2:
-        return writer.register_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
-    return writer.register_schema("tiltlog/Estimate", "jsonschema",
-                                  json.dumps(estimate_json_schema(method, names)).encode())
+def _register(writer, method, names, chans, known: Mapping[tuple[str, str], int] | None = None) -> list[int]:
+    """A schema id per estimate channel: a schema the source has (same name and encoding) is reused."""
+    known = {} if known is None else known
+    ids = []
+    for _, enc, name, _ in chans:
+        key = (name, "ros2msg" if enc == "cdr" else "jsonschema")
+        if key not in known:
+            data = (_ros2_defs()[name].encode() if enc == "cdr"
+                    else json.dumps(estimate_json_schema(method, names)).encode())
+            known[key] = writer.register_schema(name, key[1], data)
+        ids.append(known[key])
+    return ids
+
+
+def _channel_metadata(enc: str) -> dict[str, str]:
+    from tiltlog.io.bag_append import OFFERED_QOS
+
+    return {"offered_qos_profiles": OFFERED_QOS} if enc == "cdr" else {}
 
 
 def _write_mcap(path, method, ns, cols, ros2: bool, append_to) -> list[str]:
@@ -175,9 +233,9 @@ def _write_mcap(path, method, ns, cols, ros2: bool, append_to) -> list[str]:
         with atomic_write(path, "wb") as f:
             w = Writer(f, chunk_size=CHUNK_BYTES)
             w.start(profile="ros2" if ros2 else "", library="tiltlog")
-            schema = _register(w, method, list(cols), ros2)
-            for topic, enc, _, msgs in chans:
-                cid = w.register_channel(topic, enc, schema)
+            schemas = _register(w, method, list(cols), chans)
+            for (topic, enc, _, msgs), schema in zip(chans, schemas):
+                cid = w.register_channel(topic, enc, schema, _channel_metadata(enc))
                 for t_ns, data in msgs:
                     w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
             w.finish()
@@ -308,13 +366,16 @@ def _copy_with(w, source, method, names, chans, ros2: bool, path) -> None:
     """Copy ``source`` (header, messages, attachments, metadata) into writer ``w`` (started here) with the
     estimate channels merged in by log time."""
     header, messages, attachments, metadata = source
+    if header.profile == "ros2" and not ros2:
+        raise TiltlogError(f"{path}: an MCAP of profile ros2, which allows ROS 2 (CDR) messages only; "
+                           "append the estimate with --ros2")
     w.start(profile=header.profile, library=f"tiltlog (copy of {header.library or 'an MCAP'})")
     schemas, channels = {}, {}
+    by_name: dict[tuple[str, str], int] = {}   # one schema per (name, encoding): the source's reuse ours
     est = []
-    schema = _register(w, method, names, ros2)
     taken = set()
-    for topic, enc, _, msgs in chans:
-        est.append((w.register_channel(topic, enc, schema), msgs))
+    for (topic, enc, _, msgs), schema in zip(chans, _register(w, method, names, chans, by_name)):
+        est.append((w.register_channel(topic, enc, schema, _channel_metadata(enc)), msgs))
         taken.add(topic)
     est_msgs = sorted(((t, cid, d) for cid, msgs in est for t, d in msgs), key=lambda x: x[0])
     k = 0
@@ -322,7 +383,10 @@ def _copy_with(w, source, method, names, chans, ros2: bool, path) -> None:
         if ch.topic in taken:
             raise TiltlogError(f"{path}: already has topic {ch.topic}; write the estimate to a new file")
         if sch is not None and sch.id not in schemas:
-            schemas[sch.id] = w.register_schema(sch.name, sch.encoding, sch.data)
+            key = (sch.name, sch.encoding)
+            if key not in by_name:
+                by_name[key] = w.register_schema(sch.name, sch.encoding, sch.data)
+            schemas[sch.id] = by_name[key]
         if ch.id not in channels:
             channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
                                                  schemas.get(ch.schema_id, 0), dict(ch.metadata))
@@ -336,8 +400,14 @@ def _copy_with(w, source, method, names, chans, ros2: bool, path) -> None:
         w.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns)
     for a in attachments:
         w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+    added = [(topic, name, len(msgs), [t for t, _ in msgs]) for topic, _, name, msgs in chans]
     for m in metadata:
-        w.add_metadata(m.name, dict(m.metadata))
+        meta = dict(m.metadata)
+        if m.name == "rosbag2" and "serialized_metadata" in meta:  # rosbag2's own record: kept true
+            from tiltlog.io.bag_append import updated_bag_metadata
+
+            meta["serialized_metadata"] = updated_bag_metadata(meta["serialized_metadata"], added)
+        w.add_metadata(m.name, meta)
 
 
 def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, quantities: Mapping[str, np.ndarray],
@@ -349,7 +419,7 @@ def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, q
     Parameters
     ----------
     path : str or os.PathLike
-        ``.csv`` or ``.mcap``.
+        ``.csv`` or ``.mcap``; with ``append_to`` a rosbag2 directory, the new bag directory.
     method : str
         The method's name (topic names).
     t_s : numpy.ndarray
@@ -404,6 +474,14 @@ def write_estimate_file(path: str | os.PathLike, method: str, t_s: np.ndarray, q
         if ros2 or append_to is not None:
             raise TiltlogError(f"{path}: --ros2 and --append need an .mcap output")
         _write_csv(path, ns, cols, time_column)
+        return []
+    elif append_to is not None and Path(append_to).is_dir():
+        from tiltlog.io.bag_append import append_to_bag_dir
+
+        if not ros2:
+            raise TiltlogError(f"{append_to}: a rosbag2 holds ROS 2 (CDR) messages only; append the estimate with "
+                               "--ros2")
+        append_to_bag_dir(append_to, path, _messages(method, ns, cols, ros2=True))
         return []
     elif ext == ".mcap":
         if append_to is not None:

@@ -44,7 +44,8 @@ from tiltlog.io.rosbag2 import bag_files
 from tiltlog.io.spec import ChannelSpec, parse_unit, to_internal, unit_from_name
 from tiltlog.log import RawChannel, TimeSource
 
-__all__ = ["MCAP_MAGIC", "TIME_SOURCES", "JointName", "is_mcap", "read_mcap_channels", "read_topic_channels", "parse_source", "path_text",
+__all__ = ["MCAP_MAGIC", "TIME_SOURCES", "JointName", "is_mcap", "mcap_profile", "read_mcap_channels",
+           "read_topic_channels", "parse_source", "path_text",
            "slash_path"]
 
 TIME_SOURCES = (None, "header", "log", "publish")
@@ -65,6 +66,17 @@ def is_mcap(path: str | os.PathLike) -> bool:
     """True when the file starts with the MCAP magic bytes."""
     with open(path, "rb") as f:
         return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+
+
+def mcap_profile(path: str | os.PathLike) -> str:
+    """The profile in an MCAP file's header record (``"ros2"``, ``""``, ...)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        try:
+            return make_reader(f).get_header().profile
+        except Exception:  # a file whose header cannot be read: the copy says why
+            return ""
 
 
 def _has_stamp(msg) -> bool:

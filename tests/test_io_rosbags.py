@@ -85,3 +85,23 @@ def test_what_tiltlog_does_not_read_names_the_converter(bags, tmp_path):
         read_channels(bad)
     res = run("info", bad, ok=False)
     assert res.exit_code == 2 and "rosbags-convert" in res.stderr and "Traceback" not in res.output + res.stderr
+
+
+def test_plain_sqlite3_is_read_in_bulk_and_equals_rosbags_own_reading(bags, monkeypatch):
+    import tiltlog.io.bags as bags_mod
+
+    _, out = bags
+    bulk = read_channels(out["sqlite3"], PIVOT)
+
+    def no_rosbags(self, path):
+        raise AssertionError("rosbags' reader used for a plain sqlite3 bag")
+
+    monkeypatch.setattr(bags_mod.Rosbag2Reader, "_open", no_rosbags)
+    assert read_channels(out["sqlite3"], PIVOT).channels.keys() == bulk.channels.keys()  # the bulk path was taken
+    monkeypatch.undo()
+    monkeypatch.setattr(bags_mod, "_sqlite_files", lambda path: None)  # rosbags' own message iteration
+    generic = read_channels(out["sqlite3"], PIVOT)
+    for c in bulk.channels:
+        np.testing.assert_array_equal(bulk.channels[c].values, generic.channels[c].values)
+        np.testing.assert_array_equal(bulk.channels[c].t_s, generic.channels[c].t_s)
+    assert bulk.time_source == generic.time_source

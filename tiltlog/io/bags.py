@@ -14,6 +14,10 @@ decoding of the hot ROS 2 types (:mod:`tiltlog.io.cdr`) are the same for every c
 * ROS 1 messages have their own serialization; each message is decoded by rosbags and written again as
   CDR (with the definitions the bag carries), then read the same way (slower: ~0.1 ms a message).
   ``header.stamp`` is the ROS 1 header's stamp; the record time is the log time.
+* Uncompressed sqlite3 storage: rosbags opens and checks the bag; the message rows are then fetched
+  column-wise from rosbag2's documented tables (:func:`_sqlite_columns`, the file opened immutable),
+  not one generator step per message -- an hour of 1 kHz messages reads within 2x of the same bag in MCAP
+  (``benchmarks/bench_bags.py``).
 * A bag record has one time, the time it was received: ``--time-source log`` and ``publish`` both
   give it; the default is ``header.stamp`` where the message has one.
 * A lone ``.mcap.zstd`` (a file-compressed MCAP outside its directory) is decompressed into a temporary
@@ -51,7 +55,7 @@ def _rosbags_error(path, exc: Exception) -> LogFormatError:
 _ROS1_TIMES = {"time": "builtin_interfaces/Time", "duration": "builtin_interfaces/Duration"}
 
 
-def _schema_text(conn, typestore, ros1: bool) -> str:
+def _schema_text(conn, store: "_LazyStore", ros1: bool) -> str:
     """The ROS 2 ``.msg`` definition text (with its dependencies) of a connection's type, as CDR carries it.
 
     ROS 1's ``time`` / ``duration`` are ``builtin_interfaces`` structs (``int32 sec, uint32 nanosec``) in CDR.
@@ -60,7 +64,7 @@ def _schema_text(conn, typestore, ros1: bool) -> str:
 
     if not ros1 and conn.msgdef.format == MessageDefinitionFormat.MSG and conn.msgdef.data:
         return conn.msgdef.data
-    text = typestore.generate_msgdef(conn.msgtype, ros_version=2)[0]
+    text = store.get().generate_msgdef(conn.msgtype, ros_version=2)[0]
     if ros1:
         used = set()
 
@@ -95,14 +99,163 @@ def _typestore_for(connections, ros1: bool):
     return store
 
 
-def _topics(reader, ros1: bool, path) -> dict:
+class _LazyStore:
+    """rosbags' type store, built when first needed (building one defines ~200 classes: ~0.5 s)."""
+
+    def __init__(self, connections, ros1: bool):
+        self.connections, self.ros1, self.store = connections, ros1, None
+
+    def get(self):
+        if self.store is None:
+            self.store = _typestore_for(self.connections, self.ros1)
+        return self.store
+
+
+def _sqlite_files(path: Path) -> list[Path] | None:
+    """The ``.db3`` files whose messages can be read straight from their tables (uncompressed sqlite3), or None."""
+    from tiltlog.io.rosbag2 import _listed, bag_storage
+
+    if path.is_file():
+        return [path]
+    storage, mode = bag_storage(path)
+    if storage != "sqlite3" or mode is not None:
+        return None
+    listed = _listed((path / "metadata.yaml").read_text(encoding="utf-8", errors="replace"))[0]
+    files = [path / Path(f).name for f in listed]
+    return files if files and all(f.is_file() for f in files) else None
+
+
+def _connect(path: Path):
+    """``path`` opened read-only and ``immutable`` (no lock taken, no journal written), with apsw (the SQLite
+    binding rosbags uses: it builds rows ~1.5x faster than the standard library's)."""
+    from urllib.parse import quote
+
+    import apsw
+
+    return apsw.Connection(f"file:{quote(str(path.resolve()))}?immutable=1",
+                           flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+
+
+def _sqlite_columns(files: list[Path], names) -> dict:
+    """``{topic: MessageColumns}`` of the topics ``names``, from rosbag2's sqlite3 tables read in bulk.
+
+    rosbag2's sqlite3 schema (``topics(id, name, ...)``, ``messages(id, topic_id, timestamp, data)``) is
+    read with apsw, each file opened ``immutable`` (read-only: no lock, no journal written), in one scan;
+    the rows are split by topic with numpy, every topic's messages staying in the one joined buffer.
+    """
+    from tiltlog.io.topics import MessageColumns
+
+    pieces = []
+    for f in files:
+        db = _connect(f)
+        try:
+            ids = {name: i for i, name in db.execute("SELECT id, name FROM topics") if name in names}
+            if not ids:
+                continue
+            rows = list(db.execute(f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN "
+                                   f"({','.join('?' * len(ids))})", tuple(ids.values())))  # (rowid order)
+        finally:
+            db.close()
+        if rows:
+            tid, stamp, data = zip(*rows)
+            del rows
+            by_id = {i: name for name, i in ids.items()}
+            pieces.append((np.asarray(tid, dtype=np.int64), np.asarray(stamp, dtype=np.int64), data, by_id))
+    sizes = [np.fromiter(map(len, d), dtype=np.int64, count=len(d)) for _, _, d, _ in pieces]
+    buf = b"".join(x for _, _, d, _ in pieces for x in d)
+    u8 = np.frombuffer(buf, dtype=np.uint8)
+    size = np.concatenate(sizes) if sizes else np.zeros(0, dtype=np.int64)
+    start = np.concatenate(([0], np.cumsum(size)[:-1])).astype(np.int64) if size.size else size
+    code = {name: k for k, name in enumerate(names)}  # topic ids differ between the files of a split bag
+    tid = np.concatenate([_recode(t, {i: code[n] for i, n in by_id.items()}) for t, _, _, by_id in pieces]) \
+        if pieces else np.zeros(0, dtype=np.int64)
+    stamp = np.concatenate([s for _, s, _, _ in pieces]) if pieces else np.zeros(0, dtype=np.int64)
+    out = {}
+    for name in names:
+        sel = np.flatnonzero(tid == code[name])
+        t = stamp[sel].astype(np.uint64)
+        out[name] = MessageColumns(buf, u8, start[sel], size[sel], t, t)
+    return out
+
+
+def _recode(ids: np.ndarray, mapping: dict[int, int]) -> np.ndarray:
+    out = np.full(ids.shape, -1, dtype=np.int64)
+    for old, new in mapping.items():
+        out[ids == old] = new
+    return out
+
+
+def _sqlite_topics(files: list[Path], path: Path) -> dict:
+    """``{topic: TopicColumns}`` of an uncompressed sqlite3 bag, from its own tables (see :func:`_sqlite_columns`).
+
+    rosbags' reader would first count every topic's messages and find the first and last time (two
+    scans of the whole table) before reading one; here the ``topics`` table gives the topics, the
+    ``message_definitions`` table (rosbag2 from Iron on) their definitions -- else rosbags' standard
+    ones -- and one scan the messages.
+    """
+    import apsw
+    from mcap.records import Schema
+
+    from tiltlog.io.topics import TopicColumns
+
+    types: dict[str, tuple[str, str]] = {}
+    defs: dict[str, str] = {}
+    for f in files:
+        try:
+            db = _connect(f)
+            try:
+                for name, msgtype, fmt in db.execute("SELECT name, type, serialization_format FROM topics"):
+                    if name in types and types[name][0] != msgtype:
+                        raise LogFormatError(f"{path}: topic {name} is {msgtype} in {f.name} but {types[name][0]} "
+                                             "in an earlier file of the bag")
+                    types.setdefault(name, (msgtype, fmt))
+                tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+                if "message_definitions" in tables:
+                    for msgtype, enc, text in db.execute(
+                            "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"):
+                        if enc == "ros2msg" and text:
+                            defs.setdefault(msgtype, text)
+            finally:
+                db.close()
+        except apsw.Error as exc:
+            raise LogFormatError(f"{f}: not a readable rosbag2 sqlite3 file ({exc}); {CONVERTER_HINT}") from None
+    store = None
+    topics: dict[str, TopicColumns] = {}
+    for i, (name, (msgtype, fmt)) in enumerate(sorted(types.items()), start=1):
+        text = defs.get(msgtype)
+        if text is None and fmt == "cdr":
+            try:
+                if store is None:
+                    from rosbags.typesys import Stores, get_typestore
+
+                    store = get_typestore(Stores.LATEST)
+                text = store.generate_msgdef(msgtype, ros_version=2)[0]
+            except Exception:  # a type nobody defines: listed, not decodable
+                text = None
+        if fmt != "cdr" or text is None:
+            topics[name] = TopicColumns(name, fmt if fmt != "cdr" else "unknown",
+                                        Schema(id=i, name=msgtype, encoding="", data=b""))
+        else:
+            topics[name] = TopicColumns(name, "cdr", Schema(id=i, name=msgtype, encoding="ros2msg", data=text.encode()))
+    names = [n for n, t in topics.items() if t.message_encoding == "cdr"]
+    columns = _sqlite_columns(files, names)
+    empty = np.zeros(0, dtype=np.int64)
+    from tiltlog.io.topics import MessageColumns
+
+    for name, t in topics.items():
+        t.messages = columns.get(name) or MessageColumns(b"", np.zeros(0, np.uint8), empty, empty,
+                                                         empty.astype(np.uint64), empty.astype(np.uint64))
+    return topics
+
+
+def _topics(reader, ros1: bool, path: Path) -> dict:
     """``{topic: TopicColumns}`` of an open rosbags reader (every message's bytes as CDR, with its record time)."""
     from mcap.records import Schema
 
     from tiltlog.io.topics import MessageColumns, TopicColumns
 
     conns = list(reader.connections)
-    store = _typestore_for(conns, ros1)
+    store = _LazyStore(conns, ros1)
     by_topic: dict[str, list] = {}
     for c in conns:
         by_topic.setdefault(c.topic, []).append(c)
@@ -121,12 +274,13 @@ def _topics(reader, ros1: bool, path) -> dict:
         topics[name] = TopicColumns(name, "cdr", Schema(id=i, name=msgtype, encoding="ros2msg", data=text.encode()))
         wanted += group
     payloads: dict[str, list] = {n: [] for n in topics}
-    times: dict[str, list] = {n: [] for n in topics}
+    times: dict = {n: [] for n in topics}
     try:
         if ros1:  # (rosbags' ros1_to_cdr misreads std_msgs/Header here; through the message object it is right)
+            st = store.get()
             for conn, t_ns, raw in reader.messages(connections=wanted):
-                msg = store.deserialize_ros1(raw, conn.msgtype)
-                payloads[conn.topic].append(bytes(store.serialize_cdr(msg, conn.msgtype)))
+                msg = st.deserialize_ros1(raw, conn.msgtype)
+                payloads[conn.topic].append(bytes(st.serialize_cdr(msg, conn.msgtype)))
                 times[conn.topic].append(t_ns)
         else:
             for conn, t_ns, raw in reader.messages(connections=wanted):
@@ -197,6 +351,12 @@ class Rosbag2Reader(_RosbagsReader):
         from tiltlog.io.rosbag2 import bag_dir_files
 
         return bag_dir_files(path) if path.is_dir() else [path]
+
+    def read_topics(self, path: Path) -> dict:
+        files = _sqlite_files(path)
+        if files is not None:  # uncompressed sqlite3: its tables read in bulk
+            return _sqlite_topics(files, path)
+        return super().read_topics(path)
 
     def _open(self, path: Path):
         from rosbags.rosbag2 import Reader

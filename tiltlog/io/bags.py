@@ -11,8 +11,10 @@ decoding of the hot ROS 2 types (:mod:`tiltlog.io.cdr`) are the same for every c
 * ROS 2 messages are CDR already; the message definition is the bag's own where it stores one
   (rosbag2 from Iron on, MCAP storage), else the standard one of that type from rosbags' type store
   (Humble and earlier sqlite3 bags store none).
-* ROS 1 messages have their own serialization; each message is decoded by rosbags and written again as
-  CDR (with the definitions the bag carries), then read the same way (slower: ~0.1 ms a message).
+* ROS 1 messages have their own serialization (packed, no alignment, no encapsulation header): the hot
+  types are read vectorised from the raw bytes (:mod:`tiltlog.io.cdr` with ``packed=True``); anything else
+  is decoded by rosbags and written again as CDR for the generic decoder (``TopicColumns.to_cdr``; rosbags'
+  own ``ros1_to_cdr`` misreads ``std_msgs/Header`` in 0.11). ROS 1 ``time`` is ``builtin_interfaces/Time``.
   ``header.stamp`` is the ROS 1 header's stamp; the record time is the log time.
 * Uncompressed sqlite3 storage: rosbags opens and checks the bag; the message rows are then fetched
   column-wise from rosbag2's documented tables (:func:`_sqlite_columns`, the file opened immutable),
@@ -271,21 +273,23 @@ def _topics(reader, ros1: bool, path: Path) -> dict:
         except Exception:  # a type nobody defines: listed, not decodable
             topics[name] = TopicColumns(name, "unknown", Schema(id=i, name=msgtype, encoding="", data=b""))
             continue
-        topics[name] = TopicColumns(name, "cdr", Schema(id=i, name=msgtype, encoding="ros2msg", data=text.encode()))
+        schema = Schema(id=i, name=msgtype, encoding="ros2msg", data=text.encode())
+        if ros1:
+            st = store.get()
+
+            def to_cdr(raw, msgtype=msgtype, st=st):
+                return bytes(st.serialize_cdr(st.deserialize_ros1(raw, msgtype), msgtype))
+
+            topics[name] = TopicColumns(name, "ros1", schema, to_cdr=to_cdr)
+        else:
+            topics[name] = TopicColumns(name, "cdr", schema)
         wanted += group
     payloads: dict[str, list] = {n: [] for n in topics}
     times: dict = {n: [] for n in topics}
     try:
-        if ros1:  # (rosbags' ros1_to_cdr misreads std_msgs/Header here; through the message object it is right)
-            st = store.get()
-            for conn, t_ns, raw in reader.messages(connections=wanted):
-                msg = st.deserialize_ros1(raw, conn.msgtype)
-                payloads[conn.topic].append(bytes(st.serialize_cdr(msg, conn.msgtype)))
-                times[conn.topic].append(t_ns)
-        else:
-            for conn, t_ns, raw in reader.messages(connections=wanted):
-                payloads[conn.topic].append(raw)
-                times[conn.topic].append(t_ns)
+        for conn, t_ns, raw in reader.messages(connections=wanted):
+            payloads[conn.topic].append(raw)
+            times[conn.topic].append(t_ns)
     except LogFormatError:
         raise
     except Exception as exc:

@@ -72,14 +72,20 @@ class _Str:
 
 @dataclass
 class Layout:
-    """A compiled message definition: operations, and the field tree for paths."""
+    """A compiled message definition: operations, and the field tree for paths.
+
+    ``packed``: ROS 1 serialization (no encapsulation header, no alignment, little-endian, string
+    lengths without the NUL) instead of CDR.
+    """
     ops: list
     root: dict
+    packed: bool = False
 
 
 class _Compiler:
-    def __init__(self, msgdefs):
+    def __init__(self, msgdefs, packed: bool = False):
         self.msgdefs = msgdefs
+        self.packed = packed
         self.ops: list = []
         self.cur = list(range(8))  # simulated offset of the current run, one per start residue
 
@@ -89,7 +95,8 @@ class _Compiler:
 
     def prim(self, type_: str) -> _Leaf:
         size = int(_CODE[type_][1])
-        self.cur = [c + (-c % size) for c in self.cur]
+        if not self.packed:
+            self.cur = [c + (-c % size) for c in self.cur]
         leaf = _Leaf(type_, len(self.ops), tuple(c - r for r, c in enumerate(self.cur)))
         self.cur = [c + size for c in self.cur]
         return leaf
@@ -139,8 +146,12 @@ class _Compiler:
         return _Str()
 
 
-def compile_layout(schema_name: str, schema_text: str) -> Layout | None:
-    """Compile a ROS 2 message definition (``.msg`` text as in MCAP), or None when not supported."""
+def compile_layout(schema_name: str, schema_text: str, packed: bool = False) -> Layout | None:
+    """Compile a ROS 2 message definition (``.msg`` text as in MCAP), or None when not supported.
+
+    ``packed``: for messages in ROS 1 serialization (the definition's ``time`` written as
+    ``builtin_interfaces/Time``: two 32-bit fields in both).
+    """
     if _for_each_msgdef is None or schema_name not in FAST_TYPES:
         return None
     msgdefs = {"builtin_interfaces/Time": TimeDefinition, "builtin_interfaces/Duration": TimeDefinition}
@@ -151,12 +162,12 @@ def compile_layout(schema_name: str, schema_text: str) -> Layout | None:
 
     try:
         _for_each_msgdef(schema_name, schema_text, keep)
-        comp = _Compiler(msgdefs)
+        comp = _Compiler(msgdefs, packed)
         root = comp.struct(msgdefs[schema_name])
         comp._close()
     except Exception:
         return None
-    return Layout(comp.ops, root)
+    return Layout(comp.ops, root, packed)
 
 
 def _node(layout: Layout, tokens: list):
@@ -239,17 +250,21 @@ def read_fields(layout: Layout, u8: np.ndarray, start: np.ndarray, size: np.ndar
             if not (isinstance(s, _Leaf) and _CODE[s.type][0] in "iu" and int(_CODE[s.type][1]) <= 4):
                 return None
             stamps.append(s)
-    if size.min() < 4:
+    packed = layout.packed
+    head = 0 if packed else 4  # the CDR encapsulation header
+    if size.min() < head:
         return None
-    base, body = start + 4, size - 4
-    little = (u8[start + 1] & 1) == 1
+    base, body = start + head, size - head
+    little = np.ones(n, dtype=bool) if packed else (u8[start + 1] & 1) == 1
     all_little = bool(little.all())
     need = {leaf.op, *(s.op for s in stamps)}
     off = np.zeros(n, dtype=np.int64)
     before, seqs, strings = {}, {}, []
+    pad4 = 0 if packed else 3
+    nul = 0 if packed else 1  # CDR counts a string's NUL in its length, ROS 1 does not
 
     def count(off):
-        off = off + (-off & 3)
+        off = off + (-off & pad4)
         if (off + 4 > body).any():
             return None, None
         return off + 4, _gather(u8, base + off, "u4", little, all_little).astype(np.int64)
@@ -265,11 +280,11 @@ def read_fields(layout: Layout, u8: np.ndarray, start: np.ndarray, size: np.ndar
         if off is None:
             return None
         if op[0] == "string":
-            strings.append((base + off, cnt - 1))
+            strings.append((base + off, cnt - nul))
             off = off + cnt
         elif op[0] == "seq":
             item = op[1]
-            if item > 1:
+            if item > 1 and not packed:
                 off = np.where(cnt > 0, off + (-off & (item - 1)), off)
             seqs[k] = (off, cnt)
             off = off + cnt * item
@@ -280,11 +295,11 @@ def read_fields(layout: Layout, u8: np.ndarray, start: np.ndarray, size: np.ndar
             for j in range(int(cnt.max())):
                 sel = np.flatnonzero(cnt > j)
                 o = off[sel]
-                o = o + (-o & 3)
+                o = o + (-o & pad4)
                 if (o + 4 > body[sel]).any():
                     return None
                 c = _gather(u8, base[sel] + o, "u4", little[sel], all_little).astype(np.int64)
-                strings.append((base[sel] + o + 4, c - 1))
+                strings.append((base[sel] + o + 4, c - nul))
                 off[sel] = o + 4 + c
         if (off > body).any():
             return None

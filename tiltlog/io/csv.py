@@ -245,7 +245,8 @@ def _time_ticks(path, lay: CsvLayout, width: int, col: int, traw: np.ndarray, n:
     return got[0], got[1], True, ""
 
 
-def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None) -> tuple[dict[str, RawChannel], TimeSource, list[str]]:
+def read_csv_channels(path: str | os.PathLike, spec: ChannelSpec | None = None
+                      ) -> tuple[dict[str, RawChannel], TimeSource, list[str]]:
     """Read a CSV log into one :class:`RawChannel` per channel found.
 
     Parameters

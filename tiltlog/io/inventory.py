@@ -7,7 +7,8 @@ Like ``mcap info`` plus what picking a channel needs: per topic its schema, mess
 rate (from log time); per numeric field its value range, so the axis that moves, the joint that
 turns and the column that is empty stand out. Field paths are printed in ``--map`` syntax
 (``/imu/data.angular_velocity.y``, ``/joint_states.position[pivot]``); a quaternion also gets its
-derived ``roll`` / ``pitch`` / ``yaw`` in radians (``/imu/data.orientation.pitch``, :mod:`tiltlog.io.quaternion`). For MCAP the ranges come
+derived ``roll`` / ``pitch`` / ``yaw`` in radians (``/imu/data.orientation.pitch``,
+:mod:`tiltlog.io.quaternion`). For MCAP the ranges come
 from up to :data:`SAMPLE_MESSAGES` messages spread evenly over each topic (decoding every message
 of every field of a long bag would take minutes); the count says how many.
 """

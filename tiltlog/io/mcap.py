@@ -211,8 +211,8 @@ def _resolve(source: str, topics: dict[str, TopicColumns], channel: str, factory
         first = t.decoder(factory)(t.messages.data(0))
         rest = _default_field(t, channel, first) or ""
         if not rest:
-            raise ChannelNotFound(f"--map {channel}={source}: say which field, e.g. {topic}.{_example(first, channel)}; "
-                                  f"fields are {', '.join(_fields(first))}")
+            raise ChannelNotFound(f"--map {channel}={source}: say which field, e.g. {topic}."
+                                  f"{_example(first, channel)}; fields are {', '.join(_fields(first))}")
     return topic, rest
 
 

@@ -11,7 +11,7 @@ columns the same way whatever the container was (the hot ROS 2 types vectorised 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,18 +74,23 @@ class TopicColumns:
     topic : str
         The topic name, e.g. ``/imu/data``.
     message_encoding : str
-        ``"cdr"`` (ROS 2) or ``"json"``; others are listed but cannot be decoded.
+        ``"cdr"`` (ROS 2), ``"json"``, or ``"ros1"`` (ROS 1 serialization, with ``to_cdr``); others are
+        listed but cannot be decoded.
     schema : mcap.records.Schema or None
         The message definition (``name`` e.g. ``sensor_msgs/msg/Imu``, ``encoding`` ``ros2msg`` /
         ``jsonschema``, ``data`` the definition text). Its ``id`` must be unique among the topics of
         one container (the decoder cache is keyed by it).
     messages : MessageColumns or None
+    to_cdr : callable, optional
+        ``"ros1"`` messages: one message's bytes to CDR (the generic decoder then decodes the CDR with
+        ``schema``, whose definition describes both: ROS 1 ``time`` as ``builtin_interfaces/Time``).
     """
 
     topic: str
     message_encoding: str
     schema: Schema | None
     messages: MessageColumns | None = None
+    to_cdr: Callable[[bytes], bytes] | None = None
     _decoder: object = None
     _layout: object = False
 
@@ -108,6 +113,9 @@ class TopicColumns:
                 self._decoder = json.loads
             elif enc == "cdr" and self.schema is not None:
                 self._decoder = factory.decoder_for(enc, self.schema)
+            elif enc == "ros1" and self.schema is not None and self.to_cdr is not None:
+                decode, to_cdr = factory.decoder_for("cdr", self.schema), self.to_cdr
+                self._decoder = lambda data: decode(to_cdr(data))
             if self._decoder is None:
                 raise LogFormatError(f"topic {self.topic}: unsupported message encoding {enc!r} "
                                      f"(schema {self.schema_name or 'none'}); tiltlog reads json and ros2 cdr")
@@ -117,9 +125,10 @@ class TopicColumns:
         """The compiled CDR layout for the vectorised reader, or None (then: the generic decoder)."""
         if self._layout is False:
             self._layout = None
-            if self.message_encoding == "cdr" and self.schema is not None and self.schema.encoding == "ros2msg":
+            enc = self.message_encoding
+            if enc in ("cdr", "ros1") and self.schema is not None and self.schema.encoding == "ros2msg":
                 try:
-                    self._layout = cdr.compile_layout(self.schema.name, self.schema.data.decode())
+                    self._layout = cdr.compile_layout(self.schema.name, self.schema.data.decode(), enc == "ros1")
                 except UnicodeDecodeError:
                     pass
         return self._layout

@@ -99,10 +99,19 @@ def test_ros2_estimate_decodes_with_mcap_ros2_in_rep103_units(rec, tmp_path):
     est = tiltlog.fuse(log, "model").result.estimate
     msgs = _messages(out, decoded=True)
     by_topic = {}
+    states = []
     for topic, lt, pt, d in msgs:
         assert lt == pt
+        if topic == "/tiltlog/model/joint_state":  # the stamped estimate: header stamp = log time
+            states.append((lt, d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec, list(d.name),
+                           d.position[0], d.velocity[0]))
+            continue
         by_topic.setdefault(topic, []).append((lt, d.data))
     assert set(by_topic) == {"/tiltlog/model/angle", "/tiltlog/model/bias", "/tiltlog/model/gyro_corrected"}
+    assert [s[0] for s in states] == [s[1] for s in states] == [x[0] for x in by_topic["/tiltlog/model/angle"]]
+    assert all(s[2] == ["model"] for s in states)
+    np.testing.assert_array_equal([s[3] for s in states], [x[1] for x in by_topic["/tiltlog/model/angle"]])
+    np.testing.assert_array_equal([s[4] for s in states], [x[1] for x in by_topic["/tiltlog/model/gyro_corrected"]])
     t = np.array([x[0] for x in by_topic["/tiltlog/model/angle"]])
     np.testing.assert_array_equal(t, times["/imu/data"][: t.size])  # header stamps of the gyro = the grid
     np.testing.assert_allclose([x[1] for x in by_topic["/tiltlog/model/angle"]], np.radians(est.theta_deg),
@@ -112,7 +121,8 @@ def test_ros2_estimate_decodes_with_mcap_ros2_in_rep103_units(rec, tmp_path):
     with open(out, "rb") as f:
         reader = make_reader(f)
         assert reader.get_header().profile == "ros2"
-        assert {s.name for s in reader.get_summary().schemas.values()} == {"std_msgs/msg/Float64"}
+        assert sorted(s.name for s in reader.get_summary().schemas.values()) == ["sensor_msgs/msg/JointState",
+                                                                                 "std_msgs/msg/Float64"]
 
 
 def test_append_copies_the_source_and_adds_the_estimate_topics(rec, tmp_path):
@@ -124,7 +134,7 @@ def test_append_copies_the_source_and_adds_the_estimate_topics(rec, tmp_path):
     assert bag.read_bytes() == before
     src = [(ch.topic, m.log_time, m.data) for _, ch, m in _messages(bag)]
     copy = [(ch.topic, m.log_time, m.data) for _, ch, m in _messages(out)]
-    est_topics = {"/tiltlog/horizon/angle", "/tiltlog/horizon/bias"}
+    est_topics = {"/tiltlog/horizon/angle", "/tiltlog/horizon/bias", "/tiltlog/horizon/joint_state"}
     assert [x for x in copy if x[0] not in est_topics] == src          # every source message, bytes and times
     assert {x[0] for x in copy} - {x[0] for x in src} == est_topics
     assert [x[1] for x in copy] == sorted(x[1] for x in copy)            # merged in log-time order

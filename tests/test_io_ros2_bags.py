@@ -139,7 +139,7 @@ def test_rosbag2_directory_split_in_two_files_reads_as_one(bag, tmp_path):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert b.channels["gyro"].n_samples == raw["gyro"].values.size
     (d / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n")
-    with pytest.raises(LogFormatError, match="sqlite3 storage.*rosbags-convert"):
+    with pytest.raises(LogFormatError, match="rosbags-convert"):
         load_log(d)
     (d / "metadata.yaml").unlink()  # without metadata: the .mcap files in name order; messages in log-time order
     np.testing.assert_array_equal(load_log(d, spec).gyro_dps, a.gyro_dps)

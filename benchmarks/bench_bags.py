@@ -10,7 +10,9 @@ record times into a sqlite3 and an MCAP bag directory -- and reused. The message
 ``rosbags`` once (one of each type) and the stamps and values patched in with numpy, so that writing an
 hour of 1 kHz messages takes minutes, not an hour. Then prints the median wall time of
 ``tiltlog.io.read_channels`` on each directory (runs interleaved, so load from other processes hits both
-alike), their ratio (the target: sqlite3 within 2x of MCAP), and whether both gave identical channels.
+alike), their ratio (the target: sqlite3 within 2x of MCAP) -- of the medians, and the median of each
+back-to-back pair's ratio (robust to load that changes between pairs) -- and whether both gave identical
+channels.
 """
 
 from __future__ import annotations
@@ -130,7 +132,10 @@ def main(argv=None) -> None:
     print(f"load average {os.getloadavg()[0]:.1f}; {n} samples read per bag")
     for k in ("mcap", "sqlite3"):
         print(f"{k:8s} {sizes[k]:8.1f} MB  median {med[k]:7.2f} s  (runs {', '.join(f'{x:.2f}' for x in times[k])})")
-    print(f"sqlite3 / mcap = {med['sqlite3'] / med['mcap']:.2f}  (target <= 2)   identical channels: {same}")
+    pairs = sorted(b / a for a, b in zip(times["mcap"], times["sqlite3"]))
+    print(f"sqlite3 / mcap = {med['sqlite3'] / med['mcap']:.2f} (medians), {statistics.median(pairs):.2f} (median of "
+          f"the {len(pairs)} back-to-back pairs: {', '.join(f'{r:.2f}' for r in pairs)})  (target <= 2)   "
+          f"identical channels: {same}")
 
 
 if __name__ == "__main__":

@@ -123,5 +123,5 @@ def test_the_bulk_path_is_taken(tmp_path, monkeypatch):
 
     monkeypatch.setattr(mcap_reader, "_extract_generic", generic)
     chans, tsrc, _ = read_mcap_channels(tmp_path / "sim.mcap")
-    assert tsrc == "header"
+    assert tsrc.kind == "header"
     np.testing.assert_array_equal(chans["gyro"].values, np.cos(t))

@@ -88,13 +88,13 @@ def test_append_copies_what_reads_and_says_what_it_left_out(source, tmp_path, co
     flip(bad, pos + 9 + length // 2)
     before = bad.read_bytes()
     out = tmp_path / "out.mcap"
-    res = run("fuse", bad, "--method", "cf", "--delay", "30", "--append", "-o", out)
+    res = run("fuse", bad, "--method", "cf", "--delay", "30", "--ros2", "--append", "-o", out)  # ros2 profile
     copy = [ln for ln in res.stderr.splitlines() if "not in the copy" in ln]
     assert len(copy) == 1 and f"the chunk at byte {pos}, corrupt" in copy[0] and "the rest is copied" in copy[0]
     assert "()" not in res.stderr and bad.read_bytes() == before
     with open(out, "rb") as f:
         topics = {c.topic for _, c, _ in make_reader(f, validate_crcs=True).iter_messages()}
-    assert "/tiltlog/cf" in topics and len(topics) >= 4
+    assert "/tiltlog/cf/joint_state" in topics and len(topics) >= 4
     log = load_log(out)
     assert log.duration_s == pytest.approx(12.0, abs=0.05) and not any("corrupt" in w for w in log.warnings)
 
@@ -103,7 +103,7 @@ def test_append_on_a_cut_file_copies_as_far_as_it_goes(source, tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(source.read_bytes()[: int(source.stat().st_size * 0.7)])
     out = tmp_path / "out.mcap"
-    res = run("fuse", cut, "--method", "cf", "--delay", "30", "--append", "-o", out)
+    res = run("fuse", cut, "--method", "cf", "--delay", "30", "--ros2", "--append", "-o", out)
     said = [ln for ln in res.stderr.splitlines() if "not in the copy" in ln]
     assert len(said) == 1 and "where the file breaks off" in said[0] and "()" not in said[0]
     assert 5.0 < load_log(out).duration_s < 12.0

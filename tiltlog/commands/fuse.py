@@ -74,6 +74,7 @@ def fuse_command(log_path: str, load: Loader, *, method: str | None = None, para
         raise click.BadParameter("--inputs writes CSV or JSON MCAP columns, not ROS 2 topics", param_hint="--inputs")
     bag_dir = append and os.path.isdir(log_path)
     if bag_dir:
+        check_outputs([log_path, params_path], output(out_path))  # an output inside the bag: refused first
         _check_bag_dir_append(log_path, out_path, ros2)
     elif (ros2 or append) and not (out_path and out_path.lower().endswith(".mcap")):
         raise click.BadParameter("--ros2 and --append need -o FILE.mcap (--append on a bag directory: -o NEW_DIR)",

@@ -7,8 +7,6 @@ mapped channels (:meth:`Reader.read`, giving :class:`Channels`), list every topi
 offers (:attr:`Reader.time_sources`).
 """
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple, Protocol, runtime_checkable
 
@@ -26,7 +24,10 @@ CONVERTER_HINT = "convert it to MCAP with `rosbags-convert --src IN --dst OUT --
 
 
 class Channels(NamedTuple):
-    """What a reader read: the channels on their own clocks, the time source, and the warnings."""
+    """What a reader read: the channels on their own clocks, the time source, and the warnings.
+
+    (This module's annotations are evaluated, not postponed: a NamedTuple's generated ``__new__`` cannot resolve
+    postponed names, and the API reference reads its signature.)"""
 
     channels: dict[str, RawChannel]
     time_source: TimeSource

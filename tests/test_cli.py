@@ -210,7 +210,11 @@ def test_tune_writes_params_that_fuse_and_report_use(tmp_path):
     assert tables["paper"]["A1_deg2"] == pytest.approx(d["methods"]["paper"][chosen]["A1_deg2"])
     f = json.loads(run("fuse", tmp_path / "b.csv", "--params", params, "--json").stdout)
     assert f["method"] == d["recommended"]
-    assert f["rms_deg"] == pytest.approx(d["methods"][d["recommended"]]["held_out_rms_deg"][0], rel=1e-9)
+    # fuse runs the one resolution: on a log with an encoder, the best of the file's tuned values and the untuned
+    # defaults on this log (issue 21) -- never worse than the tuned file as tune replayed it held out
+    best = min(c["rms_deg"] for c in f["filter"]["candidates"])
+    assert f["rms_deg"] == pytest.approx(best, rel=1e-9)
+    assert f["rms_deg"] <= d["methods"][d["recommended"]]["held_out_rms_deg"][0] * (1 + 1e-9)
     out = tmp_path / "rep"
     run("report", tmp_path / "b.csv", "--params", params, "-o", out)
     assert "(defaults, for comparison)" in (out / "report.md").read_text()

@@ -108,6 +108,7 @@ def survey_command(log_items: Sequence[str], load, out_dir: str, *, params_path:
 def _write(result, out: Path, params_path, atomic_write, warn) -> None:
     import json
 
+    from tiltlog.population.run import jsonable
     from tiltlog.render.survey_figures import plot_survey
     from tiltlog.render.survey_text import survey_markdown
     from tiltlog.render.write import render_figure
@@ -122,7 +123,7 @@ def _write(result, out: Path, params_path, atomic_write, warn) -> None:
         with atomic_write(out / "survey.parquet", "wb") as f:
             f.write(pq)
     with atomic_write(out / "survey.json") as f:
-        json.dump(result.to_dict(), f, indent=1, allow_nan=False, default=_plain)
+        json.dump(result.to_dict(), f, indent=1, allow_nan=False, default=jsonable)
         f.write("\n")
     fig = plot_survey(result)
     if fig is not None:
@@ -132,14 +133,3 @@ def _write(result, out: Path, params_path, atomic_write, warn) -> None:
     with atomic_write(out / "survey.md") as f:
         f.write(survey_markdown(result, params=params_path, figure="survey.png" if fig is not None else None))
 
-
-def _plain(o):
-    import math
-
-    import numpy as np
-
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        o = o.item()
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

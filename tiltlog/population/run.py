@@ -105,14 +105,15 @@ class Store:
         (an unreadable log) are not stored: they are redone next time."""
         if key is None:
             return
-        line = json.dumps({"key": key, "row": row.to_dict()}, allow_nan=False, default=_plain) + "\n"
+        line = json.dumps({"key": key, "row": row.to_dict()}, allow_nan=False, default=jsonable) + "\n"
         with open(self.path, "a", encoding="utf-8") as f:
             f.write(line)
             f.flush()
             os.fsync(f.fileno())
 
 
-def _plain(o):
+def jsonable(o):
+    """``json``'s ``default=`` for the numpy scalars a row may hold."""
     import numpy as np
 
     if isinstance(o, (np.floating, np.integer, np.bool_)):
